@@ -1,0 +1,24 @@
+"""wither-jax: a differentiable simulator of fruit withering, in JAX.
+
+Five lines from mesh to curve::
+
+    import wither_jax as wj
+    model, fruit = wj.load_default_apple()
+    params = wj.make_params(model, fruit)                 # physical mode, 20 C, 60 % RH
+    state, curve = wj.rollout(model, params, wj.init_state(model, params), n_steps=720, save_every=24)
+    curve.observables.volume_m3                           # one value a day for 30 days
+"""
+
+from ._errors import WitherInputError as WitherInputError
+from ._fruits import Fruit as Fruit, builtin_fruits as builtin_fruits, load_fruit as load_fruit
+from ._geometry import face_areas as face_areas, tet_volumes as tet_volumes
+from ._observables import Observables as Observables, observe as observe
+from ._params import CONTRACTIONS as CONTRACTIONS, MODES as MODES, Params as Params, make_params as make_params
+from ._polar import polar_rotation as polar_rotation
+from ._rollout import Curve as Curve, rollout as rollout, simulate as simulate
+from ._state import State as State, init_state as init_state
+from ._step import step as step
+from ._topology import CORE as CORE, FLESH as FLESH, Model as Model
+from ._transpiration import saturation_vapour_pressure as saturation_vapour_pressure, transpiration_rate as transpiration_rate
+
+__version__ = "0.1.0"

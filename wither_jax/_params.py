@@ -1,0 +1,161 @@
+"""Parameters of a withering run: a pytree of arrays, differentiable leaf by leaf."""
+
+from __future__ import annotations
+
+import math
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from ._errors import WitherInputError
+from ._fruits import Fruit
+
+MODES = ("physical", "constant", "random")
+CONTRACTIONS = ("shape", "thesis")
+
+
+class Params(eqx.Module):
+    """Everything a rollout depends on besides the mesh and the state.
+
+    Every array field is a leaf that `jax.grad` can differentiate; ``mode`` and
+    ``contraction`` are static (they pick code paths). Build one with
+    `make_params`, which fills defaults from a `Fruit` and validates values.
+
+    Attributes:
+        ks: transpiration coefficient, mg/(kg*s*MPa) (``physical`` mode).
+        rate: loss rate k, 1/s (``constant`` and ``random`` modes).
+        diffusivity: moisture diffusivity D of the flesh, m^2/s.
+        shrinkage: beta in V* = V0 (1 - beta (1 - phi)).
+        temperature: air (and fruit) temperature, degrees C.
+        rh: relative humidity of the air, 0..1.
+        vpl: vapour-pressure lowering at the skin surface (~0.98).
+        water_content: initial water mass fraction X0.
+        density: bulk density of the fruit, kg/m^3.
+        phi_min: floor of the water fraction (thesis: 0.1).
+        dt: time step, s.
+        loss_multiplier: (F,) per-skin-face factor on the loss rate (skin porosity).
+        mode: ``"physical"``, ``"constant"`` or ``"random"``.
+        contraction: ``"shape"`` (default) or ``"thesis"``.
+    """
+
+    ks: Float[Array, ""]
+    rate: Float[Array, ""]
+    diffusivity: Float[Array, ""]
+    shrinkage: Float[Array, ""]
+    temperature: Float[Array, ""]
+    rh: Float[Array, ""]
+    vpl: Float[Array, ""]
+    water_content: Float[Array, ""]
+    density: Float[Array, ""]
+    phi_min: Float[Array, ""]
+    dt: Float[Array, ""]
+    loss_multiplier: Float[Array, " faces"]
+    mode: str = eqx.field(static=True, default="physical")
+    contraction: str = eqx.field(static=True, default="shape")
+
+
+def _check(name: str, value, lo=None, hi=None, lo_open=False, hi_open=False) -> float:
+    if isinstance(value, jax.core.Tracer):
+        return value
+    v = float(value)
+    if not math.isfinite(v):
+        raise WitherInputError(f"{name} must be a finite number, got {value!r}")
+    if lo is not None and (v < lo or (lo_open and v == lo)):
+        raise WitherInputError(f"{name} must be {'>' if lo_open else '>='} {lo}, got {v:g}")
+    if hi is not None and (v > hi or (hi_open and v == hi)):
+        raise WitherInputError(f"{name} must be {'<' if hi_open else '<='} {hi}, got {v:g}")
+    return v
+
+
+def make_params(
+    model,
+    fruit: Fruit,
+    *,
+    mode: str = "physical",
+    contraction: str = "shape",
+    ks: float | None = None,
+    rate: float = 1e-6,
+    diffusivity: float = 5e-10,
+    shrinkage: float | None = None,
+    temperature: float = 20.0,
+    rh: float = 0.6,
+    vpl: float = 0.98,
+    phi_min: float = 0.1,
+    dt: float = 3600.0,
+    loss_multiplier=None,
+    dtype=None,
+) -> Params:
+    """Validated `Params` for a model, with the fruit's defaults.
+
+    Arguments:
+        model: the `Model` (for the number of skin faces).
+        fruit: supplies ``ks``, ``water_content`` and ``density`` defaults.
+        mode: ``"physical"`` (Becker & Fricke transpiration), ``"constant"`` or
+            ``"random"`` (the thesis's two modes, rate ``rate`` in 1/s).
+        contraction: ``"shape"`` (rotation-aware rest shape, default) or
+            ``"thesis"`` (shrink towards the centroid, exact reproduction).
+        ks: transpiration coefficient, mg/(kg*s*MPa); default the fruit's.
+        rate: loss rate k, 1/s, of the thesis modes.
+        diffusivity: D, m^2/s.
+        shrinkage: beta; default X0*rho/rho_water in physical mode, 1 in the thesis modes.
+        temperature: degrees C, in [-10, 60].
+        rh: relative humidity, in [0, 1].
+        vpl: vapour-pressure lowering, in (0, 1].
+        phi_min: water-fraction floor, in [0, 1).
+        dt: time step, s.
+        loss_multiplier: optional (F,) per-skin-face loss factors (default 1).
+        dtype: float dtype of the leaves (default float32; float64 needs
+            ``jax.config.update("jax_enable_x64", True)``).
+
+    Returns:
+        The `Params`.
+    """
+    if mode not in MODES:
+        raise WitherInputError(f"unknown mode {mode!r}; choose one of {', '.join(MODES)}")
+    if contraction not in CONTRACTIONS:
+        raise WitherInputError(f"unknown contraction {contraction!r}; choose one of {', '.join(CONTRACTIONS)}")
+    dtype = resolve_dtype(dtype)
+    ks = fruit.ks if ks is None else ks
+    if shrinkage is None:
+        shrinkage = fruit.ideal_shrinkage if mode == "physical" else 1.0
+    phi_min = _check("phi_min", phi_min, 0.0, 1.0, hi_open=True)
+    values = dict(
+        ks=_check("ks", ks, 0.0),
+        rate=_check("rate", rate, 0.0),
+        diffusivity=_check("diffusivity", diffusivity, 0.0),
+        shrinkage=_check("shrinkage", shrinkage, 0.0, 1.0 / (1.0 - phi_min), hi_open=True),
+        temperature=_check("temperature", temperature, -10.0, 60.0),
+        rh=_check("rh", rh, 0.0, 1.0),
+        vpl=_check("vpl", vpl, 0.0, 1.0, lo_open=True),
+        water_content=_check("water_content", fruit.water_content, 0.0, 1.0, lo_open=True, hi_open=True),
+        density=_check("density", fruit.density, 0.0, lo_open=True),
+        phi_min=phi_min,
+        dt=_check("dt", dt, 0.0, lo_open=True),
+    )
+    if mode != "physical" and not isinstance(values["rate"], jax.core.Tracer) and values["rate"] * values["dt"] >= 1.0:
+        raise WitherInputError(f"rate*dt must be below 1 (got {values['rate'] * values['dt']:g}); use a smaller --dt")
+    if loss_multiplier is None:
+        loss_multiplier = np.ones(model.n_faces)
+    elif not isinstance(loss_multiplier, jax.core.Tracer):
+        lm = np.asarray(loss_multiplier, dtype=np.float64)
+        if lm.shape != (model.n_faces,):
+            raise WitherInputError(f"loss_multiplier must have one value per skin face ({model.n_faces}), got shape {lm.shape}")
+        if not np.all(np.isfinite(lm)) or np.any(lm < 0):
+            raise WitherInputError("loss_multiplier must be finite and non-negative")
+        if mode != "physical" and lm.max() * values["rate"] * values["dt"] >= 1.0:
+            raise WitherInputError("max(loss_multiplier)*rate*dt must be below 1; use a smaller --dt")
+    leaves = {k: jnp.asarray(v, dtype) for k, v in values.items()}
+    return Params(loss_multiplier=jnp.asarray(loss_multiplier, dtype), mode=mode, contraction=contraction, **leaves)
+
+
+def resolve_dtype(dtype):
+    """float32 by default; float64 only where x64 is enabled (we never enable it)."""
+    dtype = jnp.dtype(jnp.float32 if dtype is None else dtype)
+    if dtype == jnp.float64 and not jax.config.jax_enable_x64:
+        raise WitherInputError('float64 needs jax.config.update("jax_enable_x64", True) before any JAX work')
+    if dtype not in (jnp.float32, jnp.float64):
+        raise WitherInputError(f"dtype must be float32 or float64, got {dtype}")
+    return dtype

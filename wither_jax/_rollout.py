@@ -1,0 +1,163 @@
+"""Rollouts: many steps under ``lax.scan``, observables saved every N steps.
+
+`rollout` is one pure, jit-able, differentiable function (each step and each
+saved chunk is rematerialised under ``jax.checkpoint`` so reverse mode over
+thousands of steps keeps only one state per saved row plus one chunk).
+`simulate` runs the same chunks from Python with a progress bar, for the CLI
+and notebooks.
+"""
+
+from __future__ import annotations
+
+import math
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+from ._observables import Observables, observe
+from ._params import Params
+from ._state import State
+from ._step import step
+from ._topology import Model
+
+
+class Curve(eqx.Module):
+    """A rollout's record: row 0 is the start, row i the state after i*save_every steps.
+
+    Attributes:
+        step: (S,) step number of each row.
+        observables: `Observables` with a leading (S,) axis.
+        positions: (S, N, 3) positions per row, or None when not saved.
+        phi: (S, T) water fractions per row, or None when not saved.
+    """
+
+    step: Array
+    observables: Observables
+    positions: Float[Array, "rows nodes 3"] | None = None
+    phi: Float[Array, "rows tets"] | None = None
+
+
+def _record(model, params, state, save_fields):
+    obs = observe(model, params, state)
+    return obs, (state.positions if save_fields else None), (state.phi if save_fields else None)
+
+
+def _advance(model: Model, params: Params, state: State, n: int) -> State:
+    body = jax.checkpoint(lambda s, _: (step(model, params, s), None))
+    state, _ = jax.lax.scan(body, state, None, length=n)
+    return state
+
+
+def _rows(model, params, state, n_rows, save_every, save_fields):
+    @jax.checkpoint
+    def chunk(s, _):
+        s = _advance(model, params, s, save_every)
+        return s, _record(model, params, s, save_fields)
+
+    return jax.lax.scan(chunk, state, None, length=n_rows)
+
+
+def _stack(first, rest):
+    return jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), first, rest)
+
+
+def rollout(
+    model: Model,
+    params: Params,
+    state: State,
+    n_steps: int,
+    save_every: int = 1,
+    save_fields: bool = False,
+) -> tuple[State, Curve]:
+    """Run ``n_steps`` steps and record the observables every ``save_every`` steps.
+
+    Pure and jit-able (``model``, ``n_steps``, ``save_every`` and ``save_fields``
+    are static); differentiate it with ``jax.grad`` / ``jax.jvp`` / ``jax.jacfwd``.
+
+    Arguments:
+        model: the static `Model`.
+        params: the `Params`.
+        state: the initial `State` (e.g. `init_state`).
+        n_steps: number of steps.
+        save_every: steps between saved rows; a last row is added at ``n_steps``
+            when it is not a multiple.
+        save_fields: also save positions and water fractions at every row.
+
+    Returns:
+        ``(final_state, curve)``.
+    """
+    if n_steps < 0 or save_every < 1:
+        raise ValueError("n_steps must be >= 0 and save_every >= 1")
+    n_full, tail = divmod(n_steps, save_every)
+    first = _record(model, params, state, save_fields)
+    state, rest = _rows(model, params, state, n_full, save_every, save_fields)
+    records = _stack(first, rest)
+    steps = [jnp.arange(n_full + 1) * save_every]
+    if tail:
+        state = _advance(model, params, state, tail)
+        records = _stack_tail(records, _record(model, params, state, save_fields))
+        steps.append(jnp.array([n_steps]))
+    obs, pos, phi = records
+    return state, Curve(step=jnp.concatenate(steps), observables=obs, positions=pos, phi=phi)
+
+
+def _stack_tail(records, last):
+    return jax.tree.map(lambda a, b: jnp.concatenate([a, b[None]]), records, last)
+
+
+_jit_rows = eqx.filter_jit(_rows)
+
+
+def simulate(
+    model: Model,
+    params: Params,
+    state: State,
+    n_steps: int,
+    save_every: int = 1,
+    save_fields: bool = False,
+    progress: bool = True,
+    description: str = "simulating",
+) -> tuple[State, Curve]:
+    """`rollout` run from Python in chunks, with a progress bar (not differentiable).
+
+    Same arguments and results as `rollout`, plus ``progress`` (show a tqdm bar)
+    and ``description`` (its label). Rows are computed by a jitted chunk of
+    ``lax.scan``; the number of compilations does not grow with ``n_steps``.
+    """
+    from tqdm.auto import tqdm
+
+    n_full, tail = divmod(n_steps, save_every)
+    per_call = max(1, math.ceil(n_full / 50))
+    first = _record(model, params, state, save_fields)
+    chunks = []
+    with tqdm(total=n_steps, desc=description, unit="step", disable=not progress, leave=False) as bar:
+        done = 0
+        while done < n_full:
+            n = min(per_call, n_full - done)
+            if n != per_call:  # keep one compiled shape: finish with single rows
+                for _ in range(n):
+                    state, rec = _jit_rows(model, params, state, 1, save_every, save_fields)
+                    chunks.append(rec)
+                    bar.update(save_every)
+                done += n
+                break
+            state, rec = _jit_rows(model, params, state, n, save_every, save_fields)
+            chunks.append(rec)
+            done += n
+            bar.update(n * save_every)
+        if tail:
+            state = eqx.filter_jit(_advance)(model, params, state, tail)
+            last = _record(model, params, state, save_fields)
+            chunks.append(jax.tree.map(lambda a: a[None], last))
+            bar.update(tail)
+    records = first
+    records = jax.tree.map(lambda a: a[None], records)
+    for rec in chunks:
+        records = jax.tree.map(lambda a, b: jnp.concatenate([a, b]), records, rec)
+    steps = jnp.arange(n_full + 1) * save_every
+    if tail:
+        steps = jnp.concatenate([steps, jnp.array([n_steps])])
+    obs, pos, phi = records
+    return state, Curve(step=steps, observables=obs, positions=pos, phi=phi)

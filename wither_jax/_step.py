@@ -1,0 +1,38 @@
+"""One pure step of the simulation: ``step(model, params, state) -> state``.
+
+Stages, each reading what the previous one wrote (thesis §5.5's loop):
+1. water loss at the skin, 2. diffusion, 3. target volumes, 4.-5. contraction
+and the segment mean. The state after the step carries time + dt.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from ._contraction import contract
+from ._diffusion import diffuse
+from ._geometry import face_areas
+from ._params import Params
+from ._state import State
+from ._topology import Model
+from ._transpiration import lose_water
+
+
+def step(model: Model, params: Params, state: State) -> State:
+    """Advance the fruit by one time step ``params.dt``.
+
+    Arguments:
+        model: the static `Model` (hashable; static under ``eqx.filter_jit``).
+        params: the `Params`.
+        state: the `State` before the step.
+
+    Returns:
+        The `State` after the step.
+    """
+    key, sub = jax.random.split(state.key)
+    skin_area = face_areas(state.positions, jnp.asarray(model.boundary_faces))
+    phi = lose_water(model, params, state.phi, skin_area, sub)
+    phi = diffuse(model, phi, params.diffusivity, params.dt)
+    positions = contract(model, params, state.positions, phi)
+    return State(positions=positions, phi=phi, time=state.time + params.dt, key=key)

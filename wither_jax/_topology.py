@@ -1,0 +1,250 @@
+"""The static model: a tetrahedral mesh's topology and rest geometry, in NumPy.
+
+Everything here is computed once, outside jit, and never traced (as MuJoCo MJX
+keeps its ``Model`` apart from the dynamic ``Data``). A `Model` hashes by the
+content of its arrays, so it can be a static argument of ``jax.jit`` /
+``eqx.filter_jit`` and two equal meshes share one compilation.
+"""
+
+from __future__ import annotations
+
+import hashlib
+
+import numpy as np
+
+from ._errors import WitherInputError
+
+FLESH = 0
+CORE = 1
+
+# Faces of a positively oriented tet (0,1,2,3), wound so their normals point
+# away from the opposite vertex.
+_TET_FACES = np.array([[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]])
+
+
+def signed_volumes(nodes: np.ndarray, tets: np.ndarray) -> np.ndarray:
+    """Signed volumes det([x1-x0, x2-x0, x3-x0]) / 6 of every tet (NumPy)."""
+    x = nodes[tets]
+    return np.einsum("ti,ti->t", np.cross(x[:, 1] - x[:, 0], x[:, 2] - x[:, 0]), x[:, 3] - x[:, 0]) / 6.0
+
+
+class Model:
+    """Static topology and rest geometry of a fruit's tetrahedral mesh.
+
+    Build it with `Model.from_arrays`. All attributes are read-only NumPy arrays.
+
+    Attributes:
+        rest_nodes: (N, 3) rest positions, metres.
+        tets: (T, 4) node ids, positively oriented.
+        material: (T,) 0 flesh, 1 core (loses no water, keeps its rest shape).
+        rest_volume: (T,) rest volumes.
+        rest_offsets: (T, 4, 3) rest node positions minus the rest centroid.
+        rest_edges_inv: (T, 3, 3) inverse of the rest edge matrix [X1-X0, X2-X0, X3-X0].
+        boundary_faces: (F, 3) skin triangles, wound outward.
+        face_owner: (F,) the tet each skin triangle belongs to.
+        n_boundary: (T,) number of skin triangles of each tet.
+        pairs: (P, 2) face-adjacent flesh tet pairs.
+        pair_geometry: (P,) rest area of the shared face / distance of the rest centroids.
+        node_weight: (N,) sum of rest volumes of the tets at each node.
+        node_count: (N,) number of tets at each node.
+        neighbors: (T, 4) face-adjacent flesh tets of each tet (itself where none).
+        neighbor_geometry: (T, 4) A/h towards each neighbour (0 where none).
+        incidence: (N, K) indices into the flattened (T*4) tet corners at each node,
+            padded with T*4 (a zero row); K is the largest node valence.
+        volume_mean_weights: (N, K) V0_e / sum V0 of the tets at the node (0 = pad).
+        plain_mean_weights: (N, K) 1 / count (0 = pad).
+    """
+
+    def __init__(self, **arrays: np.ndarray):
+        for name, value in arrays.items():
+            value = np.ascontiguousarray(value)
+            value.setflags(write=False)
+            object.__setattr__(self, name, value)
+        digest = hashlib.sha256()
+        for name in sorted(arrays):
+            digest.update(name.encode())
+            digest.update(str(arrays[name].dtype).encode())
+            digest.update(np.ascontiguousarray(arrays[name]).tobytes())
+        object.__setattr__(self, "_digest", digest.hexdigest())
+        object.__setattr__(self, "_names", tuple(sorted(arrays)))
+
+    def __setattr__(self, name, value):
+        raise AttributeError("Model is immutable")
+
+    def __hash__(self) -> int:
+        return hash(self._digest)
+
+    def __eq__(self, other) -> bool:
+        return isinstance(other, Model) and other._digest == self._digest
+
+    def __repr__(self) -> str:
+        return f"Model(nodes={self.n_nodes}, tets={self.n_tets}, skin_faces={self.n_faces}, core_tets={int((self.material == CORE).sum())})"
+
+    @property
+    def n_nodes(self) -> int:
+        return self.rest_nodes.shape[0]
+
+    @property
+    def n_tets(self) -> int:
+        return self.tets.shape[0]
+
+    @property
+    def n_faces(self) -> int:
+        return self.boundary_faces.shape[0]
+
+    @property
+    def digest(self) -> str:
+        """SHA-256 of the model's arrays."""
+        return self._digest
+
+    @classmethod
+    def from_arrays(cls, nodes, tets, material=None) -> "Model":
+        """Precompute the static topology of a tet mesh.
+
+        Arguments:
+            nodes: (N, 3) node positions at rest, metres.
+            tets: (T, 4) node ids (0-based). Negatively oriented tets are flipped.
+            material: optional (T,) ints, 0 flesh and 1 core; default all flesh.
+
+        Returns:
+            The `Model`.
+        """
+        nodes = np.asarray(nodes, dtype=np.float64)
+        tets = np.asarray(tets)
+        if nodes.ndim != 2 or nodes.shape[1] != 3 or len(nodes) < 4:
+            raise WitherInputError(f"nodes must be an (N>=4, 3) array, got shape {nodes.shape}")
+        if not np.all(np.isfinite(nodes)):
+            raise WitherInputError("nodes contain NaN or inf")
+        if tets.ndim != 2 or tets.shape[1] != 4 or len(tets) == 0:
+            raise WitherInputError(f"tets must be a (T>=1, 4) array of node ids, got shape {tets.shape}")
+        if not np.issubdtype(tets.dtype, np.integer):
+            raise WitherInputError("tets must hold integer node ids")
+        if tets.min() < 0 or tets.max() >= len(nodes):
+            raise WitherInputError(f"tet node ids must lie in [0, {len(nodes) - 1}], got [{tets.min()}, {tets.max()}]")
+        tets = tets.astype(np.int32).copy()
+        material = np.zeros(len(tets), np.int8) if material is None else np.asarray(material).astype(np.int8)
+        if material.shape != (len(tets),) or not np.isin(material, (FLESH, CORE)).all():
+            raise WitherInputError("material must be a (T,) array of 0 (flesh) and 1 (core)")
+        if (material == FLESH).sum() == 0:
+            raise WitherInputError("the mesh has no flesh tets")
+
+        vol = signed_volumes(nodes, tets)
+        flip = vol < 0
+        tets[flip, 2], tets[flip, 3] = tets[flip, 3].copy(), tets[flip, 2].copy()
+        vol = np.abs(vol)
+        scale = np.mean(vol)
+        if np.any(vol <= 1e-9 * scale):
+            raise WitherInputError(f"{int(np.sum(vol <= 1e-9 * scale))} tets are degenerate (zero volume); re-mesh the input")
+        used = np.zeros(len(nodes), bool)
+        used[tets.ravel()] = True
+        if not used.all():
+            raise WitherInputError(f"{int((~used).sum())} nodes belong to no tet; remove them (wither mesh does)")
+
+        x = nodes[tets]
+        centroid = x.mean(axis=1)
+        edges = np.stack([x[:, 1] - x[:, 0], x[:, 2] - x[:, 0], x[:, 3] - x[:, 0]], axis=-1)
+
+        # Every tet face, keyed by its sorted node triple: boundary faces occur once,
+        # interior faces twice (a third occurrence means a non-manifold mesh).
+        faces = tets[:, _TET_FACES].reshape(-1, 3)
+        owner = np.repeat(np.arange(len(tets)), 4)
+        key = np.sort(faces, axis=1)
+        order = np.lexsort(key.T[::-1])
+        key_sorted = key[order]
+        new = np.r_[True, np.any(key_sorted[1:] != key_sorted[:-1], axis=1)]
+        group = np.cumsum(new) - 1
+        counts = np.bincount(group)
+        if counts.max() > 2:
+            raise WitherInputError("the tet mesh is not manifold: a triangle is shared by more than two tets")
+        start = np.flatnonzero(new)
+        single = start[counts == 1]
+        boundary = order[single]
+        double = start[counts == 2]
+        a, b = owner[order[double]], owner[order[double + 1]]
+
+        boundary_faces = faces[boundary]
+        face_owner = owner[boundary]
+        # Pairs across a shared face, for diffusion: flesh to flesh only.
+        keep = (material[a] == FLESH) & (material[b] == FLESH)
+        a, b = a[keep], b[keep]
+        shared = faces[order[double]][keep]
+        ps = nodes[shared]
+        area = 0.5 * np.linalg.norm(np.cross(ps[:, 1] - ps[:, 0], ps[:, 2] - ps[:, 0]), axis=1)
+        dist = np.linalg.norm(centroid[a] - centroid[b], axis=1)
+
+        node_weight = np.bincount(tets.ravel(), weights=np.repeat(vol, 4), minlength=len(nodes))
+        node_count = np.bincount(tets.ravel(), minlength=len(nodes)).astype(np.float64)
+        neighbors, neighbor_geometry = _neighbor_table(len(tets), a, b, area / dist)
+        incidence, volume_mean, plain_mean = _incidence_table(tets, vol, node_weight, node_count)
+
+        return cls(
+            rest_nodes=nodes,
+            tets=tets,
+            material=material,
+            rest_volume=vol,
+            rest_offsets=x - centroid[:, None, :],
+            rest_edges_inv=np.linalg.inv(edges),
+            boundary_faces=boundary_faces.astype(np.int32),
+            face_owner=face_owner.astype(np.int32),
+            n_boundary=np.bincount(face_owner, minlength=len(tets)).astype(np.int32),
+            pairs=np.stack([a, b], axis=1).astype(np.int32),
+            pair_geometry=area / dist,
+            node_weight=node_weight,
+            node_count=node_count,
+            neighbors=neighbors,
+            neighbor_geometry=neighbor_geometry,
+            incidence=incidence,
+            volume_mean_weights=volume_mean,
+            plain_mean_weights=plain_mean,
+        )
+
+    def stats(self) -> dict:
+        """Mesh statistics for summaries: counts, volume, edge lengths."""
+        x = self.rest_nodes[self.tets]
+        edges = np.concatenate([np.linalg.norm(x[:, i] - x[:, j], axis=1) for i, j in [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)]])
+        return {
+            "nodes": self.n_nodes,
+            "tets": self.n_tets,
+            "core_tets": int((self.material == CORE).sum()),
+            "skin_faces": self.n_faces,
+            "volume_m3": float(self.rest_volume.sum()),
+            "edge_length_mean_m": float(edges.mean()),
+            "edge_length_min_m": float(edges.min()),
+            "edge_length_max_m": float(edges.max()),
+            "digest": self.digest[:16],
+        }
+
+
+def _neighbor_table(n_tets, a, b, geometry):
+    """Per-tet table of its (at most four) face neighbours, so diffusion gathers
+    instead of scattering. Padding points at the tet itself with zero weight."""
+    nbr = np.tile(np.arange(n_tets)[:, None], (1, 4))
+    geo = np.zeros((n_tets, 4))
+    src = np.concatenate([a, b])
+    dst = np.concatenate([b, a])
+    g = np.concatenate([geometry, geometry])
+    order = np.argsort(src, kind="stable")
+    src, dst, g = src[order], dst[order], g[order]
+    slot = np.arange(len(src)) - np.searchsorted(src, src)
+    nbr[src, slot] = dst
+    geo[src, slot] = g
+    return nbr.astype(np.int32), geo
+
+
+def _incidence_table(tets, vol, node_weight, node_count):
+    """Per-node padded list of the tet corners that sit on it, so the segment
+    mean is a gather and a sum along K (no scatter inside the step)."""
+    n_nodes = len(node_count)
+    node = tets.ravel()
+    order = np.argsort(node, kind="stable")
+    node_sorted = node[order]
+    slot = np.arange(len(node)) - np.searchsorted(node_sorted, node_sorted)
+    k = int(node_count.max())
+    inc = np.full((n_nodes, k), len(node), np.int32)
+    inc[node_sorted, slot] = order
+    corner_vol = np.repeat(vol, 4)
+    vw = np.zeros((n_nodes, k))
+    pw = np.zeros((n_nodes, k))
+    vw[node_sorted, slot] = corner_vol[order] / node_weight[node_sorted]
+    pw[node_sorted, slot] = 1.0 / node_count[node_sorted]
+    return inc, vw, pw
