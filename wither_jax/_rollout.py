@@ -108,6 +108,7 @@ def _stack_tail(records, last):
 
 
 _jit_rows = eqx.filter_jit(_rows)
+_jit_advance = eqx.filter_jit(_advance)
 
 
 def simulate(
@@ -119,45 +120,44 @@ def simulate(
     save_fields: bool = False,
     progress: bool = True,
     description: str = "simulating",
+    timing: dict | None = None,
 ) -> tuple[State, Curve]:
     """`rollout` run from Python in chunks, with a progress bar (not differentiable).
 
-    Same arguments and results as `rollout`, plus ``progress`` (show a tqdm bar)
-    and ``description`` (its label). Rows are computed by a jitted chunk of
-    ``lax.scan``; the number of compilations does not grow with ``n_steps``.
+    Same arguments and results as `rollout`, plus ``progress`` (show a tqdm bar),
+    ``description`` (its label) and ``timing``: if a dict, it receives
+    ``ms_per_step`` measured on the chunks after the first (compiling) one.
+    Rows come from a jitted ``lax.scan`` over up to ~1/50 of the run, so a
+    run compiles at most three times whatever ``n_steps`` is.
     """
+    import time
+
     from tqdm.auto import tqdm
 
     n_full, tail = divmod(n_steps, save_every)
     per_call = max(1, math.ceil(n_full / 50))
-    first = _record(model, params, state, save_fields)
-    chunks = []
+    records = jax.tree.map(lambda a: a[None], _record(model, params, state, save_fields))
+    timed_s, timed_steps = 0.0, 0
     with tqdm(total=n_steps, desc=description, unit="step", disable=not progress, leave=False) as bar:
         done = 0
         while done < n_full:
             n = min(per_call, n_full - done)
-            if n != per_call:  # keep one compiled shape: finish with single rows
-                for _ in range(n):
-                    state, rec = _jit_rows(model, params, state, 1, save_every, save_fields)
-                    chunks.append(rec)
-                    bar.update(save_every)
-                done += n
-                break
-            state, rec = _jit_rows(model, params, state, n, save_every, save_fields)
-            chunks.append(rec)
+            t0 = time.perf_counter()
+            state, rec = jax.block_until_ready(_jit_rows(model, params, state, n, save_every, save_fields))
+            if done > 0 and n == per_call:
+                timed_s += time.perf_counter() - t0
+                timed_steps += n * save_every
+            records = jax.tree.map(lambda a, b: jnp.concatenate([a, b]), records, rec)
             done += n
             bar.update(n * save_every)
         if tail:
-            state = eqx.filter_jit(_advance)(model, params, state, tail)
-            last = _record(model, params, state, save_fields)
-            chunks.append(jax.tree.map(lambda a: a[None], last))
+            state = _jit_advance(model, params, state, tail)
+            records = _stack_tail(records, _record(model, params, state, save_fields))
             bar.update(tail)
-    records = first
-    records = jax.tree.map(lambda a: a[None], records)
-    for rec in chunks:
-        records = jax.tree.map(lambda a, b: jnp.concatenate([a, b]), records, rec)
     steps = jnp.arange(n_full + 1) * save_every
     if tail:
         steps = jnp.concatenate([steps, jnp.array([n_steps])])
+    if timing is not None:
+        timing["ms_per_step"] = 1e3 * timed_s / timed_steps if timed_steps else None
     obs, pos, phi = records
     return state, Curve(step=steps, observables=obs, positions=pos, phi=phi)

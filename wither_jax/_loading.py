@@ -1,0 +1,76 @@
+"""From files to a `Model`: TetGen meshes as they are, surface OBJs tetrahedralised."""
+
+from __future__ import annotations
+
+from importlib import resources
+from pathlib import Path
+
+from ._errors import WitherInputError
+from ._fruits import Fruit, load_fruit
+from ._topology import Model
+
+
+def default_apple_path() -> Path:
+    """Path of the embedded apple mesh (``apple.node``; ~5k tets, metres)."""
+    return Path(str(resources.files("wither_jax").joinpath("data/apple.node")))
+
+
+def load_model(
+    path: str | Path,
+    *,
+    scale: float | None = None,
+    size: float | None = None,
+    edge_length: float | None = None,
+    core: str | Path | None = None,
+    cache_dir: str | Path | None = None,
+) -> Model:
+    """Load a mesh file as a `Model`.
+
+    Arguments:
+        path: a TetGen ``.node``/``.ele`` (base) path, used as it is (no
+            re-meshing), or a surface ``.obj``/``.ply``/``.stl``, tetrahedralised
+            with fTetWild and cached.
+        scale: multiply coordinates by this (surfaces and TetGen meshes).
+        size: rescale so the largest extent is this many metres (surfaces only).
+        edge_length: target tet edge length after scaling, m (surfaces only).
+        core: optional inner closed surface (pit, core): material 1.
+        cache_dir: where tetrahedralised surfaces are cached (default: a
+            ``.wither-cache`` folder beside the surface file).
+
+    Returns:
+        The `Model`.
+    """
+    from ._tetgen import read_tetgen
+
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix in (".node", ".ele", ".face", ""):
+        if size is not None or edge_length is not None or core is not None:
+            raise WitherInputError("--size, --edge-length and --core apply to surface meshes, not to TetGen files")
+        mesh = read_tetgen(path)
+        nodes = mesh.nodes * (1.0 if scale is None else float(scale))
+        material = mesh.material
+        if not set(material.tolist()) <= {0, 1}:
+            material = (material != material.min()).astype(int)
+        return Model.from_arrays(nodes, mesh.tets, material)
+    if suffix in (".obj", ".ply", ".stl", ".off"):
+        from ._meshing import tetrahedralize_cached
+
+        if not path.is_file():
+            raise WitherInputError(f"mesh file not found: {path}")
+        cache = Path(cache_dir) if cache_dir is not None else path.parent / ".wither-cache"
+        nodes, tets, material = tetrahedralize_cached(path, cache, scale=scale, size=size, edge_length=edge_length, core_path=core)
+        return Model.from_arrays(nodes, tets, material)
+    raise WitherInputError(f"unknown mesh format {path.suffix!r} ({path}); use .obj/.ply/.stl surfaces or TetGen .node/.ele")
+
+
+def load_default_apple(fruits_file: str | Path | None = None) -> tuple[Model, Fruit]:
+    """The embedded apple: its `Model` and its `Fruit` constants.
+
+    Arguments:
+        fruits_file: optional TOML overriding the apple's constants.
+
+    Returns:
+        ``(model, fruit)``.
+    """
+    return load_model(default_apple_path()), load_fruit("apple", fruits_file)

@@ -1,0 +1,311 @@
+"""Closed surface (OBJ) -> positively oriented tetrahedral mesh, via fTetWild.
+
+fTetWild (through ``pytetwild``) is robust to imperfect input, but we still
+insist on a closed, consistently wound surface: a leaky fruit has no volume to
+lose water from, and the error is far easier to act on here than later.
+
+An optional inner ``core`` surface (a plum stone, an apple core) is passed to
+fTetWild together with the outer surface, so its boundary is embedded as tet
+faces (up to fTetWild's envelope, 1e-3 of the bounding box). Tets are then
+labelled by whether their centroid lies inside the core, using generalized
+winding numbers (robust, and needs no ray-casting backend).
+
+Plain NumPy, outside ``jit``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import pytetwild
+import trimesh
+
+from ._errors import WitherInputError
+
+
+FLESH = 0
+CORE = 1
+
+# Bump when the output of `tetrahedralize` changes for the same input.
+_CACHE_VERSION = 1
+
+
+def load_surface(path: str | os.PathLike, *, scale: float | None = None, size: float | None = None):
+    """Load a closed triangle surface for meshing.
+
+    Vertices duplicated along UV seams (or normal creases) are merged, so a
+    textured OBJ becomes one closed surface. An inside-out surface is flipped.
+
+    Arguments:
+        path: an OBJ (or any format trimesh reads as a single mesh).
+        scale: multiply coordinates by this factor (e.g. 0.01 for cm -> m).
+        size: instead of `scale`, rescale so that the largest bounding-box
+            extent equals `size` (in metres).
+
+    Returns:
+        A geometry-only `trimesh.Trimesh` (no UVs), outward wound.
+
+    Raises:
+        WitherInputError: missing or unreadable file, empty mesh, a surface
+            that is not closed and manifold, or bad `scale` / `size`.
+    """
+    path = Path(path)
+    if scale is not None and size is not None:
+        raise WitherInputError("load_surface: give scale or size, not both")
+    for name, val in (("scale", scale), ("size", size)):
+        if val is not None and not (np.isfinite(val) and val > 0):
+            raise WitherInputError(f"load_surface: {name} must be a positive number, got {val!r}")
+    if not path.is_file():
+        raise WitherInputError(f"{path}: surface file not found")
+    try:
+        mesh = trimesh.load(path, force="mesh", process=True)
+    except Exception as e:  # trimesh raises many types for bad files
+        raise WitherInputError(f"{path}: cannot read surface ({type(e).__name__}: {e})") from None
+    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
+        raise WitherInputError(f"{path}: no triangles found; is it a surface mesh (OBJ with 'f' lines)?")
+    # Seams split vertices by UV/normal; geometry alone decides closedness.
+    mesh.merge_vertices(merge_tex=True, merge_norm=True)
+    mesh = trimesh.Trimesh(mesh.vertices.copy(), mesh.faces.copy(), process=True)
+    return _checked(mesh, str(path), scale=scale, size=size)
+
+
+def _checked(mesh: trimesh.Trimesh, name: str, *, scale=None, size=None) -> trimesh.Trimesh:
+    if not np.all(np.isfinite(mesh.vertices)):
+        raise WitherInputError(f"{name}: vertex coordinates contain NaN or infinity")
+    if not mesh.is_watertight:
+        raise WitherInputError(
+            f"{name}: surface is not watertight (has holes or non-manifold edges); close it first, "
+            "e.g. trimesh.repair.fill_holes(mesh), or remesh it (e.g. with a voxel remesher)"
+        )
+    if not mesh.is_winding_consistent:
+        raise WitherInputError(
+            f"{name}: faces are not consistently wound; try trimesh.repair.fix_winding(mesh)"
+        )
+    if mesh.volume < 0:
+        mesh.invert()
+    if not mesh.volume > 0:
+        raise WitherInputError(f"{name}: surface encloses no volume")
+    if scale is not None:
+        mesh.apply_scale(float(scale))
+    elif size is not None:
+        mesh.apply_scale(float(size) / float(mesh.extents.max()))
+    return mesh
+
+
+def winding_number(surface: trimesh.Trimesh, points: np.ndarray, chunk: int = 2048) -> np.ndarray:
+    """Generalized winding number of a closed surface at each point.
+
+    ~1 inside, ~0 outside (Van Oosterom & Strackee solid angles, summed).
+
+    Arguments:
+        surface: an outward-wound triangle mesh.
+        points: ``(P, 3)`` query points.
+        chunk: points per batch (memory is ``chunk * faces`` floats).
+
+    Returns:
+        ``(P,)`` float64 winding numbers.
+    """
+    tri = np.asarray(surface.triangles, dtype=np.float64)
+    points = np.asarray(points, dtype=np.float64)
+    out = np.empty(len(points))
+    for s in range(0, len(points), chunk):
+        d = tri[None, :, :, :] - points[s : s + chunk, None, None, :]
+        a, b, c = d[:, :, 0], d[:, :, 1], d[:, :, 2]
+        la, lb, lc = (np.linalg.norm(x, axis=-1) for x in (a, b, c))
+        num = np.einsum("pfi,pfi->pf", a, np.cross(b, c))
+        den = (
+            la * lb * lc
+            + np.einsum("pfi,pfi->pf", a, b) * lc
+            + np.einsum("pfi,pfi->pf", b, c) * la
+            + np.einsum("pfi,pfi->pf", c, a) * lb
+        )
+        out[s : s + chunk] = np.arctan2(num, den).sum(axis=1) / (2.0 * np.pi)
+    return out
+
+
+def _run_ftetwild(vertices: np.ndarray, faces: np.ndarray, edge_length_fac: float):
+    """The one call into fTetWild (a seam for tests to monkeypatch)."""
+    # fTetWild is not bit-reproducible (even on one thread): cache results
+    # (`tetrahedralize_cached`) or ship the mesh where repeatability matters.
+    return pytetwild.tetrahedralize(
+        np.ascontiguousarray(vertices, dtype=np.float64),
+        np.ascontiguousarray(faces, dtype=np.int32),
+        edge_length_fac=edge_length_fac,
+        optimize=True,
+        num_threads=0,
+        quiet=True,
+    )
+
+
+def signed_volumes(nodes: np.ndarray, tets: np.ndarray) -> np.ndarray:
+    """``(T,)`` signed tet volumes; positive when (n1-n0, n2-n0, n3-n0) is right-handed."""
+    p = nodes[tets]
+    return np.einsum("ti,ti->t", np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), p[:, 3] - p[:, 0]) / 6.0
+
+
+def tetrahedralize(
+    surface: trimesh.Trimesh,
+    *,
+    edge_length: float | None = None,
+    core: trimesh.Trimesh | None = None,
+):
+    """Fill a closed surface with tetrahedra.
+
+    Arguments:
+        surface: a closed, outward-wound surface (see `load_surface`).
+        edge_length: target tet edge length, in the surface's units (default:
+            1/20 of the bounding-box diagonal). Mapped to fTetWild's edge
+            length relative to the bounding-box diagonal.
+        core: optional closed surface strictly inside `surface`. Its boundary
+            is embedded in the mesh; tets whose centroid lies inside it get
+            material `CORE`.
+
+    Returns:
+        ``(nodes, tets, material)``: ``(N, 3)`` float64, ``(T, 4)`` int64 with
+        positive signed volume, ``(T,)`` int8 (0 flesh, 1 core). Degenerate
+        tets and unreferenced nodes are removed.
+
+    Raises:
+        WitherInputError: bad `edge_length`, a core outside the surface, or an
+            empty result.
+    """
+    surface = _checked(trimesh.Trimesh(surface.vertices, surface.faces, process=True), "surface")
+    diag = float(np.linalg.norm(surface.extents))
+    if edge_length is None:
+        fac = 0.05
+    else:
+        if not (np.isfinite(edge_length) and edge_length > 0):
+            raise WitherInputError(f"tetrahedralize: edge_length must be positive, got {edge_length!r}")
+        fac = float(edge_length) / diag
+        if fac > 1.0:
+            raise WitherInputError(
+                f"tetrahedralize: edge_length {edge_length:g} exceeds the bounding-box "
+                f"diagonal {diag:g}; use a smaller value (same units as the surface)"
+            )
+    vertices, faces = surface.vertices, surface.faces
+    if core is not None:
+        core = _checked(trimesh.Trimesh(core.vertices, core.faces, process=True), "core")
+        if np.any(winding_number(surface, core.vertices) < 0.5):
+            raise WitherInputError(
+                "tetrahedralize: the core surface is not inside the outer surface; "
+                "check that both use the same units and placement"
+            )
+        vertices = np.vstack([surface.vertices, core.vertices])
+        faces = np.vstack([surface.faces, core.faces + len(surface.vertices)])
+
+    nodes, tets = _run_ftetwild(vertices, faces, fac)
+    nodes = np.asarray(nodes, dtype=np.float64)
+    tets = np.asarray(tets, dtype=np.int64).reshape(-1, 4)
+    if len(tets) == 0:
+        raise WitherInputError(
+            "tetrahedralize: fTetWild returned no tets; the surface may be too thin "
+            "for the edge length, try a smaller edge_length"
+        )
+    vol = signed_volumes(nodes, tets)
+    neg = vol < 0
+    tets[neg] = tets[neg][:, [0, 2, 1, 3]]
+    vol = np.abs(vol)
+    keep = vol >= 1e-12 * vol.mean()
+    tets = tets[keep]
+    if len(tets) == 0:
+        raise WitherInputError("tetrahedralize: every tet is degenerate")
+
+    used = np.unique(tets)
+    remap = np.full(len(nodes), -1, dtype=np.int64)
+    remap[used] = np.arange(len(used))
+    nodes, tets = nodes[used], remap[tets]
+
+    material = np.full(len(tets), FLESH, dtype=np.int8)
+    if core is not None:
+        inside = winding_number(core, nodes[tets].mean(axis=1)) > 0.5
+        material[inside] = CORE
+    return nodes, tets, material
+
+
+def _sha256_file(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def tetrahedralize_cached(
+    obj_path: str | os.PathLike,
+    cache_dir: str | os.PathLike,
+    *,
+    scale: float | None = None,
+    size: float | None = None,
+    edge_length: float | None = None,
+    core_path: str | os.PathLike | None = None,
+):
+    """`load_surface` + `tetrahedralize`, cached on disk.
+
+    The cache key hashes the bytes of the surface (and core) file together
+    with the settings and the pytetwild version; the result is stored as
+    ``cache_dir/tets-<key[:16]>.npz`` (written atomically). The core is
+    loaded with the same `scale` / `size` transform as the surface: with
+    `size`, the factor is the one computed for the outer surface.
+
+    Arguments:
+        obj_path: the outer surface file.
+        cache_dir: folder for cached meshes (created if missing).
+        scale, size: as in `load_surface`.
+        edge_length: as in `tetrahedralize` (after scaling).
+        core_path: optional inner surface file.
+
+    Returns:
+        ``(nodes, tets, material)`` as in `tetrahedralize`.
+    """
+    obj_path = Path(obj_path)
+    if not obj_path.is_file():
+        raise WitherInputError(f"{obj_path}: surface file not found")
+    if core_path is not None and not Path(core_path).is_file():
+        raise WitherInputError(f"{core_path}: core surface file not found")
+    settings = dict(
+        version=_CACHE_VERSION,
+        pytetwild=getattr(pytetwild, "__version__", "?"),
+        scale=scale,
+        size=size,
+        edge_length=edge_length,
+        surface=_sha256_file(obj_path),
+        core=None if core_path is None else _sha256_file(Path(core_path)),
+    )
+    key = hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()
+    cache_dir = Path(cache_dir)
+    target = cache_dir / f"tets-{key[:16]}.npz"
+    if target.is_file():
+        try:
+            with np.load(target) as z:
+                if str(z["key"]) == key:
+                    return z["nodes"], z["tets"], z["material"]
+        except Exception:
+            pass  # unreadable or partial cache file: recompute and overwrite
+
+    surface = load_surface(obj_path, scale=scale, size=size)
+    core = None
+    if core_path is not None:
+        # Same transform as the outer surface, so the stone stays in place.
+        factor = scale
+        if size is not None:
+            factor = surface.extents.max() / load_surface(obj_path).extents.max()
+        core = load_surface(core_path, scale=factor)
+    nodes, tets, material = tetrahedralize(surface, edge_length=edge_length, core=core)
+
+    cache_dir.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=cache_dir, prefix=".tets-", suffix=".npz.tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            np.savez(f, key=np.array(key), nodes=nodes, tets=tets, material=material)
+        os.chmod(tmp, 0o644)  # mkstemp creates 0600
+        os.replace(tmp, target)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return nodes, tets, material

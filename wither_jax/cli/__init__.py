@@ -1,0 +1,57 @@
+"""The ``wither`` command line: ``wither mesh|simulate|render|fit|masks|batch``.
+
+Every user error ends as one line ``error: ...`` on stderr and exit status 2;
+nothing already on disk is overwritten unless ``--overwrite`` is given.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+from .._errors import WitherInputError
+from . import _mesh_cmd, _simulate_cmd
+
+_COMMANDS = [_mesh_cmd, _simulate_cmd]
+
+
+def _optional_commands():
+    """Subcommands of higher layers (rendering, fitting, batches), if installed."""
+    found = []
+    for name in ("wither_jax.cli._render_cmd", "wither_jax.cli._fit_cmd", "wither_jax.cli._masks_cmd", "wither_jax.cli._batch_cmd"):
+        try:
+            found.append(__import__(name, fromlist=["register"]))
+        except ModuleNotFoundError as e:
+            if e.name != name:
+                raise
+    return found
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="wither", description="Differentiable fruit-withering simulator (JAX).")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for module in _COMMANDS + _optional_commands():
+        module.register(sub)
+    return parser
+
+
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``wither``; returns the exit status."""
+    os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.run(args) or 0)
+    except WitherInputError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("error: interrupted; no output was written", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

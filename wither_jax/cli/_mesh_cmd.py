@@ -1,0 +1,36 @@
+"""``wither mesh``: a surface OBJ in, TetGen ``.node/.ele/.face`` out."""
+
+from __future__ import annotations
+
+from .._errors import WitherInputError
+from ._output import atomic_output_dir
+
+
+def register(sub) -> None:
+    p = sub.add_parser("mesh", help="tetrahedralise a surface mesh (fTetWild) into TetGen files")
+    p.add_argument("input", help="closed surface mesh (.obj/.ply/.stl)")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--edge-length", type=float, default=None, help="target tet edge length after scaling, m (default: 1/20 of the diagonal)")
+    p.add_argument("--scale", type=float, default=None, help="multiply coordinates by this")
+    p.add_argument("--size", type=float, default=None, help="rescale so the largest extent is this many metres")
+    p.add_argument("--core", default=None, help="inner closed surface (pit/core), material 1")
+    p.add_argument("--name", default="mesh", help="base name of the TetGen files (default: mesh)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
+    p.set_defaults(run=run)
+
+
+def run(args) -> int:
+    from pathlib import Path
+
+    from .._loading import load_model
+    from .._tetgen import write_tetgen
+
+    if args.edge_length is not None and not args.edge_length > 0:
+        raise WitherInputError("--edge-length must be positive")
+    out = Path(args.out)
+    with atomic_output_dir(out, args.overwrite) as tmp:
+        model = load_model(args.input, scale=args.scale, size=args.size, edge_length=args.edge_length, core=args.core, cache_dir=out.parent / ".wither-cache")
+        write_tetgen(tmp / args.name, model.rest_nodes, model.tets, faces=model.boundary_faces, tet_attributes=model.material[:, None].astype(float))
+    s = model.stats()
+    print(f"wrote {out / args.name}.node/.ele/.face: {s['nodes']} nodes, {s['tets']} tets ({s['core_tets']} core), {s['skin_faces']} skin faces, mean edge {s['edge_length_mean_m'] * 1e3:.2f} mm")
+    return 0

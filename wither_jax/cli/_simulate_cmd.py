@@ -1,0 +1,184 @@
+"""``wither simulate``: one withering run, written to a run folder."""
+
+from __future__ import annotations
+
+import math
+import platform
+import time
+
+from .._errors import WitherInputError
+from ._output import atomic_output_dir, check_output_dir
+
+SECONDS_PER_DAY = 86400.0
+
+
+def add_simulation_arguments(p) -> None:
+    """The flags that define a run (shared by ``simulate``, ``fit`` and ``batch``)."""
+    p.add_argument("--fruit", default="apple", help="fruit name: apple, grape, orange, plum, or one in --fruits (default: apple)")
+    p.add_argument("--fruits", default=None, metavar="FILE.toml", help="TOML file of extra fruits")
+    p.add_argument("--mesh", default=None, help="surface .obj (tetrahedralised, cached) or TetGen .node (used as it is); default: the embedded apple")
+    p.add_argument("--scale", type=float, default=None, help="multiply mesh coordinates by this")
+    p.add_argument("--size", type=float, default=None, help="rescale a surface so its largest extent is this many metres")
+    p.add_argument("--edge-length", type=float, default=None, help="target tet edge length for surfaces, m")
+    p.add_argument("--core", default=None, help="inner closed surface (pit/core) for a surface --mesh")
+    p.add_argument("--mode", choices=("physical", "constant", "random"), default="physical", help="water-loss law (default: physical)")
+    p.add_argument("--contraction", choices=("shape", "thesis"), default="shape", help="contraction (default: shape)")
+    p.add_argument("--dt", type=float, default=3600.0, help="time step, s (default: 3600)")
+    p.add_argument("--temperature", type=float, default=20.0, help="air temperature, C (default: 20)")
+    p.add_argument("--rh", type=float, default=0.6, help="relative humidity 0..1 (default: 0.6)")
+    p.add_argument("--ks", type=float, default=None, help="transpiration coefficient, mg/(kg s MPa) (default: the fruit's)")
+    p.add_argument("--rate", type=float, default=1e-6, help="loss rate k of the constant/random modes, 1/s (default: 1e-6)")
+    p.add_argument("--diffusivity", type=float, default=5e-10, help="moisture diffusivity D, m^2/s (default: 5e-10)")
+    p.add_argument("--shrinkage", type=float, default=None, help="beta (default: X0*rho/rho_water in physical mode, 1 otherwise)")
+    p.add_argument("--vpl", type=float, default=0.98, help="vapour-pressure lowering at the skin (default: 0.98)")
+    p.add_argument("--phi-min", type=float, default=0.1, help="water-fraction floor (default: 0.1)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the random mode (default: 0)")
+    p.add_argument("--float64", action="store_true", help="compute in float64 (default float32)")
+
+
+def register(sub) -> None:
+    p = sub.add_parser("simulate", help="simulate a withering fruit and write curves, frames and surfaces")
+    add_simulation_arguments(p)
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--days", type=float, default=None, help="simulated time in days (default: 30)")
+    g.add_argument("--steps", type=int, default=None, help="number of steps")
+    p.add_argument("--save-every", type=int, default=None, help="steps between saved rows (default: ~30 rows)")
+    p.add_argument("--out", required=True, help="output folder (refused if it exists, unless --overwrite)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(run=run)
+
+
+def setup_run(args):
+    """Model, fruit and Params from the shared flags (validated before any compute)."""
+    import jax
+
+    from .._fruits import load_fruit
+    from .._loading import default_apple_path, load_model
+    from .._params import make_params
+
+    if args.float64:
+        # The CLI is an application: it may choose the precision (a library import never does).
+        jax.config.update("jax_enable_x64", True)
+    fruit = load_fruit(args.fruit, args.fruits)
+    for name in ("dt", "size", "edge_length", "scale"):
+        v = getattr(args, name)
+        if v is not None and not (math.isfinite(v) and v > 0):
+            raise WitherInputError(f"--{name.replace('_', '-')} must be a positive number, got {v}")
+    if args.mesh is None:
+        if args.size is not None or args.edge_length is not None or args.core is not None:
+            raise WitherInputError("--size, --edge-length and --core need a surface --mesh")
+        # The embedded apple, rescaled to the fruit's typical size for other fruits.
+        model = load_model(default_apple_path())
+        if fruit.name != "apple" or args.scale is not None:
+            from .._topology import Model
+
+            extent = float((model.rest_nodes.max(0) - model.rest_nodes.min(0)).max())
+            factor = args.scale if args.scale is not None else fruit.diameter_m / extent
+            model = Model.from_arrays(model.rest_nodes * factor, model.tets, model.material)
+    else:
+        model = load_model(args.mesh, scale=args.scale, size=args.size, edge_length=args.edge_length, core=args.core)
+    params = make_params(
+        model,
+        fruit,
+        mode=args.mode,
+        contraction=args.contraction,
+        ks=args.ks,
+        rate=args.rate,
+        diffusivity=args.diffusivity,
+        shrinkage=args.shrinkage,
+        temperature=args.temperature,
+        rh=args.rh,
+        vpl=args.vpl,
+        phi_min=args.phi_min,
+        dt=args.dt,
+        dtype="float64" if args.float64 else "float32",
+    )
+    return model, fruit, params
+
+
+def _versions() -> dict:
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = {"python": platform.python_version()}
+    for pkg in ("wither-jax", "jax", "jaxlib", "equinox", "numpy", "trimesh", "pytetwild"):
+        try:
+            out[pkg] = version(pkg)
+        except PackageNotFoundError:
+            pass
+    return out
+
+
+def run(args) -> int:
+    import numpy as np
+
+    from .._rollout import simulate
+    from .._run_files import write_run
+    from .._state import init_state
+
+    out = check_output_dir(args.out, args.overwrite)
+    if args.steps is not None:
+        if args.steps < 1:
+            raise WitherInputError("--steps must be at least 1")
+        n_steps = args.steps
+    else:
+        days = 30.0 if args.days is None else args.days
+        if not (math.isfinite(days) and days > 0):
+            raise WitherInputError(f"--days must be positive, got {days}")
+        if not (math.isfinite(args.dt) and args.dt > 0):
+            raise WitherInputError(f"--dt must be a positive number, got {args.dt}")
+        n_steps = max(1, round(days * SECONDS_PER_DAY / args.dt))
+    save_every = args.save_every if args.save_every is not None else max(1, n_steps // 30)
+    if save_every < 1:
+        raise WitherInputError("--save-every must be at least 1")
+    model, fruit, params = setup_run(args)
+
+    t0 = time.perf_counter()
+    timing: dict = {}
+    state, curve = simulate(model, params, init_state(model, params, seed=args.seed), n_steps, save_every, save_fields=True, progress=not args.quiet, timing=timing)
+    wall = time.perf_counter() - t0
+    o = curve.observables
+    v0, v1 = float(o.volume_m3[0]), float(o.volume_m3[-1])
+    wf = float(o.water_fraction[-1])
+    beta = float(params.shrinkage)
+    implied = float(model.rest_volume.sum()) * (1 - beta * (1 - wf))
+    final = {
+        "time_days": float(o.time_s[-1]) / SECONDS_PER_DAY,
+        "volume_m3": v1,
+        "volume_ratio": v1 / v0,
+        "water_implied_volume_m3": implied,
+        "volume_vs_water_implied": v1 / implied - 1.0,
+        "water_fraction": wf,
+        "mass_kg": float(o.mass_kg[-1]),
+        "mass_loss_percent": 100.0 * (1 - float(o.mass_kg[-1]) / float(o.mass_kg[0])),
+        "inverted_tets_max": int(np.max(o.inverted_tets)),
+        "non_finite": bool(not np.all(np.isfinite(np.asarray(curve.positions[-1])))),
+    }
+    summary = {
+        "title": f"{fruit.name}, {args.mode} mode, {args.temperature:g} C, RH {args.rh:g}",
+        "fruit": fruit.__dict__,
+        "mesh": {"source": str(args.mesh) if args.mesh else "embedded apple", **model.stats()},
+        "inputs": {
+            "mode": args.mode,
+            "contraction": args.contraction,
+            "steps": n_steps,
+            "save_every": save_every,
+            "dt_s": args.dt,
+            "seed": args.seed,
+            "dtype": "float64" if args.float64 else "float32",
+            **{k: float(getattr(params, k)) for k in ("ks", "rate", "diffusivity", "shrinkage", "temperature", "rh", "vpl", "phi_min", "water_content", "density")},
+        },
+        "final": final,
+        "ms_per_step": timing.get("ms_per_step"),
+        "wall_s": wall,
+        "versions": _versions(),
+    }
+    with atomic_output_dir(out, args.overwrite) as tmp:
+        write_run(tmp, model, curve, summary)
+    print(
+        f"{fruit.name}: {final['time_days']:.1f} days, volume {100 * (final['volume_ratio'] - 1):+.2f} %, "
+        f"mass {-final['mass_loss_percent']:+.2f} %, water left {100 * wf:.1f} %, "
+        f"inverted tets {final['inverted_tets_max']}, {summary['ms_per_step'] or float('nan'):.2f} ms/step"
+    )
+    print(f"wrote {out}/ (curve.csv, summary.json, frames.npz, surface_final.obj/.ply, curves.png)")
+    return 0
