@@ -1,0 +1,50 @@
+"""Contraction: rest is a fixed point; shape mode holds the water-implied volume
+without inverting tets; thesis mode overshoots (why shape is the default)."""
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+
+import wither_jax as wj
+
+
+def _run(model, fruit, contraction, n_steps, **kw):
+    p = wj.make_params(model, fruit, mode="constant", contraction=contraction, dtype=jnp.float64, **kw)
+    _, curve = eqx.filter_jit(wj.rollout)(model, p, wj.init_state(model, p), n_steps, 50)
+    o = curve.observables
+    implied = model.rest_volume.sum() * (1 - float(p.shrinkage) * (1 - np.asarray(o.water_fraction)))
+    return np.asarray(o.volume_m3) / implied - 1, np.asarray(o.inverted_tets), np.asarray(o.water_fraction)
+
+
+def test_rest_state_is_a_fixed_point(sphere_1k, apple_fruit):
+    for contraction in ("shape", "thesis"):
+        p = wj.make_params(sphere_1k, apple_fruit, mode="constant", rate=0.0, contraction=contraction, dtype=jnp.float64)
+        s = wj.step(sphere_1k, p, wj.init_state(sphere_1k, p))
+        np.testing.assert_allclose(np.asarray(s.positions), sphere_1k.rest_nodes, atol=1e-15)
+
+
+def test_shape_mode_tracks_water_implied_volume_over_a_long_run(sphere_5k, apple_fruit):
+    """3000 steps of constant-mode drying down to ~72 % water (D = 5e-10, k = 2e-7/s,
+    dt = 1 h: ~4 months): within 1 % of V0 (1 - beta (1 - water)), no inverted tet
+    (measured 0.39 %).
+
+    Where the skin collapses to the floor while the interior is still full the
+    error is larger and depends on resolution (the mean of rest-shape targets
+    cannot fully shrink a one-tet-thick skin layer against an unshrunk
+    interior): k = 1e-3/s, dt = 1 s, 1500 steps gives 0.70 % (D = 0) and 0.85 %
+    (D = 1e-9) on the 42k-tet sphere, but 3.9 % here for k = 2e-6/s (see
+    benchmarks/RESULTS.md).
+    """
+    dev, inverted, water = _run(sphere_5k, apple_fruit, "shape", 3000, rate=2e-7, dt=3600.0, diffusivity=5e-10)
+    assert water[-1] < 0.75
+    assert np.max(np.abs(dev)) < 0.01, np.max(np.abs(dev))
+    assert inverted.max() == 0
+
+
+def test_thesis_mode_overshoots_where_shape_mode_does_not(sphere_5k, apple_fruit):
+    kw = dict(rate=1e-3, dt=1.0, diffusivity=0.0)
+    dev_thesis, inv_thesis, _ = _run(sphere_5k, apple_fruit, "thesis", 1500, **kw)
+    dev_shape, inv_shape, _ = _run(sphere_5k, apple_fruit, "shape", 1500, **kw)
+    assert dev_thesis[-1] < -0.05  # volume well below what the water implies
+    assert abs(dev_shape[-1]) < abs(dev_thesis[-1]) / 3
+    assert inv_shape.max() == 0
