@@ -1,0 +1,46 @@
+# wither-jax: `make demo` installs and runs the embedded apple; `make test` runs the tests.
+PYTHON ?= python3
+VENV   ?= .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+OUT    ?= out
+export PYOPENGL_PLATFORM ?= egl
+export MPLBACKEND ?= Agg
+
+.PHONY: install demo test bench clean system-deps
+
+# Headless OpenGL (Mesa EGL) for pyrender; installed from Debian only if missing.
+system-deps:
+	@if ! ldconfig -p 2>/dev/null | grep -q 'libEGL.so.1'; then \
+	  echo "installing Mesa EGL (libegl1 libegl-mesa0 libgl1-mesa-dri)"; \
+	  if [ "$$(id -u)" = 0 ]; then apt-get update -qq && apt-get install -y -qq libegl1 libegl-mesa0 libgl1-mesa-dri libgl1; \
+	  else sudo apt-get install -y -qq libegl1 libegl-mesa0 libgl1-mesa-dri libgl1; fi; \
+	fi
+
+$(STAMP): pyproject.toml | system-deps
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e '.[test]'
+	touch $(STAMP)
+
+install: $(STAMP)
+
+demo: $(STAMP)
+	$(VENV)/bin/wither simulate --out $(OUT)/apple --overwrite
+	@if $(VENV)/bin/wither render --help >/dev/null 2>&1; then \
+	  $(VENV)/bin/wither render $(OUT)/apple --out $(OUT)/apple_render --gif --cutaway --overwrite; \
+	fi
+	@echo
+	@echo "Outputs of the embedded apple (30 days, 20 C, 60 % RH):"
+	@echo "  run:     $(OUT)/apple/   (curve.csv, summary.json, curves.png, frames.npz, surface_final.obj)"
+	@if [ -d $(OUT)/apple_render ]; then echo "  renders: $(OUT)/apple_render/  (before/after images, time-lapse GIF, cut-away)"; fi
+
+test: $(STAMP)
+	$(PY) -m pytest -q
+
+bench: $(STAMP)
+	$(PY) -m pip install -q -e '.[bench]'
+	for b in benchmarks/bench_*.py; do $(PY) $$b --quick || exit 1; done
+
+clean:
+	rm -rf $(VENV) $(OUT) .pytest_cache

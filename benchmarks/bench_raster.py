@@ -1,0 +1,92 @@
+"""Tiled soft silhouette: forward and forward+gradient timings (CPU).
+
+    python benchmarks/bench_raster.py [--reps 9]
+
+A 5120-face deformed icosphere at 128x128, and a smaller case where the
+brute-force (every face x every pixel) silhouette is affordable, for the
+ratio. Times are medians after compilation, float32 (the library default).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import trimesh
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # run from a checkout
+from fitting import camera_from_description, soft_iou_loss, soft_silhouette, tile_occupancy  # noqa: E402
+from fitting._raster import _soft_silhouette_dense  # noqa: E402
+
+
+def _mesh(subdivisions: int):
+    m = trimesh.creation.icosphere(subdivisions=subdivisions, radius=0.6)
+    rng = np.random.default_rng(0)
+    v = m.vertices * (1.0 + 0.05 * np.sin(3 * m.vertices[:, :1]) + 0.01 * rng.normal(size=(len(m.vertices), 1)))
+    v[:, 1] *= 1.2
+    return jnp.asarray(v, jnp.float32), jnp.asarray(m.faces, jnp.int32)
+
+
+def _median_ms(fn, *args, reps: int) -> float:
+    jax.block_until_ready(fn(*args))  # compile
+    ts = []
+    for _ in range(reps):
+        t = time.perf_counter()
+        jax.block_until_ready(fn(*args))
+        ts.append(time.perf_counter() - t)
+    return 1e3 * float(np.median(ts))
+
+
+def _case(subdivisions, size, reps, sigma, with_dense, cull):
+    v, f = _mesh(subdivisions)
+    cam = camera_from_description(3.0, 20.0, 30.0, 0.8, size, size)
+    occ = tile_occupancy(v, f, cam, sigma=sigma, cull_backfaces=cull)
+    cap = -(-int(occ * 1.25) // 16) * 16  # a margin for vertices that move during a fit
+    target = np.asarray(soft_silhouette(v * 0.9, f, cam, sigma=sigma)) > 0.5
+    kw = dict(sigma=sigma, max_faces_per_tile=cap, cull_backfaces=cull)
+    fwd = jax.jit(lambda x: soft_silhouette(x, f, cam, **kw))
+    vg = jax.jit(jax.value_and_grad(lambda x: soft_iou_loss(soft_silhouette(x, f, cam, **kw), target)))
+    row = dict(faces=int(f.shape[0]), size=size, cull=cull, cap=cap, occ=occ,
+               fwd=_median_ms(fwd, v, reps=reps), grad=_median_ms(vg, v, reps=reps))
+    if with_dense:
+        dfwd = jax.jit(lambda x: _soft_silhouette_dense(x, f, cam, sigma=sigma, cull_backfaces=cull))
+        dvg = jax.jit(jax.value_and_grad(
+            lambda x: soft_iou_loss(_soft_silhouette_dense(x, f, cam, sigma=sigma, cull_backfaces=cull), target)))
+        row["dense_fwd"] = _median_ms(dfwd, v, reps=max(3, reps // 3))
+        row["dense_grad"] = _median_ms(dvg, v, reps=max(3, reps // 3))
+        err = float(jnp.max(jnp.abs(fwd(v) - dfwd(v))))
+        row["max_abs_diff"] = err
+    return row
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--reps", type=int, default=9)
+    ap.add_argument("--sigma", type=float, default=0.5)
+    args = ap.parse_args()
+    print(f"# {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, jax {jax.__version__}, "
+          f"{jax.devices()[0].platform}, load average {os.getloadavg()[0]:.2f}, sigma={args.sigma} px^2")
+    rows = [
+        _case(4, 128, args.reps, args.sigma, True, False),
+        _case(4, 128, args.reps, args.sigma, False, True),
+        _case(3, 64, args.reps, args.sigma, True, False),
+    ]
+    print("| faces | image | cull | capacity (occupancy) | forward ms | fwd+grad ms | brute fwd ms | brute fwd+grad ms "
+          "| speed-up fwd / fwd+grad | max abs diff |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        dense = ("%.1f | %.1f | %.0fx / %.0fx | %.1e" % (r["dense_fwd"], r["dense_grad"], r["dense_fwd"] / r["fwd"],
+                                                      r["dense_grad"] / r["grad"], r["max_abs_diff"])
+                 if "dense_fwd" in r else "- | - | - | -")
+        print(f"| {r['faces']} | {r['size']}x{r['size']} | {r['cull']} | {r['cap']} ({r['occ']}) | {r['fwd']:.1f} "
+              f"| {r['grad']:.1f} | {dense} |")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,208 @@
+"""The silhouette manifest: cameras and timed mask observations, as JSON.
+
+    {"cameras": [{"name": str, "width": int, "height": int, "yfov": radians,
+                  "pose": 4x4 camera-to-world, "znear"?: float, "zfar"?: float}],
+     "observations": [{"time_s": float >= 0, "camera": name,
+                       "mask": "path/relative/to/the/manifest.png"}]}
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+
+import imageio.v3 as iio
+import numpy as np
+from jaxtyping import Bool
+
+from wither_jax._errors import WitherInputError
+
+from ._camera import Camera
+
+
+@dataclasses.dataclass(frozen=True)
+class Observation:
+    """One silhouette: `mask` (H, W) bool seen by camera `camera` at `time_s`."""
+
+    time_s: float
+    camera: str
+    mask: Bool[np.ndarray, "H W"]
+    mask_path: str
+
+
+def _atomic_write_bytes(path: Path, data: bytes) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)  # readers see the old file or the new one, never half
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def write_mask(path: str | os.PathLike, mask: Bool[np.ndarray, "H W"]) -> None:
+    """Write a boolean mask as an 8-bit PNG (0 / 255), atomically.
+
+    Arguments:
+        path: destination (.png).
+        mask: 2-D boolean array.
+    """
+    m = np.asarray(mask)
+    if m.ndim != 2:
+        raise WitherInputError(f"mask must be 2-D, got shape {m.shape}")
+    _atomic_write_bytes(Path(path), iio.imwrite("<bytes>", (m.astype(bool) * 255).astype(np.uint8), extension=".png"))
+
+
+def read_mask(path: str | os.PathLike) -> Bool[np.ndarray, "H W"]:
+    """Read a mask image: foreground where the (first channel / luminance) value exceeds half its range.
+
+    Arguments:
+        path: image file.
+
+    Returns:
+        (H, W) boolean array.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise WitherInputError(f"mask file not found: {path}")
+    try:
+        a = np.asarray(iio.imread(path.read_bytes()))  # bytes: no handle leaks on a bad file
+    except Exception as e:  # imageio raises many types for unreadable files
+        raise WitherInputError(f"cannot read mask {path}: {e}") from None
+    if a.ndim == 3:
+        a = a[..., 0]
+    if a.ndim != 2:
+        raise WitherInputError(f"mask {path} is not a 2-D image (shape {a.shape})")
+    top = 1.0 if a.dtype.kind in "fb" else float(np.iinfo(a.dtype).max)
+    return a.astype(float) > 0.5 * top
+
+
+def _camera_to_json(cam: Camera) -> dict:
+    return {
+        "name": cam.name, "width": cam.width, "height": cam.height, "yfov": float(cam.yfov),
+        "pose": np.asarray(cam.pose, dtype=float).tolist(), "znear": float(cam.znear), "zfar": float(cam.zfar),
+    }
+
+
+def _number(x, what: str) -> float:
+    if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
+        raise WitherInputError(f"{what} must be a finite number, got {x!r}")
+    return float(x)
+
+
+def _camera_from_json(entry, i: int, where: str) -> Camera:
+    if not isinstance(entry, dict):
+        raise WitherInputError(f"{where}: cameras[{i}] must be an object")
+    missing = [k for k in ("name", "width", "height", "yfov", "pose") if k not in entry]
+    if missing:
+        raise WitherInputError(f"{where}: cameras[{i}] lacks {', '.join(missing)}")
+    label = f"{where}: camera {entry['name']!r}"
+    pose = entry["pose"]
+    try:
+        pose_arr = np.array(pose, dtype=float)
+    except (TypeError, ValueError):
+        raise WitherInputError(f"{label}: pose must be a 4x4 array of numbers") from None
+    if pose_arr.shape != (4, 4) or not np.all(np.isfinite(pose_arr)):
+        raise WitherInputError(f"{label}: pose must be a 4x4 array of finite numbers")
+    kw = {k: _number(entry[k], f"{label}: {k}") for k in ("znear", "zfar") if k in entry}
+    try:
+        return Camera(entry["name"], entry["width"], entry["height"], _number(entry["yfov"], f"{label}: yfov"),
+                      pose_arr, **kw)
+    except WitherInputError as e:
+        raise WitherInputError(f"{where}: {e}") from None
+
+
+def load_manifest(path: str | os.PathLike) -> tuple[dict[str, Camera], list[Observation]]:
+    """Read and validate a silhouette manifest and its masks.
+
+    Arguments:
+        path: the manifest JSON; mask paths are relative to its folder.
+
+    Returns:
+        `(cameras, observations)`: cameras by name, and observations in file
+        order with their masks loaded as boolean arrays.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise WitherInputError(f"manifest not found: {path}")
+    try:
+        doc = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise WitherInputError(f"{path}: not valid JSON ({e})") from None
+    if not isinstance(doc, dict):
+        raise WitherInputError(f"{path}: the manifest must be a JSON object")
+    for key in ("cameras", "observations"):
+        if not isinstance(doc.get(key), list) or not doc[key]:
+            raise WitherInputError(f"{path}: '{key}' must be a non-empty list")
+    cameras: dict[str, Camera] = {}
+    for i, entry in enumerate(doc["cameras"]):
+        cam = _camera_from_json(entry, i, str(path))
+        if cam.name in cameras:
+            raise WitherInputError(f"{path}: camera name {cam.name!r} appears twice")
+        cameras[cam.name] = cam
+    observations = []
+    for i, ob in enumerate(doc["observations"]):
+        where = f"{path}: observations[{i}]"
+        if not isinstance(ob, dict):
+            raise WitherInputError(f"{where} must be an object")
+        missing = [k for k in ("time_s", "camera", "mask") if k not in ob]
+        if missing:
+            raise WitherInputError(f"{where} lacks {', '.join(missing)}")
+        t = _number(ob["time_s"], f"{where}: time_s")
+        if t < 0:
+            raise WitherInputError(f"{where}: time_s must be >= 0, got {t}")
+        if ob["camera"] not in cameras:
+            raise WitherInputError(f"{where}: unknown camera {ob['camera']!r} (known: {', '.join(cameras)})")
+        if not isinstance(ob["mask"], str) or not ob["mask"]:
+            raise WitherInputError(f"{where}: mask must be a relative file path")
+        cam = cameras[ob["camera"]]
+        mask = read_mask(path.parent / ob["mask"])
+        if mask.shape != (cam.height, cam.width):
+            raise WitherInputError(
+                f"{where}: mask {ob['mask']} is {mask.shape[1]}x{mask.shape[0]} but camera "
+                f"{cam.name!r} is {cam.width}x{cam.height}"
+            )
+        observations.append(Observation(t, cam.name, mask, ob["mask"]))
+    return cameras, observations
+
+
+def write_manifest(path: str | os.PathLike, cameras, observations) -> None:
+    """Write a silhouette manifest atomically (masks must already be written).
+
+    Arguments:
+        path: destination JSON.
+        cameras: `Camera`s (a list, or a dict by name).
+        observations: `Observation`s, or dicts with "time_s", "camera" and
+            "mask" (a path relative to the manifest's folder).
+    """
+    cams = list(cameras.values()) if isinstance(cameras, dict) else list(cameras)
+    if not cams or not all(isinstance(c, Camera) for c in cams):
+        raise WitherInputError("write_manifest: cameras must be a non-empty collection of Camera")
+    names = [c.name for c in cams]
+    if len(set(names)) != len(names):
+        raise WitherInputError("write_manifest: camera names must be unique")
+    obs = []
+    for i, ob in enumerate(observations):
+        if isinstance(ob, Observation):
+            ob = {"time_s": ob.time_s, "camera": ob.camera, "mask": ob.mask_path}
+        if not isinstance(ob, dict) or any(k not in ob for k in ("time_s", "camera", "mask")):
+            raise WitherInputError(f"write_manifest: observations[{i}] needs time_s, camera and mask")
+        t = _number(ob["time_s"], f"write_manifest: observations[{i}].time_s")
+        if t < 0:
+            raise WitherInputError(f"write_manifest: observations[{i}].time_s must be >= 0, got {t}")
+        if ob["camera"] not in names:
+            raise WitherInputError(f"write_manifest: observations[{i}] names unknown camera {ob['camera']!r}")
+        obs.append({"time_s": t, "camera": ob["camera"], "mask": str(ob["mask"])})
+    if not obs:
+        raise WitherInputError("write_manifest: no observations")
+    doc = {"cameras": [_camera_to_json(c) for c in cams], "observations": obs}
+    _atomic_write_bytes(Path(path), (json.dumps(doc, indent=1) + "\n").encode())

@@ -1,0 +1,362 @@
+"""Differentiable (SoftRas-style) silhouettes of a triangle mesh, tiled.
+
+Per face j and pixel centre p, with d_j(p) the distance from p to the projected
+triangle's boundary (in pixels) and sign +1 inside, -1 outside:
+
+    D_j(p) = sigmoid(sign_j(p) * d_j(p)**2 / sigma)
+    S(p)   = 1 - prod_j (1 - D_j(p)) = -expm1(sum_j log_sigmoid(-sign_j d_j**2 / sigma))
+
+`log(1 - sigmoid(s)) = log_sigmoid(-s) = -softplus(s)` is finite for every s
+(and so is its gradient), so neither the value nor the gradient can become NaN
+or inf, even deep inside the mesh where S = 1 to machine precision.
+
+Conventions (documented choices):
+
+- `sigma` is in squared pixels. A face contributes nothing to a pixel farther
+  than `sqrt(CUTOFF * sigma)` outside it (D < sigmoid(-CUTOFF) ~ 2e-9 there is
+  truncated to exactly 0). The truncation is what makes tiling exact: the
+  tiled silhouette equals the all-faces-times-all-pixels one up to rounding.
+- Both front- and back-facing triangles are kept by default (the silhouette
+  is the union of the projected triangles, independent of winding);
+  `cull_backfaces=True` keeps only faces wound counter-clockwise as seen by
+  the camera (OpenGL's front faces), which halves the work for a closed,
+  outward-wound mesh and gives the same hard silhouette.
+- Faces with any vertex in front of the near plane or beyond the far plane are
+  ignored (not clipped): fit with the object wholly inside the frustum depth.
+- Pixel coordinates are clamped to +-1e6 pixels so that nearly-at-the-eye-plane
+  vertices cannot overflow float32.
+
+Tiling: the image is cut into `tile_size`-square tiles; each call re-bins the
+faces from the current (stop_gradient'ed) vertex positions into a fixed-size
+list of at most `max_faces_per_tile` candidates per tile (padded with a dummy
+face), so shapes are static, the function jits once per (face count, image
+size) and faces may move between tiles during a fit. If some tile has more
+candidates than `max_faces_per_tile`, the result is still exact: a slower path
+(every face against every pixel, one tile at a time, rematerialised in the
+backward pass) is taken instead, decided inside jit with `lax.cond`. Use
+`tile_occupancy` to choose a capacity that avoids that path. (Under `vmap` the
+`cond` would evaluate both paths; loop over cameras instead.)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, ArrayLike, Bool, Float, Int
+
+from wither_jax._errors import WitherInputError
+
+from ._camera import Camera, project
+
+CUTOFF = 20.0  # truncate D below sigmoid(-20) ~ 2e-9
+_COORD_CLAMP = 1e6  # pixels
+
+
+# ---------------------------------------------------------------- per face
+
+
+def _face_data(pix: Float[Array, "V 2"], depth: Float[Array, " V"], faces: Int[Array, "F 3"],
+               znear, zfar, cull_backfaces: bool):
+    """Per face: screen triangle (F, 6) as x0 y0 x1 y1 x2 y2, orientation (F,)
+    (+1 clockwise on screen, -1 counter-clockwise, 0 degenerate), validity (F,)."""
+    tri = pix[faces]  # (F, 3, 2)
+    d = depth[faces]
+    valid = jnp.all((d > znear) & (d < zfar), axis=1)
+    e0 = tri[:, 1] - tri[:, 0]
+    e2 = tri[:, 2] - tri[:, 0]
+    area2 = e0[:, 0] * e2[:, 1] - e0[:, 1] * e2[:, 0]  # > 0: clockwise with y down
+    orient = jax.lax.stop_gradient(jnp.sign(area2))
+    if cull_backfaces:
+        valid = valid & (orient < 0)  # OpenGL front faces are counter-clockwise with y up
+    return tri.reshape(-1, 6), orient, valid
+
+
+def _pad_dummy(tri, orient, valid):
+    # Index F: a far-away degenerate, invalid face, never inside nor within the cutoff.
+    return (
+        jnp.concatenate([tri, jnp.full((1, 6), -4 * _COORD_CLAMP, tri.dtype)]),
+        jnp.concatenate([orient, jnp.zeros((1,), orient.dtype)]),
+        jnp.concatenate([valid, jnp.zeros((1,), bool)]),
+    )
+
+
+# ---------------------------------------------------------- per face, pixel
+
+
+def _pair_geometry(tri, orient, px, py, with_distance: bool):
+    """Per (face, pixel): inside flag and, per edge, (t, rx, ry, d2) of the
+    closest point v_k + t e_k of edge k to the pixel (r = p - closest).
+
+    `tri`/`orient` carry a face axis that broadcasts against the pixel arrays
+    (callers pass `[T, K, 1]` against `[T, 1, P]`)."""
+    vx = [tri[..., 0], tri[..., 2], tri[..., 4]]
+    vy = [tri[..., 1], tri[..., 3], tri[..., 5]]
+    inside = orient != 0  # degenerate triangles have no inside
+    per_edge = []
+    for k in range(3):
+        ex, ey = vx[(k + 1) % 3] - vx[k], vy[(k + 1) % 3] - vy[k]
+        qx, qy = px - vx[k], py - vy[k]
+        inside = inside & ((ex * qy - ey * qx) * orient >= 0)
+        if with_distance:
+            len2 = ex * ex + ey * ey
+            ok = len2 > 0
+            inv_len2 = jnp.where(ok, 1.0 / jnp.where(ok, len2, 1.0), 0.0)  # zero-length edge: t = 0
+            t = jnp.clip((qx * ex + qy * ey) * inv_len2, 0.0, 1.0)
+            rx, ry = qx - t * ex, qy - t * ey
+            per_edge.append((t, rx, ry, rx * rx + ry * ry))
+    return inside, per_edge
+
+
+def _soft_terms(tri, orient, valid, px, py, sigma):
+    """log(1 - D) per pair, plus what the backward pass reuses."""
+    inside, per_edge = _pair_geometry(tri, orient, px, py, True)
+    d2 = jnp.minimum(jnp.minimum(per_edge[0][3], per_edge[1][3]), per_edge[2][3])
+    keep = valid & (inside | (d2 <= CUTOFF * sigma))
+    s = jnp.where(inside, d2, -d2) / sigma
+    return jnp.where(keep, -jax.nn.softplus(s), 0.0), (inside, per_edge, d2, keep, s)
+
+
+@jax.custom_vjp
+def _soft_tiles(tri: Float[Array, "T K 6"], orient: Float[Array, "T K"], valid: Bool[Array, "T K"],
+                px: Float[Array, "T P"], py: Float[Array, "T P"], sigma) -> Float[Array, "T P"]:
+    """Soft silhouette of each tile's pixels from that tile's K faces."""
+    terms, _ = _soft_terms(tri[:, :, None, :], orient[:, :, None], valid[:, :, None],
+                           px[:, None, :], py[:, None, :], sigma)
+    return -jnp.expm1(jnp.sum(terms, axis=1))
+
+
+def _soft_tiles_fwd(tri, orient, valid, px, py, sigma):
+    out = _soft_tiles(tri, orient, valid, px, py, sigma)
+    return out, (tri, orient, valid, px, py, sigma, out)
+
+
+def _soft_tiles_bwd(res, g):
+    # Hand-written: XLA's autodiff of the (T, K, P) expression graph is ~10x
+    # slower than this single fused pass. Gradient w.r.t. the triangles only.
+    tri, orient, valid, px, py, sigma, out = res
+    _, (inside, per_edge, d2, keep, s) = _soft_terms(
+        tri[:, :, None, :], orient[:, :, None], valid[:, :, None], px[:, None, :], py[:, None, :], sigma)
+    # dL/d(d2) = g * dS/dterm * dterm/ds * ds/dd2 = g (1 - S) sigmoid(s) (+-1/sigma)
+    gs = (g * (1.0 - out))[:, None, :]
+    coef = jnp.where(keep, gs * jax.nn.sigmoid(s) * jnp.where(inside, 1.0, -1.0) / sigma, 0.0)
+    # Envelope theorem: d(d2)/dv_k = -2 (1 - t) r, d(d2)/dv_{k+1} = -2 t r on the closest edge.
+    closest = [per_edge[0][3] == d2, None, None]
+    closest[1] = ~closest[0] & (per_edge[1][3] == d2)
+    closest[2] = ~closest[0] & ~closest[1]
+    gx, gy = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
+    for k in range(3):
+        t, rx, ry, _ = per_edge[k]
+        c = jnp.where(closest[k], -2.0 * coef, 0.0)
+        cx, cy = c * rx, c * ry
+        gx[k] = gx[k] + cx * (1.0 - t)
+        gy[k] = gy[k] + cy * (1.0 - t)
+        gx[(k + 1) % 3] = gx[(k + 1) % 3] + cx * t
+        gy[(k + 1) % 3] = gy[(k + 1) % 3] + cy * t
+    parts = [jnp.broadcast_to(a, coef.shape) for k in range(3) for a in (gx[k], gy[k])]
+    # One variadic reduction: separate sums would each recompute the pair geometry.
+    sums = jax.lax.reduce(parts, [jnp.zeros((), coef.dtype)] * 6,
+                          lambda x, y: [a + b for a, b in zip(x, y)], (2,))
+    dtri = jnp.stack(sums, axis=-1)
+    return dtri.astype(tri.dtype), None, None, None, None, None
+
+
+_soft_tiles.defvjp(_soft_tiles_fwd, _soft_tiles_bwd)
+
+
+def _hard_tiles(tri, orient, valid, px, py, sigma):
+    inside, _ = _pair_geometry(tri[:, :, None, :], orient[:, :, None], px[:, None, :], py[:, None, :], False)
+    return jnp.any(inside & valid[:, :, None], axis=1)
+
+
+# -------------------------------------------------------------- the tiling
+
+
+def _tile_grid(width: int, height: int, tile: int, dtype):
+    """Pixel centres per tile: (n_tiles, tile*tile) each, row-major tiles."""
+    nty, ntx = -(-height // tile), -(-width // tile)
+    ly, lx = np.meshgrid(np.arange(tile), np.arange(tile), indexing="ij")
+    ty, tx = np.meshgrid(np.arange(nty), np.arange(ntx), indexing="ij")
+    px = (tx.reshape(-1, 1) * tile + lx.reshape(1, -1) + 0.5).astype(dtype)
+    py = (ty.reshape(-1, 1) * tile + ly.reshape(1, -1) + 0.5).astype(dtype)
+    return nty, ntx, jnp.asarray(px), jnp.asarray(py)
+
+
+def _bin_faces(tri, valid, radius, nty: int, ntx: int, tile: int, capacity: int):
+    """Candidate faces per tile (stop_gradient'ed; dummy index F pads)."""
+    tri, radius = jax.lax.stop_gradient((tri, radius))
+    xs, ys = tri[:, 0::2], tri[:, 1::2]
+    lox, hix = xs.min(1) - radius, xs.max(1) + radius
+    loy, hiy = ys.min(1) - radius, ys.max(1) + radius
+    # First pixel centre of each tile along each axis; the last is tile - 1 further.
+    cx0 = jnp.arange(ntx) * tile + 0.5
+    cy0 = jnp.arange(nty) * tile + 0.5
+    ox = (hix[None, :] >= cx0[:, None]) & (lox[None, :] <= cx0[:, None] + (tile - 1))
+    oy = (hiy[None, :] >= cy0[:, None]) & (loy[None, :] <= cy0[:, None] + (tile - 1))
+    over = (oy[:, None, :] & ox[None, :, :] & valid).reshape(nty * ntx, -1)
+    csum = jnp.cumsum(over, axis=1, dtype=jnp.int32)
+    counts = csum[:, -1]
+    # k-th candidate of a tile = first face where the running count reaches k+1
+    # (F, the dummy, once the tile has fewer than k+1 candidates).
+    ks = jnp.arange(1, capacity + 1, dtype=jnp.int32)
+    lists = jax.vmap(lambda c: jnp.searchsorted(c, ks, side="left"))(csum)
+    return lists, counts
+
+
+def _raster_impl(vertices, faces, camera: Camera, sigma, *, capacity: int, tile: int,
+                 cull_backfaces: bool, hard: bool, dense: bool):
+    width, height = camera.width, camera.height
+    pix, depth = project(camera, vertices)
+    pix = jnp.clip(pix, -_COORD_CLAMP, _COORD_CLAMP)
+    tri, orient, valid = _face_data(pix, depth, faces, camera.znear, camera.zfar, cull_backfaces)
+    sigma = jnp.asarray(sigma, tri.dtype)
+    radius = 0.0 if hard else jnp.sqrt(CUTOFF * sigma)
+    nty, ntx, px, py = _tile_grid(width, height, tile, tri.dtype)
+    per_tiles = _hard_tiles if hard else _soft_tiles
+
+    def slow(_):
+        # Every face against one tile at a time.
+        one = lambda pxy: per_tiles(tri[None], orient[None], valid[None], pxy[0][None], pxy[1][None], sigma)[0]
+        return jax.lax.map(one, (px, py))
+
+    if dense:
+        out = slow(None)
+    else:
+        lists, counts = _bin_faces(tri, valid, radius, nty, ntx, tile, capacity)
+
+        def fast(_):
+            t, o, v = (a[lists] for a in _pad_dummy(tri, orient, valid))
+            return per_tiles(t, o, v, px, py, sigma)
+
+        out = jax.lax.cond(jnp.max(counts) <= capacity, fast, slow, None)
+    img = out.reshape(nty, ntx, tile, tile).transpose(0, 2, 1, 3).reshape(nty * tile, ntx * tile)
+    return img[:height, :width]
+
+
+_raster_jit = jax.jit(_raster_impl, static_argnames=("capacity", "tile", "cull_backfaces", "hard", "dense"))
+
+
+# ------------------------------------------------------------------ public
+
+
+def _prepare(vertices, faces, camera, sigma, max_faces_per_tile, tile_size, hard):
+    if not isinstance(camera, Camera):
+        raise WitherInputError(f"camera must be a fitting Camera, got {type(camera).__name__}")
+    for label, v in (("max_faces_per_tile", max_faces_per_tile), ("tile_size", tile_size)):
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+            raise WitherInputError(f"{label} must be a positive integer, got {v!r}")
+    vertices = jnp.asarray(vertices)
+    faces = jnp.asarray(faces)
+    if vertices.ndim != 2 or vertices.shape[1] != 3:
+        raise WitherInputError(f"vertices must have shape (V, 3), got {vertices.shape}")
+    if faces.ndim != 2 or faces.shape[1] != 3 or not jnp.issubdtype(faces.dtype, jnp.integer):
+        raise WitherInputError(f"faces must be an integer array of shape (F, 3), got {faces.dtype} {faces.shape}")
+    if faces.shape[0] == 0:
+        raise WitherInputError("faces is empty")
+    if not isinstance(faces, jax.core.Tracer):
+        f_np = np.asarray(faces)
+        lo, hi = int(f_np.min()), int(f_np.max())
+        if lo < 0 or hi >= vertices.shape[0]:
+            raise WitherInputError(f"faces index vertices in [{lo}, {hi}] but there are {vertices.shape[0]} vertices")
+    if not hard and not isinstance(sigma, jax.core.Tracer) and not float(sigma) > 0:
+        raise WitherInputError(f"sigma must be > 0 (squared pixels), got {sigma!r}")
+    # The name is static pytree data: drop it so differently named cameras share a compilation.
+    camera = dataclasses.replace(camera, name="camera")
+    return vertices, faces, camera
+
+
+def soft_silhouette(
+    vertices: Float[ArrayLike, "V 3"],
+    faces: Int[ArrayLike, "F 3"],
+    camera: Camera,
+    *,
+    sigma: float = 0.5,
+    max_faces_per_tile: int = 256,
+    tile_size: int = 8,
+    cull_backfaces: bool = False,
+) -> Float[Array, "H W"]:
+    """Soft silhouette (SoftRas aggregation) of a mesh seen by `camera`.
+
+    Arguments:
+        vertices: world positions (V, 3); differentiable.
+        faces: vertex indices (F, 3), integer.
+        camera: a `Camera`; the image is (camera.height, camera.width).
+        sigma: sharpness in squared pixels (smaller: sharper). The 0.5 level
+            set tends to the hard silhouette as sigma -> 0.
+        max_faces_per_tile: capacity of each tile's candidate list (speed
+            only: overflow falls back to an exact but slow path).
+        tile_size: tile edge in pixels.
+        cull_backfaces: drop faces that are clockwise on screen (see module doc).
+
+    Returns:
+        (H, W) array in [0, 1].
+    """
+    vertices, faces, camera = _prepare(vertices, faces, camera, sigma, max_faces_per_tile, tile_size, False)
+    return _raster_jit(vertices, faces, camera, sigma, capacity=int(max_faces_per_tile), tile=int(tile_size),
+                       cull_backfaces=bool(cull_backfaces), hard=False, dense=False)
+
+
+def hard_silhouette(
+    vertices: Float[ArrayLike, "V 3"],
+    faces: Int[ArrayLike, "F 3"],
+    camera: Camera,
+    *,
+    max_faces_per_tile: int = 256,
+    tile_size: int = 8,
+    cull_backfaces: bool = False,
+) -> Bool[Array, "H W"]:
+    """Binary silhouette: pixel centres inside any projected (valid) triangle.
+
+    Arguments:
+        vertices, faces, camera, max_faces_per_tile, tile_size, cull_backfaces:
+            as in `soft_silhouette`.
+
+    Returns:
+        (H, W) boolean array (no gradient).
+    """
+    vertices, faces, camera = _prepare(vertices, faces, camera, 1.0, max_faces_per_tile, tile_size, True)
+    return _raster_jit(jax.lax.stop_gradient(vertices), faces, camera, 1.0, capacity=int(max_faces_per_tile),
+                       tile=int(tile_size), cull_backfaces=bool(cull_backfaces), hard=True, dense=False)
+
+
+def _soft_silhouette_dense(vertices, faces, camera, *, sigma=0.5, cull_backfaces=False, hard=False):
+    """Reference: every face against every pixel (same formula, no binning)."""
+    vertices, faces, camera = _prepare(vertices, faces, camera, sigma, 1, 8, hard)
+    return _raster_jit(vertices, faces, camera, sigma, capacity=1, tile=8,
+                       cull_backfaces=bool(cull_backfaces), hard=hard, dense=True)
+
+
+@functools.partial(jax.jit, static_argnames=("tile", "cull_backfaces"))
+def _occupancy_impl(vertices, faces, camera, sigma, tile, cull_backfaces):
+    pix, depth = project(camera, vertices)
+    pix = jnp.clip(pix, -_COORD_CLAMP, _COORD_CLAMP)
+    tri, _, valid = _face_data(pix, depth, faces, camera.znear, camera.zfar, cull_backfaces)
+    nty, ntx, _, _ = _tile_grid(camera.width, camera.height, tile, tri.dtype)
+    _, counts = _bin_faces(tri, valid, jnp.sqrt(CUTOFF * sigma), nty, ntx, tile, 1)
+    return jnp.max(counts)
+
+
+def tile_occupancy(
+    vertices: Float[ArrayLike, "V 3"],
+    faces: Int[ArrayLike, "F 3"],
+    camera: Camera,
+    *,
+    sigma: float = 0.5,
+    tile_size: int = 8,
+    cull_backfaces: bool = False,
+) -> int:
+    """Largest number of candidate faces in any tile (call outside jit).
+
+    Arguments:
+        vertices, faces, camera, sigma, tile_size, cull_backfaces: as in
+            `soft_silhouette`.
+
+    Returns:
+        The smallest `max_faces_per_tile` that keeps `soft_silhouette` on its
+        fast path for these vertices (leave a margin if vertices will move).
+    """
+    vertices, faces, camera = _prepare(vertices, faces, camera, sigma, 1, tile_size, False)
+    return int(_occupancy_impl(vertices, faces, camera, sigma, int(tile_size), bool(cull_backfaces)))

@@ -1,0 +1,64 @@
+"""Losses between a predicted (soft) silhouette and an observed mask."""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, ArrayLike, Bool, Float
+from scipy import ndimage
+
+from wither_jax._errors import WitherInputError
+
+
+def soft_iou_loss(pred: Float[ArrayLike, "H W"], target: Float[ArrayLike, "H W"]) -> Float[Array, ""]:
+    """`1 - sum(p t) / sum(p + t - p t)`: 0 for a perfect match, 1 for disjoint.
+
+    Arguments:
+        pred: predicted silhouette in [0, 1] (differentiable).
+        target: observed mask in [0, 1] (boolean is fine).
+
+    Returns:
+        The scalar loss; 0 when both are empty.
+    """
+    p = jnp.asarray(pred)
+    t = jnp.asarray(target, dtype=p.dtype)
+    inter = jnp.sum(p * t)
+    union = jnp.sum(p + t - p * t)
+    ok = union > 0
+    return jnp.where(ok, 1.0 - inter / jnp.where(ok, union, 1.0), 0.0)
+
+
+def boundary_distance_map(target: Bool[ArrayLike, "H W"]) -> Float[np.ndarray, "H W"]:
+    """Distance to the target, outside it, normalised by the image diagonal (NumPy, call outside jit).
+
+    Arguments:
+        target: observed boolean mask (must have at least one foreground pixel).
+
+    Returns:
+        (H, W) float array: 0 inside the target, else the Euclidean distance
+        (pixels) to the nearest target pixel divided by the image diagonal.
+    """
+    t = np.asarray(target).astype(bool)
+    if t.ndim != 2:
+        raise WitherInputError(f"target mask must be 2-D, got shape {t.shape}")
+    if not t.any():
+        raise WitherInputError("target mask is empty: no distance to its boundary")
+    dist = ndimage.distance_transform_edt(~t)
+    return dist / float(np.hypot(*t.shape))
+
+
+def contour_loss(pred: Float[ArrayLike, "H W"], distance_map: Float[ArrayLike, "H W"]) -> Float[Array, ""]:
+    """Mean of `pred * distance_map`: penalises predicted mass far outside the target.
+
+    Unlike the IoU it still has a gradient pulling the silhouette towards a
+    target it does not overlap at all.
+
+    Arguments:
+        pred: predicted silhouette in [0, 1].
+        distance_map: from `boundary_distance_map(target)`.
+
+    Returns:
+        The scalar loss.
+    """
+    p = jnp.asarray(pred)
+    return jnp.mean(p * jnp.asarray(distance_map, dtype=p.dtype))

@@ -1,0 +1,106 @@
+"""The `wither` CLI: outputs of simulate/mesh, and bad input -> one line, exit 2."""
+
+import csv
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import trimesh
+
+from conftest import MESHES
+from wither_jax.cli import main
+
+
+def _wither(*args):
+    """Run the CLI in a subprocess, as a user would (no x64 flag from conftest)."""
+    return subprocess.run([sys.executable, "-m", "wither_jax.cli", *args], capture_output=True, text=True, timeout=300)
+
+
+def test_simulate_writes_a_complete_run(tmp_path):
+    out = tmp_path / "run"
+    r = _wither("simulate", "--steps", "48", "--save-every", "12", "--out", str(out), "--quiet")
+    assert r.returncode == 0, r.stderr
+    for name in ("curve.csv", "summary.json", "frames.npz", "surface_final.obj", "surface_final.ply", "surface_rest.obj", "curves.png"):
+        assert (out / name).is_file(), name
+    rows = list(csv.DictReader((out / "curve.csv").read_text().splitlines()))
+    assert [int(r["step"]) for r in rows] == [0, 12, 24, 36, 48]
+    assert {"step", "time_s", "volume_m3", "water_fraction", "mass_kg", "inverted_tets"} <= set(rows[0])
+    assert float(rows[-1]["mass_kg"]) < float(rows[0]["mass_kg"])
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["inputs"]["steps"] == 48 and summary["fruit"]["name"] == "apple"
+    assert summary["ms_per_step"] > 0 and "jax" in summary["versions"]
+    frames = np.load(out / "frames.npz")
+    assert frames["positions"].shape[0] == 5 and frames["phi"].shape[1] == frames["tets"].shape[0]
+    # The water-implied volume follows from the curve as documented.
+    wf, v = float(rows[-1]["water_fraction"]), float(rows[-1]["volume_m3"])
+    implied = summary["mesh"]["volume_m3"] * (1 - summary["inputs"]["shrinkage"] * (1 - wf))
+    assert abs(v / implied - 1) < 0.01
+
+
+def test_simulate_on_a_tetgen_mesh_constant_mode(tmp_path):
+    out = tmp_path / "run"
+    assert main(["simulate", "--mesh", str(MESHES / "sphere_r35mm_1k.node"), "--mode", "constant", "--rate", "1e-5", "--steps", "10", "--dt", "60", "--out", str(out), "--quiet"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["mesh"]["tets"] == 977
+
+
+def test_mesh_command_writes_tetgen(tmp_path):
+    surf = tmp_path / "ball.obj"
+    trimesh.creation.icosphere(2, radius=0.03).export(surf)
+    assert main(["mesh", str(surf), "--out", str(tmp_path / "m"), "--edge-length", "0.01"]) == 0
+    for ext in ("node", "ele", "face"):
+        assert (tmp_path / "m" / f"mesh.{ext}").is_file()
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--rh", "1.5"], "rh must be"),
+        (["--temperature", "nan"], "temperature must be a finite"),
+        (["--ks", "-1"], "ks must be >="),
+        (["--diffusivity=-1e-9"], "diffusivity must be"),
+        (["--shrinkage", "nan"], "shrinkage must be"),
+        (["--dt", "0"], "--dt must be"),
+        (["--temperature", "500"], "temperature must be <="),
+        (["--fruit", "durian"], "unknown fruit"),
+        (["--mesh", "/nonexistent/fruit.obj"], "not found"),
+        (["--mesh", "/nonexistent/fruit.node"], "not found"),
+        (["--mesh", "fruit.xyz"], "unknown mesh format"),
+        (["--mode", "constant", "--rate", "1", "--dt", "2"], "rate*dt"),
+    ],
+)
+def test_bad_input_one_line_error(tmp_path, capsys, args, message):
+    code = main(["simulate", "--steps", "2", "--out", str(tmp_path / "r"), "--quiet", *args])
+    err = capsys.readouterr().err.strip()
+    assert code == 2
+    assert err.startswith("error: ") and "\n" not in err and message in err, err
+    assert not (tmp_path / "r").exists()
+
+
+def test_open_surface_and_bad_tetgen(tmp_path, capsys):
+    open_surface = trimesh.creation.icosphere(1)
+    open_surface.update_faces(np.arange(len(open_surface.faces)) > 0)
+    open_surface.export(tmp_path / "open.obj")
+    assert main(["mesh", str(tmp_path / "open.obj"), "--out", str(tmp_path / "m")]) == 2
+    assert "watertight" in capsys.readouterr().err
+    (tmp_path / "bad.node").write_text("3 3 0 0\n0 0 0 0\n1 1 0 0\n")
+    (tmp_path / "bad.ele").write_text("1 4 0\n0 0 1 2 3\n")
+    assert main(["simulate", "--mesh", str(tmp_path / "bad.node"), "--out", str(tmp_path / "r")]) == 2
+    assert capsys.readouterr().err.startswith("error: ")
+
+
+def test_existing_output_is_kept_unless_overwrite(tmp_path, capsys):
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "precious.txt").write_text("keep me")
+    assert main(["simulate", "--steps", "2", "--out", str(out), "--quiet"]) == 2
+    assert "exists" in capsys.readouterr().err
+    assert (out / "precious.txt").read_text() == "keep me"
+    # A run that fails half-way (bad parameter found late) leaves the old folder intact.
+    assert main(["simulate", "--steps", "2", "--out", str(out), "--overwrite", "--quiet", "--rh", "7"]) == 2
+    assert (out / "precious.txt").exists()
+    assert main(["simulate", "--steps", "2", "--save-every", "1", "--out", str(out), "--overwrite", "--quiet"]) == 0
+    assert not (out / "precious.txt").exists() and (out / "curve.csv").exists()
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".run")]

@@ -1,0 +1,157 @@
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import trimesh
+
+from _pyrender_utils import iou, render_mask
+from fitting import camera_from_description, hard_silhouette, soft_iou_loss, soft_silhouette, tile_occupancy
+from fitting._raster import CUTOFF, _soft_silhouette_dense
+from wither_jax._errors import WitherInputError
+
+
+def _meshes():
+    sphere = trimesh.creation.icosphere(subdivisions=3, radius=0.6)
+    a = trimesh.creation.icosphere(subdivisions=3, radius=0.45)
+    a.apply_translation([-0.35, 0.0, 0.0])
+    b = trimesh.creation.icosphere(subdivisions=3, radius=0.35)
+    b.apply_translation([0.4, 0.1, 0.05])
+    # Two overlapping spheres (not a closed manifold union, but every triangle
+    # is wound outward, which is all pyrender's depth pass needs).
+    blob = trimesh.util.concatenate([a, b])
+    torus = trimesh.creation.torus(major_radius=0.55, minor_radius=0.18, major_sections=48, minor_sections=16)
+    torus.apply_transform(trimesh.transformations.rotation_matrix(0.9, [1, 0, 0]))
+    return {"sphere": sphere, "blob": blob, "torus": torus}
+
+
+MESHES = _meshes()
+CAMERAS = [camera_from_description(3.0, 20.0, 30.0, 0.8, 256, 256, name="a"),
+           camera_from_description(2.6, -35.0, 200.0, 0.7, 256, 256, target=(0.05, 0.0, 0.0), name="b")]
+
+
+@pytest.mark.parametrize("name", sorted(MESHES))
+def test_matches_pyrender(name):
+    mesh = MESHES[name]
+    for cam in CAMERAS:
+        ref = render_mask(mesh, cam)
+        hard = np.asarray(hard_silhouette(mesh.vertices, mesh.faces, cam))
+        soft = np.asarray(soft_silhouette(mesh.vertices, mesh.faces, cam, sigma=0.02)) > 0.5
+        assert iou(hard, ref) >= 0.99, (name, cam.name, iou(hard, ref))
+        assert iou(soft, ref) >= 0.99, (name, cam.name, iou(soft, ref))
+        # Culling back faces leaves a closed outward-wound mesh's silhouette unchanged.
+        if name != "blob":
+            culled = np.asarray(hard_silhouette(mesh.vertices, mesh.faces, cam, cull_backfaces=True))
+            assert iou(culled, hard) >= 0.999
+
+
+def _small_case():
+    mesh = trimesh.creation.icosphere(subdivisions=1, radius=0.5)
+    cam = camera_from_description(2.0, 15.0, 25.0, 0.6, 40, 32)
+    return jnp.asarray(mesh.vertices), jnp.asarray(mesh.faces), cam
+
+
+def test_single_triangle_formula():
+    # Independent NumPy evaluation of the SoftRas formula for one triangle.
+    cam = camera_from_description(2.0, 0.0, 0.0, 0.6, 24, 20)
+    v = jnp.asarray([[-0.2, -0.15, 0.0], [0.25, -0.1, 0.0], [0.0, 0.2, 0.0]])
+    f = jnp.asarray([[0, 1, 2]])
+    sigma = 0.7
+    out = np.asarray(soft_silhouette(v, f, cam, sigma=sigma))
+    from fitting import project
+    tri = np.asarray(project(cam, v)[0])
+    ys, xs = np.mgrid[0:20, 0:24] + 0.5
+    p = np.stack([xs, ys], -1)
+    d2 = np.full(xs.shape, np.inf)
+    for k in range(3):
+        a, b = tri[k], tri[(k + 1) % 3]
+        t = np.clip(((p - a) @ (b - a)) / ((b - a) @ (b - a)), 0, 1)
+        d2 = np.minimum(d2, np.sum((p - a - t[..., None] * (b - a)) ** 2, -1))
+    def cross(a, b):
+        return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+
+    cross = [cross(tri[(k + 1) % 3] - tri[k], p - tri[k]) for k in range(3)]
+    inside = np.all(np.stack(cross) >= 0, 0) | np.all(np.stack(cross) <= 0, 0)
+    expected = 1 / (1 + np.exp(-np.where(inside, d2, -d2) / sigma))
+    expected[~inside & (d2 > CUTOFF * sigma)] = 0.0
+    np.testing.assert_allclose(out, expected, atol=1e-12)
+
+
+def test_tiling_is_exact_and_overflow_falls_back():
+    v, f, cam = _small_case()
+    dense = np.asarray(_soft_silhouette_dense(v, f, cam, sigma=0.8))
+    occ = tile_occupancy(v, f, cam, sigma=0.8, tile_size=8)
+    tiled = np.asarray(soft_silhouette(v, f, cam, sigma=0.8, max_faces_per_tile=occ, tile_size=8))
+    np.testing.assert_allclose(tiled, dense, atol=1e-6, rtol=0)
+    assert 0.3 < dense.mean() < 0.9
+    # Capacity exceeded: still exact (slow path), value and gradient.
+    small = np.asarray(soft_silhouette(v, f, cam, sigma=0.8, max_faces_per_tile=2, tile_size=8))
+    np.testing.assert_allclose(small, dense, atol=1e-6, rtol=0)
+    tgt = dense > 0.5
+    g = lambda k: jax.jit(jax.grad(
+        lambda x: soft_iou_loss(soft_silhouette(x, f, cam, sigma=0.8, max_faces_per_tile=k), tgt)))(v * 1.05)
+    np.testing.assert_allclose(np.asarray(g(2)), np.asarray(g(occ + 8)), atol=1e-9)
+
+
+def test_jit_loss_rebins_moving_vertices():
+    v, f, cam = _small_case()
+    target = np.asarray(hard_silhouette(v, f, cam))
+    loss = jax.jit(lambda x: soft_iou_loss(soft_silhouette(x, f, cam, sigma=0.8, max_faces_per_tile=64), target))
+    for shift in (0.0, 0.15, -0.3):  # faces move across tiles; same compiled function
+        x = v + jnp.asarray([shift, 0.5 * shift, 0.0])
+        ref = soft_iou_loss(_soft_silhouette_dense(x, f, cam, sigma=0.8), target)
+        assert float(loss(x)) == pytest.approx(float(ref), abs=1e-9)
+    assert float(loss(v)) < float(loss(v + jnp.asarray([0.1, 0.0, 0.0])))
+
+
+def test_gradient_matches_finite_differences():
+    v, f, cam = _small_case()
+    target = np.asarray(hard_silhouette(v * 0.8, f, cam))
+
+    def loss(scale):
+        return soft_iou_loss(soft_silhouette(v * scale, f, cam, sigma=2.0), target)
+
+    s0, h = 1.1, 1e-6
+    g = float(jax.jit(jax.grad(loss))(s0))
+    loss = jax.jit(loss)
+    fd = (float(loss(s0 + h)) - float(loss(s0 - h))) / (2 * h)
+    assert abs(g) > 1e-2
+    assert abs(g - fd) <= 1e-4 * abs(fd)
+
+
+def test_gradient_is_finite_in_edge_cases():
+    cam = camera_from_description(2.0, 0.0, 0.0, 0.6, 32, 32)
+    f_px = 16.0 / np.tan(0.3)  # focal length in pixels
+    # Vertex 0 projects exactly onto a pixel centre (16.5, 16.5); edge 0-1 runs through pixel centres.
+    c = lambda x, y: [(x - 16.0) * 2.0 / f_px, -(y - 16.0) * 2.0 / f_px, 0.0]
+    verts = [c(16.5, 16.5), c(24.5, 16.5), c(16.5, 24.5),
+             [40.0, 40.0, 0.0], [41.0, 40.0, 0.0], [40.0, 41.0, 0.0],  # far outside the image
+             c(5.5, 5.5), c(5.5, 5.5), c(5.5, 5.5),  # zero-area (a point)
+             c(8.0, 20.0), c(10.0, 22.0), c(12.0, 24.0),  # zero-area (a segment)
+             [0.0, 0.0, 1.9], [0.1, 0.0, 1.9], [0.0, 0.1, 2.5]]  # in front of / behind the eye
+    v = jnp.asarray(verts)
+    f = jnp.arange(15).reshape(5, 3)
+    target = np.zeros((32, 32), bool)
+    target[10:20, 10:20] = True
+    value_and_grad = jax.jit(jax.value_and_grad(
+        lambda x, sigma: soft_iou_loss(soft_silhouette(x, f, cam, sigma=sigma), target)))
+    for sigma in (1e-4, 0.5, 50.0):
+        loss, g = value_and_grad(v, sigma)
+        assert np.isfinite(float(loss))
+        assert np.all(np.isfinite(np.asarray(g)))
+        if sigma == 0.5:
+            assert np.abs(np.asarray(g[:3])).sum() > 0
+        sil = soft_silhouette(v, f, cam, sigma=0.5)
+    assert float(sil[16, 16]) == pytest.approx(0.5)  # on the vertex
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [dict(faces=np.array([[0, 1, 99]])), dict(faces=np.array([[0.0, 1.0, 2.0]])), dict(vertices=np.zeros((3, 2))),
+     dict(sigma=0.0), dict(max_faces_per_tile=0), dict(faces=np.zeros((0, 3), int)), dict(camera="front")],
+)
+def test_bad_inputs(kwargs):
+    base = dict(vertices=np.eye(3), faces=np.array([[0, 1, 2]]),
+                camera=camera_from_description(2.0, 0.0, 0.0, 0.6, 16, 16))
+    args = {**base, **kwargs}
+    with pytest.raises(WitherInputError):
+        soft_silhouette(args.pop("vertices"), args.pop("faces"), args.pop("camera"), **args)
