@@ -14,7 +14,9 @@ Core tets target their rotated rest shape at scale 1 in both modes.
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float
 
 from ._geometry import tet_volumes_from_corners
@@ -40,10 +42,19 @@ def _rotated_rest(model: Model, corners, centroid, scale):
     return centroid[:, None, :] + scale[:, None, None] * offsets
 
 
-def segment_mean(model: Model, targets: Float[Array, "tets 4 3"], weights) -> Float[Array, "nodes 3"]:
-    """Weighted mean over each node's incident tets of the targets they give it."""
-    flat = jnp.concatenate([targets.reshape(-1, 3), jnp.zeros((1, 3), targets.dtype)])
-    return jnp.einsum("nk,nkd->nd", jnp.asarray(weights, targets.dtype), flat[jnp.asarray(model.incidence)])
+def segment_mean(model: Model, targets: Float[Array, "tets 4 3"], weights: np.ndarray) -> Float[Array, "nodes 3"]:
+    """Weighted mean over each node's tets of the targets they give it.
+
+    Arguments:
+        model: the `Model`.
+        targets: (T, 4, 3) target positions of every tet corner.
+        weights: (T, 4) corner weights that sum to 1 over each node's corners.
+
+    Returns:
+        (N, 3) node positions (one scatter-add: faster on CPU than a padded gather).
+    """
+    data = (targets * jnp.asarray(weights, targets.dtype)[..., None]).reshape(-1, 3)
+    return jax.ops.segment_sum(data, jnp.asarray(model.tets.reshape(-1)), num_segments=model.n_nodes)
 
 
 def contract(model: Model, params: Params, positions: Float[Array, "nodes 3"], phi: Float[Array, " tets"]) -> Float[Array, "nodes 3"]:
@@ -74,9 +85,9 @@ def contract(model: Model, params: Params, positions: Float[Array, "nodes 3"], p
         else:
             rest = _rotated_rest(model, corners, centroid, jnp.ones_like(t))
             targets = jnp.where(flesh[:, None, None], shrunk, rest)
-        weights = model.plain_mean_weights
+        weights = model.corner_plain_weight
     else:
         v0 = jnp.asarray(model.rest_volume, phi.dtype)
         targets = _rotated_rest(model, corners, centroid, jnp.cbrt(vstar / v0))
-        weights = model.volume_mean_weights
+        weights = model.corner_volume_weight
     return segment_mean(model, targets, weights)

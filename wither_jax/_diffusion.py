@@ -4,9 +4,9 @@ Finite volumes on the rest geometry (Lagrangian coordinates): tet e holds water
 proportional to V0_e * phi_e and exchanges ``D * A/h * (phi_f - phi_e)`` with each
 neighbour f. Backward Euler, ``(diag(V0) + dt D L) phi' = diag(V0) phi``, is solved
 by Jacobi-preconditioned conjugate gradients inside ``lax.custom_linear_solve``
-(so gradients use the implicit-function theorem, not the CG iterations). The
-fluxes of the solution are then applied in conservative form, so the total water
-is conserved to rounding even where CG stopped early.
+(so gradients use the implicit-function theorem, not the CG iterations). What CG
+leaves of the total water's residual is handed back evenly, so the total water is
+conserved to rounding even where CG stopped early.
 """
 
 from __future__ import annotations
@@ -15,20 +15,21 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from ._topology import Model
+from ._topology import FLESH, Model
 
 CG_RTOL = {jnp.dtype(jnp.float32): 1e-6, jnp.dtype(jnp.float64): 1e-12}
 CG_MAX_ITER = 100
 
 
 def _exchange(phi, neighbors, conductance):
-    """sum_f c_ef (phi_f - phi_e): the net inflow of each tet (a gather, no scatter)."""
-    return jnp.sum(conductance * (phi[neighbors] - phi[:, None]), axis=1)
+    """sum_f c_ef (phi_f - phi_e): the net inflow of each tet. Four 1-D gathers
+    (no scatter; 1-D gathers are ~5x faster on CPU than one (T, 4) gather)."""
+    return sum(c * (phi[n] - phi) for n, c in zip(neighbors, conductance))
 
 
-def _pcg(matvec, b, diag, rtol, max_iter):
-    """Jacobi-preconditioned CG from x0 = b / diag, stopping at ||r|| <= rtol ||b||."""
-    x = b / diag
+def _pcg(matvec, b, x0, diag, rtol, max_iter):
+    """Jacobi-preconditioned CG from x0, stopping at ||r|| <= rtol ||b||."""
+    x = x0
     r = b - matvec(x)
     z = r / diag
     p = z
@@ -37,7 +38,9 @@ def _pcg(matvec, b, diag, rtol, max_iter):
 
     def cond(carry):
         _, r, _, _, it = carry
-        return (jnp.vdot(r, r) > bound) & (it < max_iter)
+        # "not converged" rather than "residual large": a NaN residual keeps
+        # iterating, so NaN inputs give a NaN result instead of a silent no-op.
+        return jnp.logical_not(jnp.vdot(r, r) <= bound) & (it < max_iter)
 
     def body(carry):
         x, r, p, rz, it = carry
@@ -69,15 +72,21 @@ def diffuse(model: Model, phi: Float[Array, " tets"], diffusivity, dt) -> Float[
     """
     dtype = phi.dtype
     v0 = jnp.asarray(model.rest_volume, dtype)
-    neighbors = jnp.asarray(model.neighbors)
-    conductance = dt * diffusivity * jnp.asarray(model.neighbor_geometry, dtype)
-    diag = v0 + jnp.sum(conductance, axis=1)
+    neighbors = [jnp.asarray(model.neighbors[:, k]) for k in range(4)]
+    conductance = [dt * diffusivity * jnp.asarray(model.neighbor_geometry[:, k], dtype) for k in range(4)]
+    diag = v0 + sum(conductance)
 
     def matvec(x):
         return v0 * x - _exchange(x, neighbors, conductance)
 
     def solve(mv, b):
-        return _pcg(mv, b, diag, CG_RTOL[jnp.dtype(dtype)], CG_MAX_ITER)
+        # Start from b / V0: that is phi itself for the forward solve.
+        return _pcg(mv, b, b / v0, diag, CG_RTOL[jnp.dtype(dtype)], CG_MAX_ITER)
 
     implicit = jax.lax.custom_linear_solve(matvec, v0 * phi, solve, symmetric=True)
-    return phi + _exchange(implicit, neighbors, conductance) / v0
+    # Conservation to rounding, whatever CG's residual: hand the (tiny) deficit back
+    # evenly to the flesh. (Applying the solution's fluxes instead would amplify the
+    # residual by dt*D*A/h/V0, which is huge for huge dt.)
+    flesh = jnp.asarray(model.material == FLESH)
+    deficit = jnp.sum(v0 * phi) - jnp.sum(v0 * implicit)
+    return implicit + jnp.where(flesh, deficit / jnp.sum(jnp.where(flesh, v0, 0.0)), 0.0)

@@ -15,13 +15,14 @@ def plot_curve(table: dict[str, np.ndarray], path: Path, title: str = "") -> Non
         path: PNG to write.
         title: figure title.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    # A bare Figure on the Agg canvas: no pyplot state, no backend switch in notebooks.
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
     t = table["time_days"]
-    fig, axes = plt.subplots(2, 2, figsize=(9, 6), sharex=True)
+    fig = Figure(figsize=(9, 6))
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(2, 2, sharex=True)
     panels = [
         ("volume_m3", 1e6, "volume (ml)"),
         ("water_fraction", 100.0, "water left (% of initial)"),
@@ -37,4 +38,3 @@ def plot_curve(table: dict[str, np.ndarray], path: Path, title: str = "") -> Non
     fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
-    plt.close(fig)

@@ -49,10 +49,9 @@ class Model:
         node_count: (N,) number of tets at each node.
         neighbors: (T, 4) face-adjacent flesh tets of each tet (itself where none).
         neighbor_geometry: (T, 4) A/h towards each neighbour (0 where none).
-        incidence: (N, K) indices into the flattened (T*4) tet corners at each node,
-            padded with T*4 (a zero row); K is the largest node valence.
-        volume_mean_weights: (N, K) V0_e / sum V0 of the tets at the node (0 = pad).
-        plain_mean_weights: (N, K) 1 / count (0 = pad).
+        corner_volume_weight: (T, 4) V0_e / node_weight of each corner's node (the
+            weights of the volume-weighted segment mean; they sum to 1 per node).
+        corner_plain_weight: (T, 4) 1 / node_count of each corner's node.
     """
 
     def __init__(self, **arrays: np.ndarray):
@@ -175,7 +174,6 @@ class Model:
         node_weight = np.bincount(tets.ravel(), weights=np.repeat(vol, 4), minlength=len(nodes))
         node_count = np.bincount(tets.ravel(), minlength=len(nodes)).astype(np.float64)
         neighbors, neighbor_geometry = _neighbor_table(len(tets), a, b, area / dist)
-        incidence, volume_mean, plain_mean = _incidence_table(tets, vol, node_weight, node_count)
 
         return cls(
             rest_nodes=nodes,
@@ -193,9 +191,8 @@ class Model:
             node_count=node_count,
             neighbors=neighbors,
             neighbor_geometry=neighbor_geometry,
-            incidence=incidence,
-            volume_mean_weights=volume_mean,
-            plain_mean_weights=plain_mean,
+            corner_volume_weight=vol[:, None] / node_weight[tets],
+            corner_plain_weight=1.0 / node_count[tets],
         )
 
     def stats(self) -> dict:
@@ -230,21 +227,3 @@ def _neighbor_table(n_tets, a, b, geometry):
     geo[src, slot] = g
     return nbr.astype(np.int32), geo
 
-
-def _incidence_table(tets, vol, node_weight, node_count):
-    """Per-node padded list of the tet corners that sit on it, so the segment
-    mean is a gather and a sum along K (no scatter inside the step)."""
-    n_nodes = len(node_count)
-    node = tets.ravel()
-    order = np.argsort(node, kind="stable")
-    node_sorted = node[order]
-    slot = np.arange(len(node)) - np.searchsorted(node_sorted, node_sorted)
-    k = int(node_count.max())
-    inc = np.full((n_nodes, k), len(node), np.int32)
-    inc[node_sorted, slot] = order
-    corner_vol = np.repeat(vol, 4)
-    vw = np.zeros((n_nodes, k))
-    pw = np.zeros((n_nodes, k))
-    vw[node_sorted, slot] = corner_vol[order] / node_weight[node_sorted]
-    pw[node_sorted, slot] = 1.0 / node_count[node_sorted]
-    return inc, vw, pw

@@ -1,0 +1,53 @@
+"""``wither batch``: a parameter sweep, chunked, sharded over devices and hosts, resumable."""
+
+from __future__ import annotations
+
+from .._errors import WitherInputError
+
+
+def register(sub) -> None:
+    p = sub.add_parser("batch", help="run a sweep of many fruits (grid / random / Latin hypercube) into a table")
+    p.add_argument("sweep", metavar="SWEEP.toml", help="sweep file (see wither_jax.batch)")
+    p.add_argument("--out", required=True, help="output folder: runs.csv, chunks/*.npz, manifest.json")
+    p.add_argument("--chunk", type=int, default=None, help="runs per chunk (default: automatic; 0: no chunking)")
+    p.add_argument("--resume", action="store_true", help="continue an interrupted sweep in --out (finished chunks are kept)")
+    p.add_argument("--memory-gb", type=float, default=None, help="memory budget of one chunk (default: half the RAM)")
+    p.add_argument("--inner", type=int, default=None, help="runs per lax.map group on a device (default: vmap the whole shard)")
+    p.add_argument("--cpu-devices", type=int, default=None, help="split the CPU into N JAX devices (shards run in parallel)")
+    p.add_argument("--coordinator", default=None, metavar="HOST:PORT", help="multi-host: address of process 0")
+    p.add_argument("--num-processes", type=int, default=None, help="multi-host: number of processes")
+    p.add_argument("--process-id", type=int, default=None, help="multi-host: this process's id (0 = writes the table)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(run=run)
+
+
+def run(args) -> int:
+    from pathlib import Path
+
+    from ..batch import _distributed
+    from ..batch._run_sweep import run_sweep
+    from ..batch._sweep import load_sweep
+
+    sweep = load_sweep(args.sweep)  # every check of the file, before JAX starts
+    if args.memory_gb is not None and not args.memory_gb > 0:
+        raise WitherInputError(f"--memory-gb must be positive, got {args.memory_gb}")
+    if args.inner is not None and args.inner < 1:
+        raise WitherInputError(f"--inner must be at least 1, got {args.inner}")
+    if sweep.dtype == "float64":
+        import jax
+
+        jax.config.update("jax_enable_x64", True)
+    _distributed.set_cpu_devices(args.cpu_devices)
+    pid, nproc = _distributed.initialize(args.coordinator, args.num_processes, args.process_id)
+    report = run_sweep(
+        sweep, args.out, chunk=args.chunk, resume=args.resume, memory_gb=args.memory_gb, inner=args.inner,
+        progress=not args.quiet, source_text=Path(args.sweep).read_text(),
+    )
+    rate = f", {report.runs_computed / report.seconds:.1f} runs/s" if report.runs_computed and report.seconds else ""
+    print(
+        f"process {pid}/{nproc}: computed {len(report.computed)} chunk(s) ({report.runs_computed} runs), "
+        f"skipped {len(report.skipped)} finished, {len(report.flagged)} run(s) flagged, {report.seconds:.1f} s{rate}"
+    )
+    if pid == 0:
+        print(f"wrote {report.out}/runs.csv ({report.n_runs} runs in {report.n_chunks} chunks of {report.chunk})")
+    return 0

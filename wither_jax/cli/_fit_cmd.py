@@ -1,0 +1,98 @@
+"""``wither fit``: fit simulation parameters to a mass/volume curve (and, later, silhouettes).
+
+The simulate flags fix everything that is not fitted and give the start of
+what is. Writes ``DIR/fit.json``, ``fitted_curve.csv``, ``residuals.csv`` and
+the plots, atomically. Exit status: 0 converged, 2 bad input, 3 the fit did
+not converge (what it reached is still written, marked ``"converged": false``).
+"""
+
+from __future__ import annotations
+
+import sys
+
+from .._errors import WitherInputError
+from ._output import atomic_output_dir, check_output_dir
+from ._simulate_cmd import add_simulation_arguments, setup_run
+
+EXIT_NOT_CONVERGED = 3
+
+
+def add_fit_arguments(p) -> None:
+    """The flags of a fit (shared by ``wither fit`` and ``python -m fitting.volume_curve``)."""
+    add_simulation_arguments(p)
+    p.add_argument("--target", default=None, metavar="CURVE.csv", help="mass/volume curve: time_days|time_h|time_s, mass_kg|mass_g|volume_m3|volume_ml, optional sigma")
+    p.add_argument("--fit", required=True, metavar="NAMES", help="comma-separated: ks, rate, diffusivity, shrinkage, temperature, rh, loss_field")
+    p.add_argument("--out", required=True, help="output folder (refused if it exists, unless --overwrite)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
+    p.add_argument("--solver", default="auto", choices=("auto", "lm", "gauss-newton", "bfgs"), help="optimiser (default auto: LM, BFGS for loss_field)")
+    p.add_argument("--max-steps", type=int, default=100, help="solver step limit per start (default 100)")
+    p.add_argument("--multistart", type=int, default=0, metavar="N", help="extra starts from a Latin hypercube (default 0)")
+    p.add_argument("--multistart-seed", type=int, default=0, help="seed of the hypercube and of the skin patches")
+    p.add_argument("--patches", type=int, default=32, help="skin patches of loss_field (default 32)")
+    p.add_argument("--smoothness", type=float, default=1.0, help="loss_field smoothness weight (default 1)")
+    p.add_argument("--save-every", type=int, default=1, help="rollout steps between interpolated rows (default 1)")
+    p.add_argument("--absolute", action="store_true", help="compare absolute values (default: the fruit-to-mesh size ratio is fitted in closed form)")
+    p.add_argument("--quiet", action="store_true", help="print only errors")
+
+
+def register(sub) -> None:
+    p = sub.add_parser("fit", help="fit parameters to a mass/volume curve (and silhouettes)")
+    p.add_argument("--silhouettes", default=None, metavar="MANIFEST.json", help="masks over time (not available yet)")
+    add_fit_arguments(p)
+    p.set_defaults(run=run)
+
+
+def run(args) -> int:
+    """Run a fit from parsed arguments; returns the exit status."""
+    if getattr(args, "silhouettes", None) is not None:
+        raise WitherInputError("--silhouettes is not available yet (the silhouette fit is not wired into wither fit); fit a curve with --target")
+    if args.target is None:
+        raise WitherInputError("give a target curve with --target CURVE.csv")
+    import fitting
+
+    out = check_output_dir(args.out, args.overwrite)
+    names = fitting.parse_parameter_names(args.fit)
+    target = fitting.load_curve(args.target)
+    if args.max_steps < 1:
+        raise WitherInputError("--max-steps must be at least 1")
+    if args.multistart < 0:
+        raise WitherInputError("--multistart must be >= 0")
+    if not args.smoothness >= 0:
+        raise WitherInputError("--smoothness must be >= 0")
+    if args.save_every < 1:
+        raise WitherInputError("--save-every must be at least 1")
+    n_unknown = (args.patches if "loss_field" in names else 0) + len([n for n in names if n != "loss_field"]) + (0 if args.absolute else 1)
+    if target.n <= n_unknown and "loss_field" not in names:
+        raise WitherInputError(f"{target.source}: {target.n} points cannot determine {n_unknown} unknowns (with the size ratio); give more points")
+    model, fruit, params = setup_run(args)
+    report = fitting.fit_curve(model, params, target, names, method=args.solver, max_steps=args.max_steps, multistart=args.multistart,
+                               seed=args.multistart_seed, patches=args.patches, smoothness=args.smoothness,
+                               save_every=args.save_every, fit_scale=not args.absolute)
+    extra = {
+        "target": {"path": str(args.target), "quantity": target.quantity, "n_points": target.n, "has_sigma": target.sigma is not None},
+        "run": {"fruit": fruit.name, "mesh": str(args.mesh) if args.mesh else "embedded apple", "tets": model.n_tets,
+                "mode": args.mode, "dt_s": args.dt, "dtype": "float64" if args.float64 else "float32"},
+    }
+    with atomic_output_dir(out, args.overwrite) as tmp:
+        fitting.write_fit_json(tmp / "fit.json", report, extra)
+        fitting.write_fitted_curve(tmp / "fitted_curve.csv", report, target)
+        fitting.write_residuals(tmp / "residuals.csv", report, target)
+        fitting.plot_fit(tmp, report, target, title=f"{fruit.name}, {args.mode} mode")
+    for w in report.warnings:
+        if not w.startswith("not converged"):
+            print(f"warning: {w}", file=sys.stderr)
+    if not args.quiet:
+        for n in report.names:
+            if n == "loss_field":
+                print(f"loss_field: {len(report.values[n])} patch multipliers (see fit.json)")
+            else:
+                lo, hi = report.ci95[n]
+                print(f"{n} = {report.values[n]:.6g}  (95 % CI {lo:.6g} .. {hi:.6g})")
+        st = report.stats
+        print(f"{st['solver']}: {st['result']} in {st['num_steps']} steps, {st['wall_s']:.1f} s; wrote {out}/ (fit.json, fitted_curve.csv, residuals.csv, fit_overlay.png, fit_residuals.png)")
+    if not report.converged:
+        st = report.stats
+        print(f"error: the fit did not converge ({st['result']} after {st['num_steps']} of {st['max_steps']} steps); "
+              f"wrote what it reached to {out}/ with \"converged\": false", file=sys.stderr)
+        return EXIT_NOT_CONVERGED
+    return 0

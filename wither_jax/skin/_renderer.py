@@ -1,0 +1,237 @@
+"""Headless pyrender: the OpenGL platform, a framing camera, three-point lights, shaded skin frames.
+
+pyrender picks its OpenGL platform from ``PYOPENGL_PLATFORM`` when PyOpenGL is
+first imported, so the choice (EGL, else OSMesa) is made before that import
+and cannot change afterwards in the same process.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import os
+import sys
+from dataclasses import dataclass
+
+import numpy as np
+
+from .._errors import WitherInputError
+
+_INSTALL_HINT = ("install Mesa's EGL (apt-get install libegl1 libgl1-mesa-dri) or OSMesa (apt-get install libosmesa6), "
+                 "then set PYOPENGL_PLATFORM=egl or osmesa")
+_LIBS = {"egl": ("EGL", "libEGL.so.1"), "osmesa": ("OSMesa", "libOSMesa.so.8")}
+
+
+def _loadable(platform: str) -> bool:
+    name, soname = _LIBS[platform]
+    for candidate in (ctypes.util.find_library(name), soname):
+        if candidate:
+            try:
+                ctypes.CDLL(candidate)
+                return True
+            except OSError:
+                pass
+    return False
+
+
+def choose_platform(requested: str, loadable=_loadable) -> str:
+    """The platform to use: ``requested`` if loadable, else EGL, else OSMesa.
+
+    Arguments:
+        requested: the value of ``PYOPENGL_PLATFORM`` ('' if unset).
+        loadable: predicate telling whether a platform's library loads.
+
+    Raises:
+        WitherInputError: neither EGL nor OSMesa can be loaded (names what to install).
+    """
+    requested = requested.lower()
+    if requested and requested not in _LIBS:
+        return requested  # e.g. a desktop 'glx' the user asked for
+    for platform in dict.fromkeys(p for p in (requested, "egl", "osmesa") if p):
+        if loadable(platform):
+            return platform
+    raise WitherInputError(f"no headless OpenGL platform found; {_INSTALL_HINT}")
+
+
+def gl_platform() -> str:
+    """Choose the headless OpenGL platform (``egl``, else ``osmesa``), set it, and return it.
+
+    Honours ``PYOPENGL_PLATFORM`` if it names a loadable library. Once PyOpenGL
+    is imported the platform is fixed, and this returns what is in effect.
+
+    Raises:
+        WitherInputError: neither EGL nor OSMesa can be loaded (names what to install).
+    """
+    requested = os.environ.get("PYOPENGL_PLATFORM", "")
+    if "OpenGL" in sys.modules:
+        return requested or "default"
+    platform = choose_platform(requested)
+    os.environ["PYOPENGL_PLATFORM"] = platform
+    return platform
+
+
+@dataclass(frozen=True)
+class Camera:
+    """A perspective camera.
+
+    Attributes:
+        pose: (4, 4) camera-to-world (pyrender: looks along its -z, y up).
+        yfov: vertical field of view, radians.
+        znear, zfar: clip distances, metres.
+        target: (3,) the point it looks at.
+    """
+
+    pose: np.ndarray
+    yfov: float
+    znear: float
+    zfar: float
+    target: np.ndarray
+
+
+def look_at(eye, target, up=(0.0, 0.0, 1.0)) -> np.ndarray:
+    """Camera/light pose at ``eye`` looking at ``target`` (pyrender convention: looks along -z)."""
+    eye, target, up = (np.asarray(a, np.float64) for a in (eye, target, up))
+    z = eye - target
+    z /= np.linalg.norm(z)
+    x = np.cross(up, z)
+    if np.linalg.norm(x) < 1e-9:  # looking straight along up
+        x = np.cross([0.0, 1.0, 0.0], z)
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    pose = np.eye(4)
+    pose[:3, 0], pose[:3, 1], pose[:3, 2], pose[:3, 3] = x, y, z, eye
+    return pose
+
+
+def frame_camera(vertices: np.ndarray, azimuth_deg: float = -60.0, elevation_deg: float = 20.0,
+                 yfov_deg: float = 22.5, margin: float = 1.12) -> Camera:
+    """A camera that frames the whole of ``vertices`` (bounding sphere, with a margin).
+
+    Frame the rest shape once and keep the camera for a whole time-lapse, so
+    shrinking shows as shrinking. The narrow default field of view keeps the
+    perspective mild (silhouette area ~ size², within ~1 %).
+
+    Arguments:
+        vertices: (V, 3) points to frame (z is up).
+        azimuth_deg: camera direction around z, degrees (0: from +x).
+        elevation_deg: camera height above the equator, degrees.
+        yfov_deg: vertical field of view, degrees.
+        margin: the bounding sphere's radius times this fills the view.
+
+    Returns:
+        The `Camera`.
+    """
+    v = np.asarray(vertices, np.float64)
+    centre = 0.5 * (v.min(0) + v.max(0))
+    radius = float(np.linalg.norm(v - centre, axis=1).max())
+    yfov = np.radians(yfov_deg)
+    dist = radius * margin / np.sin(yfov / 2)
+    az, el = np.radians(azimuth_deg), np.radians(elevation_deg)
+    direction = np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
+    pose = look_at(centre + dist * direction, centre)
+    return Camera(pose, float(yfov), max(dist - 3 * radius, 0.01 * dist), dist + 3 * radius, centre)
+
+
+def three_point_lights(camera: Camera, intensity: float = 3.0):
+    """Key, fill and rim directional lights placed relative to the camera.
+
+    Returns:
+        list of ``(pyrender.DirectionalLight, pose)``.
+    """
+    import pyrender
+
+    x, y, z = camera.pose[:3, 0], camera.pose[:3, 1], camera.pose[:3, 2]  # right, up, towards the camera
+    t = camera.target
+    lights = []
+    for direction, scale in ((0.75 * z - 0.55 * x + 0.55 * y, 1.0),  # key: front left, above
+                             (0.85 * z + 0.6 * x + 0.1 * y, 0.4),  # fill: front right, low, weaker
+                             (-0.9 * z + 0.3 * x + 0.6 * y, 0.8)):  # rim: behind, above
+        d = direction / np.linalg.norm(direction)
+        lights.append((pyrender.DirectionalLight(color=np.ones(3), intensity=intensity * scale), look_at(t + d, t)))
+    return lights
+
+
+def skin_mesh(frame) -> "object":
+    """A textured, normal-mapped pyrender mesh of a `SkinFrame`."""
+    import pyrender
+
+    def tex(img):
+        return pyrender.Texture(source=img, source_channels="RGB")
+
+    material = pyrender.MetallicRoughnessMaterial(
+        baseColorTexture=tex(frame.base_color),
+        normalTexture=tex(frame.normal_map),
+        metallicRoughnessTexture=tex(frame.metallic_roughness),
+        metallicFactor=1.0,  # x the texture's metallic channel, which is 0
+        roughnessFactor=1.0,
+    )
+    prim = pyrender.Primitive(positions=frame.vertices, normals=frame.normals, texcoord_0=frame.uv,
+                              indices=np.asarray(frame.faces, np.uint32), material=material)
+    return pyrender.Mesh([prim])
+
+
+class Renderer:
+    """An offscreen pyrender renderer of a fixed size, reused for many frames.
+
+    Arguments:
+        size: image side in pixels.
+        background: RGB in [0, 1].
+        ambient: ambient light level.
+
+    Raises:
+        WitherInputError: no OpenGL platform, or no context can be created.
+    """
+
+    def __init__(self, size: int = 512, background=(1.0, 1.0, 1.0), ambient: float = 0.12):
+        if not (isinstance(size, (int, np.integer)) and 16 <= size <= 4096):
+            raise WitherInputError(f"image size must be an integer in 16..4096, got {size!r}")
+        platform = gl_platform()
+        try:
+            import pyrender
+
+            self._r = pyrender.OffscreenRenderer(int(size), int(size))
+        except WitherInputError:
+            raise
+        except Exception as e:  # PyOpenGL raises many types when no context can be made
+            msg = str(e).splitlines()[0] if str(e) else type(e).__name__
+            raise WitherInputError(f"cannot open an OpenGL context (PYOPENGL_PLATFORM={platform}): {msg}; {_INSTALL_HINT}") from None
+        self.size = int(size)
+        self.background = np.r_[np.asarray(background, float), 1.0]
+        self.ambient = ambient
+
+    def render(self, meshes, camera: Camera, lights=None, flat: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """Render pyrender meshes (or ``(mesh, pose)`` pairs) from ``camera``.
+
+        Arguments:
+            meshes: list of ``pyrender.Mesh`` or ``(mesh, pose)``.
+            camera: the `Camera`.
+            lights: ``(light, pose)`` list; default `three_point_lights`.
+            flat: unlit colours (for masks and colour-coded views).
+
+        Returns:
+            ``(rgb, depth)``: (S, S, 3) uint8 and (S, S) float32 (0 = background).
+        """
+        import pyrender
+
+        scene = pyrender.Scene(bg_color=self.background, ambient_light=np.full(3, self.ambient))
+        for m in meshes:
+            mesh, pose = m if isinstance(m, tuple) else (m, np.eye(4))
+            scene.add(mesh, pose=pose)
+        scene.add(pyrender.PerspectiveCamera(yfov=camera.yfov, znear=camera.znear, zfar=camera.zfar, aspectRatio=1.0), pose=camera.pose)
+        for light, pose in (three_point_lights(camera) if lights is None else lights):
+            scene.add(light, pose=pose)
+        flags = pyrender.RenderFlags.FLAT if flat else pyrender.RenderFlags.NONE
+        rgb, depth = self._r.render(scene, flags=flags)
+        return np.ascontiguousarray(rgb), depth
+
+    def close(self) -> None:
+        """Free the OpenGL context."""
+        if getattr(self, "_r", None) is not None:
+            self._r.delete()
+            self._r = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
