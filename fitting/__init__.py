@@ -5,3 +5,13 @@ from ._manifest import Observation, load_manifest, read_mask, write_manifest, wr
 from ._masks import masks_from_photos, photo_to_mask
 from ._raster import hard_silhouette, soft_silhouette, tile_occupancy
 from ._silhouette_loss import boundary_distance_map, contour_loss, soft_iou_loss
+
+# Curve fitting (targets, parameters, skin patches, solvers, reports).
+from ._targets import CurveTarget, curve_target, load_curve, write_curve, TIME_UNITS, VALUE_UNITS
+from ._parameters import PARAMETERS, ParameterSpace, ParameterSpec, parse_parameter_names
+from ._patches import SkinPatches, make_patches, patch_to_faces, smoothness_residuals
+from ._simulate_curve import CurveSimulator, simulate_curve, steps_for
+from ._objective import CurveData, CurveObjective, curve_data
+from ._solve import METHODS, SolveResult, column_scales, evaluate, jacobian, latin_hypercube_starts, pick_method, solve
+from ._report import FitReport, analyse, fit_json, plot_fit, versions, write_fit_json, write_fitted_curve, write_residuals
+from ._fit_curve import fit_curve

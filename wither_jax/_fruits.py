@@ -9,6 +9,7 @@ from importlib import resources
 from pathlib import Path
 
 from ._errors import WitherInputError
+from ._toml_files import read_toml
 
 _KEYS = ("water_content", "ks", "density", "diameter_m")
 
@@ -82,12 +83,7 @@ def load_fruit(name: str, fruits_file: str | Path | None = None) -> Fruit:
     fruits = builtin_fruits()
     if fruits_file is not None:
         path = Path(fruits_file)
-        try:
-            table = tomllib.loads(path.read_text())
-        except FileNotFoundError:
-            raise WitherInputError(f"fruits file not found: {path}") from None
-        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as e:
-            raise WitherInputError(f"cannot read fruits file {path}: {e}") from None
+        table = read_toml(path, "fruits file")
         fruits.update(_parse(table, str(path)))
     if name not in fruits:
         raise WitherInputError(f"unknown fruit {name!r}; known: {', '.join(sorted(fruits))} (add one with --fruits FILE.toml)")

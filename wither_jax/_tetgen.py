@@ -316,14 +316,9 @@ def boundary_faces(tets: np.ndarray) -> np.ndarray:
     Returns:
         ``(F, 3)`` int64 node indices.
     """
-    tets = np.asarray(tets, dtype=np.int64)
-    # Opposite each node; wound so that the normal points away from that node
-    # when the tet has positive signed volume.
-    local = np.array([[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]])
-    faces = tets[:, local].reshape(-1, 3)
-    key = np.sort(faces, axis=1)
-    _, inverse, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
-    return faces[counts[inverse.ravel()] == 1]
+    from ._topology import face_table
+
+    return face_table(np.asarray(tets, dtype=np.int64))[0]
 
 
 def _atomic_write(path: Path, text: str) -> None:

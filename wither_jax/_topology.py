@@ -28,6 +28,34 @@ def signed_volumes(nodes: np.ndarray, tets: np.ndarray) -> np.ndarray:
     return np.einsum("ti,ti->t", np.cross(x[:, 1] - x[:, 0], x[:, 2] - x[:, 0]), x[:, 3] - x[:, 0]) / 6.0
 
 
+def face_table(tets: np.ndarray):
+    """Skin triangles and face-adjacent tet pairs of a tet mesh.
+
+    Every tet face is keyed by its sorted node triple: skin faces occur once,
+    interior faces twice (a third occurrence means a non-manifold mesh).
+
+    Arguments:
+        tets: (T, 4) node ids, positively oriented.
+
+    Returns:
+        ``(boundary_faces (F, 3) wound outward, face_owner (F,), pair_a (P,),
+        pair_b (P,), shared_faces (P, 3))``.
+    """
+    faces = tets[:, _TET_FACES].reshape(-1, 3)
+    owner = np.repeat(np.arange(len(tets)), 4)
+    key = np.sort(faces, axis=1)
+    order = np.lexsort(key.T[::-1])
+    key_sorted = key[order]
+    new = np.r_[True, np.any(key_sorted[1:] != key_sorted[:-1], axis=1)]
+    counts = np.bincount(np.cumsum(new) - 1)
+    if counts.max() > 2:
+        raise WitherInputError("the tet mesh is not manifold: a triangle is shared by more than two tets")
+    start = np.flatnonzero(new)
+    boundary = order[start[counts == 1]]
+    double = start[counts == 2]
+    return faces[boundary], owner[boundary], owner[order[double]], owner[order[double + 1]], faces[order[double]]
+
+
 class Model:
     """Static topology and rest geometry of a fruit's tetrahedral mesh.
 
@@ -143,30 +171,11 @@ class Model:
         centroid = x.mean(axis=1)
         edges = np.stack([x[:, 1] - x[:, 0], x[:, 2] - x[:, 0], x[:, 3] - x[:, 0]], axis=-1)
 
-        # Every tet face, keyed by its sorted node triple: boundary faces occur once,
-        # interior faces twice (a third occurrence means a non-manifold mesh).
-        faces = tets[:, _TET_FACES].reshape(-1, 3)
-        owner = np.repeat(np.arange(len(tets)), 4)
-        key = np.sort(faces, axis=1)
-        order = np.lexsort(key.T[::-1])
-        key_sorted = key[order]
-        new = np.r_[True, np.any(key_sorted[1:] != key_sorted[:-1], axis=1)]
-        group = np.cumsum(new) - 1
-        counts = np.bincount(group)
-        if counts.max() > 2:
-            raise WitherInputError("the tet mesh is not manifold: a triangle is shared by more than two tets")
-        start = np.flatnonzero(new)
-        single = start[counts == 1]
-        boundary = order[single]
-        double = start[counts == 2]
-        a, b = owner[order[double]], owner[order[double + 1]]
-
-        boundary_faces = faces[boundary]
-        face_owner = owner[boundary]
+        boundary_faces, face_owner, a, b, shared = face_table(tets)
         # Pairs across a shared face, for diffusion: flesh to flesh only.
         keep = (material[a] == FLESH) & (material[b] == FLESH)
         a, b = a[keep], b[keep]
-        shared = faces[order[double]][keep]
+        shared = shared[keep]
         ps = nodes[shared]
         area = 0.5 * np.linalg.norm(np.cross(ps[:, 1] - ps[:, 0], ps[:, 2] - ps[:, 0]), axis=1)
         dist = np.linalg.norm(centroid[a] - centroid[b], axis=1)

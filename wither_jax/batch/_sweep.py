@@ -28,12 +28,12 @@ import hashlib
 import itertools
 import json
 import math
-import tomllib
 from pathlib import Path
 
 import numpy as np
 
 from .._errors import WitherInputError
+from .._toml_files import read_toml
 from .._fruits import Fruit, load_fruit
 from .._params import CONTRACTIONS, MODES
 
@@ -218,12 +218,7 @@ def load_sweep(path: str | Path) -> Sweep:
         The expanded `Sweep`.
     """
     path = Path(path)
-    try:
-        table = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise WitherInputError(f"sweep file not found: {path}") from None
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as e:
-        raise WitherInputError(f"cannot read sweep file {path}: {e}") from None
+    table = read_toml(path, "sweep file")
     return parse_sweep(table, base_dir=path.parent)
 
 

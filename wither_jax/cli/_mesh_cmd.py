@@ -4,16 +4,14 @@ from __future__ import annotations
 
 from .._errors import WitherInputError
 from ._output import atomic_output_dir
+from ._simulate_cmd import add_mesh_arguments
 
 
 def register(sub) -> None:
     p = sub.add_parser("mesh", help="tetrahedralise a surface mesh (fTetWild) into TetGen files")
     p.add_argument("input", help="closed surface mesh (.obj/.ply/.stl)")
     p.add_argument("--out", required=True, help="output folder")
-    p.add_argument("--edge-length", type=float, default=None, help="target tet edge length after scaling, m (default: 1/20 of the diagonal)")
-    p.add_argument("--scale", type=float, default=None, help="multiply coordinates by this")
-    p.add_argument("--size", type=float, default=None, help="rescale so the largest extent is this many metres")
-    p.add_argument("--core", default=None, help="inner closed surface (pit/core), material 1")
+    add_mesh_arguments(p)
     p.add_argument("--name", default="mesh", help="base name of the TetGen files (default: mesh)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
     p.set_defaults(run=run)

@@ -12,15 +12,20 @@ from ._output import atomic_output_dir, check_output_dir
 SECONDS_PER_DAY = 86400.0
 
 
+def add_mesh_arguments(p) -> None:
+    """How a surface becomes tets (shared by ``mesh`` and the simulation flags)."""
+    p.add_argument("--scale", type=float, default=None, help="multiply mesh coordinates by this")
+    p.add_argument("--size", type=float, default=None, help="rescale a surface so its largest extent is this many metres")
+    p.add_argument("--edge-length", type=float, default=None, help="target tet edge length after scaling, m (default: 1/20 of the diagonal)")
+    p.add_argument("--core", default=None, help="inner closed surface (pit/core): material 1")
+
+
 def add_simulation_arguments(p) -> None:
     """The flags that define a run (shared by ``simulate``, ``fit`` and ``batch``)."""
     p.add_argument("--fruit", default="apple", help="fruit name: apple, grape, orange, plum, or one in --fruits (default: apple)")
     p.add_argument("--fruits", default=None, metavar="FILE.toml", help="TOML file of extra fruits")
     p.add_argument("--mesh", default=None, help="surface .obj (tetrahedralised, cached) or TetGen .node (used as it is); default: the embedded apple")
-    p.add_argument("--scale", type=float, default=None, help="multiply mesh coordinates by this")
-    p.add_argument("--size", type=float, default=None, help="rescale a surface so its largest extent is this many metres")
-    p.add_argument("--edge-length", type=float, default=None, help="target tet edge length for surfaces, m")
-    p.add_argument("--core", default=None, help="inner closed surface (pit/core) for a surface --mesh")
+    add_mesh_arguments(p)
     p.add_argument("--mode", choices=("physical", "constant", "random"), default="physical", help="water-loss law (default: physical)")
     p.add_argument("--contraction", choices=("shape", "thesis"), default="shape", help="contraction (default: shape)")
     p.add_argument("--dt", type=float, default=3600.0, help="time step, s (default: 3600)")

@@ -1,0 +1,223 @@
+"""Fittable parameters: names as the ``wither simulate`` flags, mapped to `wither_jax.Params` leaves.
+
+The solver sees one flat vector ``x``. Positive quantities are fitted in log
+space relative to their starting value (``value = start * exp(x)``), the others
+linearly in a typical unit (``value = start + typical * x``), so ``x = 0`` is
+the start and every component is O(1). Hard bounds clip the value; a fit that
+ends at a bound is reported as such. ``loss_field`` is a vector: one log
+multiplier per skin patch (see `fitting.SkinPatches`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+import wither_jax as wj
+from jaxtyping import Array, Float
+from wither_jax import WitherInputError
+
+from ._patches import SkinPatches, patch_to_faces
+
+
+@dataclasses.dataclass(frozen=True)
+class ParameterSpec:
+    """One fittable parameter.
+
+    Attributes:
+        name: the CLI name (as the ``wither simulate`` flag).
+        leaf: the `wither_jax.Params` field it sets.
+        log: fitted in log space (positive quantities).
+        lower: hard lower bound (CLI units).
+        upper: hard upper bound (CLI units).
+        typical: for linear parameters, the change of value per unit of ``x``.
+        unit: the CLI unit.
+        modes: the simulation modes in which it has an effect.
+    """
+
+    name: str
+    leaf: str
+    log: bool
+    lower: float
+    upper: float
+    typical: float
+    unit: str
+    modes: tuple[str, ...]
+
+
+_ALL = ("physical", "constant", "random")
+PARAMETERS: dict[str, ParameterSpec] = {
+    s.name: s
+    for s in (
+        ParameterSpec("ks", "ks", True, 1e-6, 1e6, 1.0, "mg/(kg s MPa)", ("physical",)),
+        ParameterSpec("rate", "rate", True, 1e-14, 1e-2, 1.0, "1/s", ("constant", "random")),
+        ParameterSpec("diffusivity", "diffusivity", True, 1e-16, 1e-5, 1.0, "m^2/s", _ALL),
+        ParameterSpec("shrinkage", "shrinkage", False, 0.0, 1.1, 0.1, "1", _ALL),
+        ParameterSpec("temperature", "temperature", False, -10.0, 60.0, 5.0, "C", ("physical",)),
+        ParameterSpec("rh", "rh", False, 0.0, 1.0, 0.1, "1", ("physical",)),
+        ParameterSpec("loss_field", "loss_multiplier", True, 1e-3, 1e3, 1.0, "1 (per patch)", _ALL),
+    )
+}
+
+
+def parse_parameter_names(text: str | list[str] | tuple[str, ...]) -> tuple[str, ...]:
+    """``"ks,diffusivity"`` (or a list) -> validated, de-duplicated names.
+
+    Raises:
+        WitherInputError: an empty list or an unknown name.
+    """
+    names = [n.strip() for n in (text.split(",") if isinstance(text, str) else text) if n.strip()]
+    if not names:
+        raise WitherInputError("--fit needs at least one parameter name")
+    for n in names:
+        if n not in PARAMETERS:
+            raise WitherInputError(f"unknown parameter {n!r}; fittable: {', '.join(PARAMETERS)}")
+    if len(set(names)) != len(names):
+        raise WitherInputError(f"a parameter is named twice in {','.join(names)}")
+    return tuple(names)
+
+
+class ParameterSpace(eqx.Module):
+    """The map between a flat vector ``x`` and the fitted `wither_jax.Params` leaves.
+
+    Build it with `ParameterSpace.create`.
+
+    Attributes:
+        names: the fitted parameter names, in order.
+        sizes: number of components of each (1, or the patch count for ``loss_field``).
+        start: (p,) starting value of every component (CLI units).
+        x_lower: (p,) bounds of ``x``.
+        x_upper: (p,) bounds of ``x``.
+        patches: the `SkinPatches` of ``loss_field`` (or None).
+    """
+
+    names: tuple[str, ...] = eqx.field(static=True)
+    sizes: tuple[int, ...] = eqx.field(static=True)
+    start: Float[Array, " p"]
+    x_lower: Float[Array, " p"]
+    x_upper: Float[Array, " p"]
+    patches: SkinPatches | None = None
+
+    @classmethod
+    def create(cls, names, params: wj.Params, patches: SkinPatches | None = None, start: dict | None = None) -> "ParameterSpace":
+        """The space of ``names`` starting from ``params`` (or from ``start`` values).
+
+        Arguments:
+            names: parameter names (see `PARAMETERS`), or a comma-separated string.
+            params: the `wither_jax.Params` of the run; their values are the start.
+            patches: `SkinPatches`, needed when ``loss_field`` is fitted.
+            start: optional {name: value} overriding starting values (CLI units;
+                ``loss_field`` takes one value per patch or a scalar).
+
+        Returns:
+            The `ParameterSpace`.
+
+        Raises:
+            WitherInputError: an unknown name, a parameter without effect in the
+                run's mode, a non-positive start of a log parameter, missing patches.
+        """
+        names = parse_parameter_names(names)
+        start = dict(start or {})
+        sizes, s0, lo, hi = [], [], [], []
+        for n in names:
+            spec = PARAMETERS[n]
+            if params.mode not in spec.modes:
+                raise WitherInputError(f"{n} has no effect in {params.mode} mode (it acts in {', '.join(spec.modes)} mode)")
+            if n == "loss_field":
+                if patches is None:
+                    raise WitherInputError("fitting loss_field needs skin patches")
+                k = patches.n_patches
+                v = np.broadcast_to(np.asarray(start.get(n, 1.0), np.float64), (k,))
+            else:
+                k = 1
+                v = np.asarray([float(start.get(n, getattr(params, spec.leaf)))])
+            if not np.all(np.isfinite(v)) or (spec.log and np.any(v <= 0)):
+                raise WitherInputError(f"the starting value of {n} must be {'positive' if spec.log else 'finite'}, got {v[0]:g}")
+            if np.any(v < spec.lower) or np.any(v > spec.upper):
+                raise WitherInputError(f"the starting value of {n} ({v[0]:g}) is outside [{spec.lower:g}, {spec.upper:g}]")
+            sizes.append(k)
+            s0.append(v)
+            if spec.log:
+                lo.append(np.log(spec.lower / v))
+                hi.append(np.log(spec.upper / v))
+            else:
+                lo.append((spec.lower - v) / spec.typical)
+                hi.append((spec.upper - v) / spec.typical)
+        dtype = params.dt.dtype
+        cat = lambda parts: jnp.asarray(np.concatenate(parts), dtype)  # noqa: E731
+        return cls(names=names, sizes=tuple(sizes), start=cat(s0), x_lower=cat(lo), x_upper=cat(hi), patches=patches)
+
+    @property
+    def size(self) -> int:
+        """Length of ``x``."""
+        return int(sum(self.sizes))
+
+    def slices(self) -> dict[str, slice]:
+        """The components of ``x`` belonging to each name."""
+        out, i = {}, 0
+        for n, k in zip(self.names, self.sizes):
+            out[n] = slice(i, i + k)
+            i += k
+        return out
+
+    def labels(self) -> list[str]:
+        """One label per component: ``ks``, ``loss_field[0]``, ..."""
+        return [n if k == 1 and n != "loss_field" else f"{n}[{j}]" for n, k in zip(self.names, self.sizes) for j in range(k)]
+
+    def is_log(self) -> np.ndarray:
+        """(p,) whether each component is in log space."""
+        return np.concatenate([np.full(k, PARAMETERS[n].log) for n, k in zip(self.names, self.sizes)])
+
+    def typical(self) -> np.ndarray:
+        """(p,) value change per unit of ``x`` for the linear components (1 for log ones)."""
+        return np.concatenate([np.full(k, PARAMETERS[n].typical) for n, k in zip(self.names, self.sizes)])
+
+    def values(self, x: Float[Array, " p"]) -> Float[Array, " p"]:
+        """Parameter values (CLI units) at ``x`` (clipped to the bounds)."""
+        x = jnp.clip(x, self.x_lower, self.x_upper)
+        log = jnp.asarray(self.is_log())
+        return jnp.where(log, self.start * jnp.exp(jnp.where(log, x, 0.0)), self.start + jnp.asarray(self.typical(), x.dtype) * x)
+
+    def to_x(self, values: Float[Array, " p"]) -> Float[Array, " p"]:
+        """Inverse of `values` (no clipping)."""
+        values = jnp.asarray(values, self.start.dtype)
+        log = jnp.asarray(self.is_log())
+        safe = jnp.where(log, values, 1.0)
+        return jnp.where(log, jnp.log(safe / jnp.where(log, self.start, 1.0)), (values - self.start) / jnp.asarray(self.typical(), values.dtype))
+
+    def apply(self, params: wj.Params, x: Float[Array, " p"]) -> wj.Params:
+        """``params`` with the fitted leaves set from ``x`` (differentiable in ``x``).
+
+        Arguments:
+            params: the run's `wither_jax.Params`.
+            x: (p,) the solver's vector.
+
+        Returns:
+            The new `wither_jax.Params`.
+        """
+        v = self.values(x).astype(params.dt.dtype)
+        for n, sl in self.slices().items():
+            spec = PARAMETERS[n]
+            if n == "loss_field":
+                new = params.loss_multiplier * patch_to_faces(self.patches, v[sl])
+            else:
+                new = v[sl][0]
+            params = eqx.tree_at(lambda p, leaf=spec.leaf: getattr(p, leaf), params, new)
+        return params
+
+    def at_bounds(self, x, tol: float = 1e-6) -> list[str]:
+        """Labels of the components of ``x`` at (or beyond) a bound."""
+        x = np.asarray(x)
+        hit = (x <= np.asarray(self.x_lower) + tol) | (x >= np.asarray(self.x_upper) - tol)
+        return [lab for lab, h in zip(self.labels(), hit) if h]
+
+    def start_box(self, decades: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+        """A box in ``x`` for multi-start: ``decades`` either side of the start in
+        log space, ``3 * typical`` for linear parameters, within the bounds."""
+        half = np.where(self.is_log(), decades * math.log(10.0), 3.0)
+        lo = np.maximum(-half, np.asarray(self.x_lower) * (1 - 1e-9))
+        hi = np.minimum(half, np.asarray(self.x_upper) * (1 - 1e-9))
+        return lo, hi

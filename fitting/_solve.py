@@ -1,0 +1,264 @@
+"""Solving a fit with optimistix: least squares for few parameters, BFGS for fields.
+
+* ``"lm"``: `optimistix.LevenbergMarquardt` with a forward-mode Jacobian
+  (``options={"jac": "fwd"}``: one linearisation per step, one tangent per
+  parameter -- cheaper than reverse mode through a long rollout when the
+  parameters are few);
+* ``"gauss-newton"``: `optimistix.GaussNewton`, the same Jacobian;
+* ``"bfgs"``: `optimistix.BFGS` on ``0.5 * |r|^2`` with a reverse-mode gradient,
+  for many parameters (the loss-multiplier field);
+* ``"auto"``: ``bfgs`` when ``loss_field`` is fitted or there are more than 8
+  components, else ``lm``.
+
+Every solve runs with ``throw=False``; the result code is reported as it is
+(``converged`` is true only for ``RESULTS.successful``). Multi-start draws
+starts from a Latin hypercube (`scipy.stats.qmc.LatinHypercube`) over
+`ParameterSpace.start_box` and keeps the best successful one.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+from wither_jax import WitherInputError
+
+METHODS = ("auto", "lm", "gauss-newton", "bfgs")
+
+
+@dataclasses.dataclass
+class SolveResult:
+    """What a solve reached.
+
+    Attributes:
+        x: (p,) the solver's vector at the end (the best start's).
+        loss: 0.5 * sum of squared residuals at ``x``.
+        converged: whether the solver reported success.
+        result: the optimistix result message ("successful" or the reason).
+        num_steps: solver steps of the kept start.
+        max_steps: the step limit.
+        method: the solver used.
+        wall_s: wall time of all starts, compilation included.
+        starts: per start: {"x0", "x", "loss", "result", "num_steps"}.
+    """
+
+    x: np.ndarray
+    loss: float
+    converged: bool
+    result: str
+    num_steps: int
+    max_steps: int
+    method: str
+    wall_s: float
+    starts: list
+
+
+def _result_message(code) -> str:
+    for name in ("successful", "nonlinear_max_steps_reached", "nonlinear_divergence", "nonfinite"):
+        if code == getattr(optx.RESULTS, name):
+            return name
+    return str(optx.RESULTS[code])
+
+
+def _scaled_residuals(objective, z, data, d):
+    # The solver may run in a wider float than the simulation (optimistix makes
+    # some internal scalars in the default float): cast in and out.
+    x = (z / d).astype(objective.space.start.dtype)
+    return objective.residuals(x, data).astype(z.dtype)
+
+
+def _residual_fn(z, args):
+    objective, data, d = args
+    return _scaled_residuals(objective, z, data, d)
+
+
+def _value_and_jacfwd(objective, x, data, d=None):
+    d = jnp.ones_like(x) if d is None else d
+    f = lambda z: _scaled_residuals(objective, z, data, d)  # noqa: E731
+    jac, r = jax.jacfwd(lambda z: (f(z), f(z)), has_aux=True)(x)
+    return r, jac
+
+
+@eqx.filter_custom_jvp
+def _residuals_jac_cached(z, *, objective, data, d):
+    return _scaled_residuals(objective, z, data, d)
+
+
+@_residuals_jac_cached.def_jvp
+def _residuals_jac_cached_jvp(primals, tangents, *, objective, data, d):
+    # The whole Jacobian in one vectorised forward pass (primal computed once,
+    # one tangent per parameter); the linear map the solver sees is then a
+    # small matmul, cheap to materialise and to transpose. Without this,
+    # optimistix's linearise-then-transpose replays the rollout's tangent
+    # program forwards and backwards at every step.
+    (z,), (tz,) = primals, tangents
+    r, jac = _value_and_jacfwd(objective, z, data, d)
+    return r, jac @ tz
+
+
+def _cached_residual_fn(z, args):
+    objective, data, d = args
+    return _residuals_jac_cached(z, objective=objective, data=data, d=d)
+
+
+def _scalar_fn(z, args):
+    r = _residual_fn(z, args)
+    return 0.5 * jnp.sum(r * r)
+
+
+@eqx.filter_jit
+def _run_least_squares(solver, x0, objective, data, d, max_steps):
+    sol = optx.least_squares(_cached_residual_fn, solver, x0 * d, args=(objective, data, d), options={"jac": "fwd"},
+                             max_steps=max_steps, throw=False)
+    return sol.value / d, sol.result, sol.stats["num_steps"]
+
+
+@eqx.filter_jit
+def _run_minimise(solver, x0, objective, data, d, max_steps):
+    sol = optx.minimise(_scalar_fn, solver, x0 * d, args=(objective, data, d), max_steps=max_steps, throw=False)
+    return sol.value / d, sol.result, sol.stats["num_steps"]
+
+
+def column_scales(jac) -> np.ndarray:
+    """Column norms of a Jacobian, the solver's coordinate scaling (MINPACK-style).
+
+    LM's damping ``lambda I`` and BFGS's initial Hessian are not scale-aware;
+    with ``z = d * x`` every column of the Jacobian in ``z`` has norm ~1. Columns
+    that are (numerically) zero keep scale 1.
+    """
+    norms = np.linalg.norm(np.asarray(jac, np.float64), axis=0)
+    big = norms.max() if norms.size and np.isfinite(norms).all() else 0.0
+    return np.where((norms > 1e-8 * big) & np.isfinite(norms) & (norms > 0), norms, 1.0)
+
+
+@eqx.filter_jit
+def _loss(x, objective, data):
+    return _scalar_fn(x, (objective, data, jnp.ones_like(x)))
+
+
+def pick_method(method: str, space) -> str:
+    """Resolve ``"auto"`` (see the module docstring)."""
+    if method not in METHODS:
+        raise WitherInputError(f"unknown solver {method!r}; choose one of {', '.join(METHODS)}")
+    if method != "auto":
+        return method
+    return "bfgs" if ("loss_field" in space.names or space.size > 8) else "lm"
+
+
+def _solver(method: str, rtol: float, atol: float):
+    if method == "lm":
+        return optx.LevenbergMarquardt(rtol=rtol, atol=atol)
+    if method == "gauss-newton":
+        return optx.GaussNewton(rtol=rtol, atol=atol)
+    return optx.BFGS(rtol=rtol, atol=atol)
+
+
+def default_tolerances(dtype) -> tuple[float, float]:
+    """(rtol, atol) on the scaled vector and the residuals: 1e-7 in float64, 1e-4 in float32."""
+    return (1e-7, 1e-7) if jnp.dtype(dtype) == jnp.float64 else (1e-4, 1e-4)
+
+
+def latin_hypercube_starts(space, n: int, seed: int = 0, decades: float = 1.0) -> np.ndarray:
+    """``n`` starting vectors from a seeded Latin hypercube over ``space.start_box``.
+
+    Arguments:
+        space: the `ParameterSpace`.
+        n: number of starts.
+        seed: the hypercube's seed.
+        decades: half-width of the box of the log parameters, in decades.
+
+    Returns:
+        (n, p) starting vectors.
+    """
+    from scipy.stats import qmc
+
+    lo, hi = space.start_box(decades)
+    u = qmc.LatinHypercube(d=space.size, seed=seed).random(n)
+    return lo + u * (hi - lo)
+
+
+def solve(objective, data, *, method: str = "auto", x0=None, max_steps: int = 100, rtol: float | None = None,
+          atol: float | None = None, multistart: int = 0, seed: int = 0, scale_columns: bool = True) -> SolveResult:
+    """Fit ``objective`` to ``data``.
+
+    Arguments:
+        objective: a `CurveObjective` (anything with ``space`` and ``residuals(x, data)``).
+        data: its `CurveData`.
+        method: ``"auto"``, ``"lm"``, ``"gauss-newton"`` or ``"bfgs"``.
+        x0: starting vector (default: zeros, i.e. the run's parameter values).
+        max_steps: solver step limit per start.
+        rtol, atol: optimistix tolerances (default `default_tolerances`).
+        multistart: number of extra starts from a Latin hypercube (0: only ``x0``).
+        seed: the hypercube's seed.
+        scale_columns: solve in ``z = d * x`` with ``d`` the Jacobian's column
+            norms at the start (least squares only; see `column_scales`).
+
+    Returns:
+        The `SolveResult` (never raises on non-convergence: check ``converged``).
+    """
+    space = objective.space
+    method = pick_method(method, space)
+    dtype = jnp.result_type(float)  # the solver's float: float64 where x64 is enabled
+    d_rtol, d_atol = default_tolerances(space.start.dtype)
+    solver = _solver(method, d_rtol if rtol is None else rtol, d_atol if atol is None else atol)
+    if int(max_steps) < 1:
+        raise WitherInputError("--max-steps must be at least 1")
+    starts = [np.zeros(space.size) if x0 is None else np.asarray(x0, np.float64)]
+    if multistart:
+        starts += list(latin_hypercube_starts(space, int(multistart), seed))
+    run = _run_minimise if method == "bfgs" else _run_least_squares
+    t0 = time.perf_counter()
+    if scale_columns and method != "bfgs":
+        # One Jacobian at the first start (the same compiled function as the report's).
+        d = jnp.asarray(column_scales(evaluate(objective, jnp.asarray(starts[0], space.start.dtype), data, "fwd")["jac"]), dtype)
+    else:
+        d = jnp.ones(space.size, dtype)
+    records = []
+    for s in starts:
+        x, code, steps = run(solver, jnp.asarray(s, dtype), objective, data, d, int(max_steps))
+        loss = float(_loss(x, objective, data))
+        records.append({"x0": np.asarray(s), "x": np.asarray(x), "loss": loss if np.isfinite(loss) else float("inf"),
+                        "result": _result_message(code), "num_steps": int(steps)})
+    wall = time.perf_counter() - t0
+    ok = [r for r in records if r["result"] == "successful"]
+    best = min(ok or records, key=lambda r: r["loss"])
+    return SolveResult(x=best["x"], loss=best["loss"], converged=best["result"] == "successful", result=best["result"],
+                       num_steps=best["num_steps"], max_steps=int(max_steps), method=method, wall_s=wall,
+                       starts=[{k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in r.items()} for r in records])
+
+
+def jacobian(objective, x, data, mode: str = "fwd"):
+    """The residuals and their Jacobian at ``x`` (``mode``: ``"fwd"`` or ``"rev"``)."""
+    out = evaluate(objective, x, data, mode)
+    return out["residuals"], out["jac"]
+
+
+@eqx.filter_jit
+def evaluate(objective, x, data, mode):
+    """Everything the report needs at ``x``, in one compiled call.
+
+    Arguments:
+        objective: the `CurveObjective`.
+        x: (p,) solver vector.
+        data: the `CurveData`.
+        mode: ``"fwd"`` (jacfwd: one tangent per parameter) or ``"rev"`` (one
+            reverse pass per residual).
+
+    Returns:
+        dict with ``residuals``, ``jac``, ``predicted`` (target times, mesh
+        scale), ``scale``, ``row_times`` and ``row_values`` (scaled to the target).
+    """
+    if mode == "fwd":
+        r, jac = _value_and_jacfwd(objective, x, data)
+    else:
+        f = lambda z: objective.residuals(z, data)  # noqa: E731
+        r, vjp = jax.vjp(f, x)
+        jac = jax.vmap(vjp)(jnp.eye(r.shape[0], dtype=r.dtype))[0]
+    pred = objective.predict(x, data.times_s)
+    t_rows, v_rows = objective.fitted_rows(x, data)
+    return dict(residuals=r, jac=jac, predicted=pred, scale=objective.scale(pred, data), row_times=t_rows, row_values=v_rows)

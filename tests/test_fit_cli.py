@@ -1,0 +1,118 @@
+"""``wither fit`` and ``python -m fitting.volume_curve``: outputs, exit codes, one-line errors."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from wither_jax.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+TARGET = ROOT / "data_synthetic" / "targets" / "sphere_mass_physical_noisy.csv"
+MESH = ROOT / "data_synthetic" / "meshes" / "sphere_r35mm_1k.node"
+RUN = ["--mesh", str(MESH), "--temperature", "30", "--rh", "0.3", "--dt", "86400"]
+
+
+def _one_line_error(capsys) -> str:
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: "), err
+    return err[0]
+
+
+def test_fit_writes_fit_json_plots_and_curve(tmp_path, capsys):
+    out = tmp_path / "fit"
+    rc = main(["fit", "--target", str(TARGET), *RUN, "--fit", "ks,diffusivity", "--out", str(out), "--quiet"])
+    assert rc == 0
+    err = capsys.readouterr().err
+    assert "warning: identifiability" in err and "diffusivity" in err  # D does not shape a mass curve here
+    fit = json.loads((out / "fit.json").read_text())
+    assert set(fit) >= {"params", "converged", "correlation", "stats", "versions", "warnings"}
+    assert fit["converged"] is True
+    ks = fit["params"]["ks"]
+    assert abs(ks["value"] / 20.0 - 1) < 0.05 and ks["ci95"][0] < ks["value"] < ks["ci95"][1]
+    assert fit["params"]["diffusivity"]["ci95"][1] is None  # unbounded: not identifiable
+    assert fit["stats"]["identifiable"] is False and fit["stats"]["result"] == "successful"
+    assert fit["correlation"]["labels"] == ["ks", "diffusivity"]
+    assert "jax" in fit["versions"] and "optimistix" in fit["versions"]
+    curve = np.loadtxt(out / "fitted_curve.csv", delimiter=",", skiprows=1)
+    assert (out / "fitted_curve.csv").read_text().startswith("time_days,mass_g\n")
+    assert curve.shape == (61, 2) and curve[-1, 0] == pytest.approx(60.0)
+    for name in ("fit_overlay.png", "fit_residuals.png", "residuals.csv"):
+        assert (out / name).stat().st_size > 0
+    assert not list(tmp_path.glob(".fit.tmp-*"))
+
+
+def test_fit_hitting_max_steps_writes_what_it_reached(tmp_path, capsys):
+    out = tmp_path / "fit"
+    rc = main(["fit", "--target", str(TARGET), *RUN, "--fit", "ks", "--max-steps", "2", "--out", str(out), "--quiet"])
+    assert rc == 3
+    line = _one_line_error(capsys)
+    assert "did not converge" in line and "nonlinear_max_steps_reached" in line
+    fit = json.loads((out / "fit.json").read_text())
+    assert fit["converged"] is False and fit["stats"]["num_steps"] == 2
+    assert any(w.startswith("not converged") for w in fit["warnings"])
+
+
+def test_volume_curve_script_same_fit(tmp_path, capsys):
+    from fitting.volume_curve import main as script
+
+    out = tmp_path / "script"
+    assert script(["--target", str(TARGET), *RUN, "--fit", "ks,diffusivity", "--out", str(out), "--quiet"]) == 0
+    fit = json.loads((out / "fit.json").read_text())
+    assert abs(fit["params"]["ks"]["value"] / 20.0 - 1) < 0.05
+    assert "warning: identifiability" in capsys.readouterr().err
+    assert script(["--target", str(tmp_path / "missing.csv"), "--fit", "ks", "--out", str(tmp_path / "x")]) == 2
+    assert "not found" in _one_line_error(capsys)
+
+
+BAD_CURVES = {
+    "nan": ("time_days,mass_g\n0,100\n1,nan\n2,98\n", "NaN"),
+    "missing_value": ("time_days\n0\n1\n", "value column"),
+    "missing_time": ("mass_g\n100\n99\n", "time column"),
+    "unknown_column": ("time_days,mass_g,colour\n0,100,1\n1,99,1\n", "unknown column 'colour'"),
+    "non_increasing": ("time_days,mass_g\n0,100\n2,99\n2,98\n", "strictly increasing"),
+    "negative_time": ("time_days,mass_g\n-1,100\n2,99\n", "non-negative"),
+    "single_point": ("time_days,mass_g\n0,100\n", "at least two points"),
+    "non_numeric": ("time_days,mass_g\n0,100\n1,abc\n", "non-numeric"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_CURVES))
+def test_bad_curve_one_line_error(tmp_path, capsys, case):
+    text, expected = BAD_CURVES[case]
+    path = tmp_path / "curve.csv"
+    path.write_text(text)
+    rc = main(["fit", "--target", str(path), "--fit", "ks", "--out", str(tmp_path / "out")])
+    assert rc == 2
+    assert expected in _one_line_error(capsys)
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize(
+    "argv, expected",
+    [
+        (["--fit", "kz"], "unknown parameter 'kz'"),
+        (["--fit", "ks,ks"], "named twice"),
+        (["--fit", "rate"], "no effect in physical mode"),
+        (["--fit", "ks", "--max-steps", "0"], "--max-steps"),
+    ],
+)
+def test_bad_fit_arguments(tmp_path, capsys, argv, expected):
+    rc = main(["fit", "--target", str(TARGET), *argv, "--out", str(tmp_path / "out")])
+    assert rc == 2
+    assert expected in _one_line_error(capsys)
+    assert not (tmp_path / "out").exists()
+
+
+def test_silhouettes_not_available_yet(tmp_path, capsys):
+    rc = main(["fit", "--silhouettes", "manifest.json", "--fit", "ks", "--out", str(tmp_path / "out")])
+    assert rc == 2
+    assert "not available yet" in _one_line_error(capsys)
+
+
+def test_existing_output_refused(tmp_path, capsys):
+    (tmp_path / "out").mkdir()
+    rc = main(["fit", "--target", str(TARGET), "--fit", "ks", "--out", str(tmp_path / "out")])
+    assert rc == 2
+    assert "exists" in _one_line_error(capsys)

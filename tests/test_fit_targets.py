@@ -1,0 +1,124 @@
+"""Target CSVs, parameter names and spaces, skin patches: fast checks, no rollouts."""
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import wither_jax as wj
+
+import fitting
+from wither_jax import WitherInputError
+
+
+def _write(tmp_path, text, name="c.csv"):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def test_units_sigma_comments_and_irregular_times(tmp_path):
+    t = fitting.load_curve(_write(tmp_path, "# a comment\ntime_h,volume_ml,sigma\n0,200,0.5\n1.5,199,0.5\n30,190,1\n"))
+    assert t.quantity == "volume_m3" and t.n == 3
+    np.testing.assert_allclose(t.times_s, [0, 5400, 108000])
+    np.testing.assert_allclose(t.values, [200e-6, 199e-6, 190e-6])
+    np.testing.assert_allclose(t.sigma, [0.5e-6, 0.5e-6, 1e-6])
+    t = fitting.load_curve(_write(tmp_path, "TIME_S,mass_kg\n10,0.15\n20,0.149\n"))
+    assert t.quantity == "mass_kg" and t.sigma is None and t.times_s[0] == 10
+    t = fitting.load_curve(_write(tmp_path, "mass_g,time_days,uncertainty\n150,0,1\n149,2,1\n"))
+    np.testing.assert_allclose(t.values, [0.15, 0.149])
+    np.testing.assert_allclose(t.sigma, [1e-3, 1e-3])
+
+
+def test_write_then_read_round_trip(tmp_path):
+    t = fitting.curve_target([0, 86400, 3 * 86400], [0.15, 0.149, 0.147], "mass_kg", [1e-3] * 3, value_column="mass_g")
+    fitting.write_curve(tmp_path / "r.csv", t, comment="made here")
+    back = fitting.load_curve(tmp_path / "r.csv")
+    np.testing.assert_allclose(back.values, t.values)
+    np.testing.assert_allclose(back.sigma, t.sigma)
+    np.testing.assert_allclose(back.times_s, t.times_s)
+    assert (tmp_path / "r.csv").read_text().splitlines()[1] == "time_days,mass_g,sigma"
+
+
+@pytest.mark.parametrize(
+    "text, expected",
+    [
+        ("time_days,mass_g\n0,100\n1,nan\n", "NaN"),
+        ("time_days,mass_g\n0,100\n1,inf\n", "NaN or infinite"),
+        ("time_days,mass_g,sigma\n0,100,1\n1,99,0\n", "uncertainty"),
+        ("time_days,mass_g,volume_ml\n0,1,1\n1,1,1\n", "exactly one value column"),
+        ("time_days,time_s,mass_g\n0,0,1\n1,1,1\n", "exactly one time column"),
+        ("time_days,mass_g\n0,100\n1,-5\n", "positive"),
+        ("time_days,mass_g\n", "no data rows"),
+        ("", "empty file"),
+        ("time_days,mass_g\n0,100,3\n", "fields"),
+        ("time_days,mass_g\n1,100\n0.5,99\n", "strictly increasing"),
+    ],
+)
+def test_bad_curves(tmp_path, text, expected):
+    with pytest.raises(WitherInputError, match=expected):
+        fitting.load_curve(_write(tmp_path, text))
+
+
+def test_missing_file(tmp_path):
+    with pytest.raises(WitherInputError, match="not found"):
+        fitting.load_curve(tmp_path / "nope.csv")
+
+
+@pytest.fixture(scope="module")
+def model():
+    from pathlib import Path
+
+    return wj.load_model(Path(__file__).resolve().parents[1] / "data_synthetic" / "meshes" / "sphere_r35mm_1k.node")
+
+
+def test_parameter_names():
+    assert fitting.parse_parameter_names("ks, diffusivity") == ("ks", "diffusivity")
+    assert set(fitting.PARAMETERS) == {"ks", "rate", "diffusivity", "shrinkage", "temperature", "rh", "loss_field"}
+    with pytest.raises(WitherInputError, match="unknown parameter 'D'"):
+        fitting.parse_parameter_names("ks,D")
+    with pytest.raises(WitherInputError, match="at least one"):
+        fitting.parse_parameter_names(" , ")
+
+
+def test_parameter_space_maps_log_and_linear(model):
+    fruit = wj.load_fruit("apple")
+    params = wj.make_params(model, fruit, dtype="float64")
+    space = fitting.ParameterSpace.create("ks,shrinkage,rh", params)
+    assert space.size == 3 and list(space.is_log()) == [True, False, False]
+    x = jnp.array([np.log(2.0), 0.5, -1.0])
+    p = space.apply(params, x)
+    assert float(p.ks) == pytest.approx(2 * fruit.ks)
+    assert float(p.shrinkage) == pytest.approx(float(params.shrinkage) + 0.05)
+    assert float(p.rh) == pytest.approx(0.5)
+    np.testing.assert_allclose(space.to_x(space.values(x)), x, atol=1e-12)
+    # Bounds clip: rh cannot leave [0, 1].
+    assert float(space.apply(params, jnp.array([0.0, 0.0, 100.0])).rh) == 1.0
+    assert space.at_bounds(np.array([0.0, 0.0, 100.0])) == ["rh"]
+    with pytest.raises(WitherInputError, match="no effect in physical mode"):
+        fitting.ParameterSpace.create("rate", params)
+    starts = fitting.latin_hypercube_starts(space, 8, seed=3)
+    lo, hi = space.start_box()
+    assert starts.shape == (8, 3) and np.all(starts >= lo) and np.all(starts <= hi)
+    # A Latin hypercube puts one start in each of the 8 strata of every axis.
+    strata = np.floor((starts - lo) / (hi - lo) * 8).astype(int)
+    assert all(sorted(strata[:, j]) == list(range(8)) for j in range(3))
+
+
+def test_patches_seeded_adjacent_and_smooth(model):
+    a = fitting.make_patches(model, 32, seed=1)
+    b = fitting.make_patches(model, 32, seed=1)
+    assert a.n_patches == 32 and a.face_patch.shape == (model.n_faces,)
+    np.testing.assert_array_equal(a.face_patch, b.face_patch)
+    assert set(np.asarray(a.face_patch).tolist()) == set(range(32))  # no empty patch
+    assert a.adjacency.shape[0] >= 32 and np.all(a.adjacency[:, 0] < a.adjacency[:, 1])
+    skin = np.asarray(wj.face_areas(jnp.asarray(model.rest_nodes), jnp.asarray(model.boundary_faces)))
+    np.testing.assert_allclose(a.area.sum(), skin.sum(), rtol=1e-9)
+    m = jnp.arange(32.0)
+    np.testing.assert_array_equal(fitting.patch_to_faces(a, m), np.asarray(a.face_patch, float))
+    assert float(jnp.sum(fitting.smoothness_residuals(a, jnp.zeros(32) + 0.3, 1.0) ** 2)) == 0.0
+    assert float(jnp.sum(fitting.smoothness_residuals(a, m, 1.0) ** 2)) > 0.0
+    with pytest.raises(WitherInputError, match="patches"):
+        fitting.make_patches(model, 0)
+    params = wj.make_params(model, wj.load_fruit("apple"), dtype="float64")
+    space = fitting.ParameterSpace.create("loss_field", params, a)
+    p = space.apply(params, jnp.log(m + 1.0))
+    np.testing.assert_allclose(p.loss_multiplier, np.asarray(a.face_patch) + 1.0)
