@@ -5,7 +5,6 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 OUT    ?= out
 export PYOPENGL_PLATFORM ?= egl
-export MPLBACKEND ?= Agg
 
 .PHONY: install demo test bench clean system-deps
 

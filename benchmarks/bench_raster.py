@@ -2,7 +2,8 @@
 
     python benchmarks/bench_raster.py [--reps 9]
 
-A 5120-face deformed icosphere at 128x128, and a smaller case where the
+A 5120-face deformed icosphere at 128x128 (faces binned into a flat, tile-sorted
+list of (tile, face) pairs sized by `tile_pairs` + 25 %), and a smaller case where the
 brute-force (every face x every pixel) silhouette is affordable, for the
 ratio. Times are medians after compilation, float32 (the library default).
 """
@@ -21,7 +22,7 @@ import numpy as np
 import trimesh
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # run from a checkout
-from fitting import camera_from_description, soft_iou_loss, soft_silhouette, tile_occupancy  # noqa: E402
+from fitting import camera_from_description, soft_iou_loss, soft_silhouette, tile_occupancy, tile_pairs  # noqa: E402
 from fitting._raster import _soft_silhouette_dense  # noqa: E402
 
 
@@ -47,12 +48,13 @@ def _case(subdivisions, size, reps, sigma, with_dense, cull):
     v, f = _mesh(subdivisions)
     cam = camera_from_description(3.0, 20.0, 30.0, 0.8, size, size)
     occ = tile_occupancy(v, f, cam, sigma=sigma, cull_backfaces=cull)
-    cap = -(-int(occ * 1.25) // 16) * 16  # a margin for vertices that move during a fit
+    pairs = tile_pairs(v, f, cam, sigma=sigma, cull_backfaces=cull)
+    cap = -(-int(pairs * 1.25) // 256) * 256  # a margin for vertices that move during a fit
     target = np.asarray(soft_silhouette(v * 0.9, f, cam, sigma=sigma)) > 0.5
-    kw = dict(sigma=sigma, max_faces_per_tile=cap, cull_backfaces=cull)
+    kw = dict(sigma=sigma, max_pairs=cap, cull_backfaces=cull)
     fwd = jax.jit(lambda x: soft_silhouette(x, f, cam, **kw))
     vg = jax.jit(jax.value_and_grad(lambda x: soft_iou_loss(soft_silhouette(x, f, cam, **kw), target)))
-    row = dict(faces=int(f.shape[0]), size=size, cull=cull, cap=cap, occ=occ,
+    row = dict(faces=int(f.shape[0]), size=size, cull=cull, cap=cap, occ=occ, pairs=pairs,
                fwd=_median_ms(fwd, v, reps=reps), grad=_median_ms(vg, v, reps=reps))
     if with_dense:
         dfwd = jax.jit(lambda x: _soft_silhouette_dense(x, f, cam, sigma=sigma, cull_backfaces=cull))
@@ -77,14 +79,14 @@ def main():
         _case(4, 128, args.reps, args.sigma, False, True),
         _case(3, 64, args.reps, args.sigma, True, False),
     ]
-    print("| faces | image | cull | capacity (occupancy) | forward ms | fwd+grad ms | brute fwd ms | brute fwd+grad ms "
+    print("| faces | image | cull | pair capacity (pairs; busiest tile) | forward ms | fwd+grad ms | brute fwd ms | brute fwd+grad ms "
           "| speed-up fwd / fwd+grad | max abs diff |")
     print("|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         dense = ("%.1f | %.1f | %.0fx / %.0fx | %.1e" % (r["dense_fwd"], r["dense_grad"], r["dense_fwd"] / r["fwd"],
                                                       r["dense_grad"] / r["grad"], r["max_abs_diff"])
                  if "dense_fwd" in r else "- | - | - | -")
-        print(f"| {r['faces']} | {r['size']}x{r['size']} | {r['cull']} | {r['cap']} ({r['occ']}) | {r['fwd']:.1f} "
+        print(f"| {r['faces']} | {r['size']}x{r['size']} | {r['cull']} | {r['cap']} ({r['pairs']}; {r['occ']}) | {r['fwd']:.1f} "
               f"| {r['grad']:.1f} | {dense} |")
 
 

@@ -3,7 +3,7 @@
 from ._camera import Camera, camera_from_description, look_at, orbit_cameras, project, world_to_camera
 from ._manifest import Observation, load_manifest, read_mask, write_manifest, write_mask
 from ._masks import masks_from_photos, photo_to_mask
-from ._raster import hard_silhouette, soft_silhouette, tile_occupancy
+from ._raster import hard_silhouette, soft_silhouette, tile_occupancy, tile_pairs
 from ._silhouette_loss import boundary_distance_map, contour_loss, soft_iou_loss
 
 # Curve fitting (targets, parameters, skin patches, solvers, reports).
@@ -15,3 +15,6 @@ from ._objective import CurveData, CurveObjective, curve_data
 from ._solve import METHODS, SolveResult, column_scales, evaluate, jacobian, latin_hypercube_starts, pick_method, solve
 from ._report import FitReport, analyse, fit_json, plot_fit, versions, write_fit_json, write_fitted_curve, write_residuals
 from ._fit_curve import fit_curve
+
+# Silhouette fitting (masks over time from several cameras).
+from ._silhouette_fit import SilhouetteData, SilhouetteFit, SilhouetteObjective, fit_silhouettes, plot_overlays, silhouette_data

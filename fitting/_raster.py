@@ -27,15 +27,20 @@ Conventions (documented choices):
   vertices cannot overflow float32.
 
 Tiling: the image is cut into `tile_size`-square tiles; each call re-bins the
-faces from the current (stop_gradient'ed) vertex positions into a fixed-size
-list of at most `max_faces_per_tile` candidates per tile (padded with a dummy
-face), so shapes are static, the function jits once per (face count, image
-size) and faces may move between tiles during a fit. If some tile has more
-candidates than `max_faces_per_tile`, the result is still exact: a slower path
-(every face against every pixel, one tile at a time, rematerialised in the
-backward pass) is taken instead, decided inside jit with `lax.cond`. Use
-`tile_occupancy` to choose a capacity that avoids that path. (Under `vmap` the
-`cond` would evaluate both paths; loop over cameras instead.)
+faces from the current (stop_gradient'ed) vertex positions into one flat list
+of candidate (tile, face) pairs, sorted by tile, of static length `max_pairs`
+(default `max_faces_per_tile * n_tiles`, padded with a dummy face); per-pair
+terms are aggregated per tile with a sorted segment sum. Work is proportional
+to the *total* number of pairs, not to n_tiles x the busiest tile's count.
+Shapes are static, the function jits once per (face count, image size) and
+faces may move between tiles during a fit. If the pairs overflow the list,
+the result is still exact: a slower path (every face against every pixel, one
+tile at a time, rematerialised in the backward pass so that reverse mode does
+not keep its faces x pixels residuals) is taken instead, decided inside jit
+with `lax.cond`. `tile_pairs` counts the pairs a mesh needs. (Under `vmap`
+with a batched mesh the `cond` would evaluate both paths; loop instead.)
+`autodiff="forward"` uses plain JAX (for jvp/jacfwd) instead of the
+hand-written VJP.
 """
 
 from __future__ import annotations
@@ -120,28 +125,31 @@ def _soft_terms(tri, orient, valid, px, py, sigma):
     return jnp.where(keep, -jax.nn.softplus(s), 0.0), (inside, per_edge, d2, keep, s)
 
 
-@jax.custom_vjp
-def _soft_tiles(tri: Float[Array, "T K 6"], orient: Float[Array, "T K"], valid: Bool[Array, "T K"],
-                px: Float[Array, "T P"], py: Float[Array, "T P"], sigma) -> Float[Array, "T P"]:
-    """Soft silhouette of each tile's pixels from that tile's K faces."""
-    terms, _ = _soft_terms(tri[:, :, None, :], orient[:, :, None], valid[:, :, None],
-                           px[:, None, :], py[:, None, :], sigma)
-    return -jnp.expm1(jnp.sum(terms, axis=1))
+def _soft_pairs_impl(tri: Float[Array, "Q 6"], orient: Float[Array, " Q"], valid: Bool[Array, " Q"],
+                     px: Float[Array, "Q P"], py: Float[Array, "Q P"], tile_id: Int[Array, " Q"], n_tiles: int,
+                     sigma) -> Float[Array, "T P"]:
+    """Soft silhouette of every tile's pixels from a flat, tile-sorted list of
+    (tile, face) pairs: per-pair log(1 - D) summed per tile (a segment sum)."""
+    terms, _ = _soft_terms(tri[:, None, :], orient[:, None], valid[:, None], px, py, sigma)
+    acc = jax.ops.segment_sum(terms, tile_id, num_segments=n_tiles, indices_are_sorted=True)
+    return -jnp.expm1(acc)
 
 
-def _soft_tiles_fwd(tri, orient, valid, px, py, sigma):
-    out = _soft_tiles(tri, orient, valid, px, py, sigma)
-    return out, (tri, orient, valid, px, py, sigma, out)
+_soft_pairs = jax.custom_vjp(_soft_pairs_impl, nondiff_argnums=(6,))
 
 
-def _soft_tiles_bwd(res, g):
-    # Hand-written: XLA's autodiff of the (T, K, P) expression graph is ~10x
+def _soft_pairs_fwd(tri, orient, valid, px, py, tile_id, n_tiles, sigma):
+    out = _soft_pairs_impl(tri, orient, valid, px, py, tile_id, n_tiles, sigma)
+    return out, (tri, orient, valid, px, py, tile_id, sigma, out)
+
+
+def _soft_pairs_bwd(n_tiles, res, g):
+    # Hand-written: XLA's autodiff of the (Q, P) expression graph is ~10x
     # slower than this single fused pass. Gradient w.r.t. the triangles only.
-    tri, orient, valid, px, py, sigma, out = res
-    _, (inside, per_edge, d2, keep, s) = _soft_terms(
-        tri[:, :, None, :], orient[:, :, None], valid[:, :, None], px[:, None, :], py[:, None, :], sigma)
+    tri, orient, valid, px, py, tile_id, sigma, out = res
+    _, (inside, per_edge, d2, keep, s) = _soft_terms(tri[:, None, :], orient[:, None], valid[:, None], px, py, sigma)
     # dL/d(d2) = g * dS/dterm * dterm/ds * ds/dd2 = g (1 - S) sigmoid(s) (+-1/sigma)
-    gs = (g * (1.0 - out))[:, None, :]
+    gs = (g * (1.0 - out))[tile_id]
     coef = jnp.where(keep, gs * jax.nn.sigmoid(s) * jnp.where(inside, 1.0, -1.0) / sigma, 0.0)
     # Envelope theorem: d(d2)/dv_k = -2 (1 - t) r, d(d2)/dv_{k+1} = -2 t r on the closest edge.
     closest = [per_edge[0][3] == d2, None, None]
@@ -159,17 +167,27 @@ def _soft_tiles_bwd(res, g):
     parts = [jnp.broadcast_to(a, coef.shape) for k in range(3) for a in (gx[k], gy[k])]
     # One variadic reduction: separate sums would each recompute the pair geometry.
     sums = jax.lax.reduce(parts, [jnp.zeros((), coef.dtype)] * 6,
-                          lambda x, y: [a + b for a, b in zip(x, y)], (2,))
+                          lambda x, y: [a + b for a, b in zip(x, y)], (1,))
     dtri = jnp.stack(sums, axis=-1)
-    return dtri.astype(tri.dtype), None, None, None, None, None
+    return dtri.astype(tri.dtype), None, None, None, None, None, None
 
 
-_soft_tiles.defvjp(_soft_tiles_fwd, _soft_tiles_bwd)
+_soft_pairs.defvjp(_soft_pairs_fwd, _soft_pairs_bwd)
 
 
-def _hard_tiles(tri, orient, valid, px, py, sigma):
-    inside, _ = _pair_geometry(tri[:, :, None, :], orient[:, :, None], px[:, None, :], py[:, None, :], False)
-    return jnp.any(inside & valid[:, :, None], axis=1)
+def _hard_pairs(tri, orient, valid, px, py, tile_id, n_tiles, sigma):
+    inside, _ = _pair_geometry(tri[:, None, :], orient[:, None], px, py, False)
+    hit = (inside & valid[:, None]).astype(jnp.int32)
+    return jax.ops.segment_max(hit, tile_id, num_segments=n_tiles, indices_are_sorted=True) > 0
+
+
+def _dense_tile(tri, orient, valid, px, py, sigma, hard: bool, forward: bool):
+    """Every face against the pixels of one tile (the exact fallback)."""
+    n = tri.shape[0]
+    tid = jnp.zeros((n,), jnp.int32)
+    pxq, pyq = jnp.broadcast_to(px, (n, px.shape[0])), jnp.broadcast_to(py, (n, py.shape[0]))
+    fn = _hard_pairs if hard else (_soft_pairs_impl if forward else _soft_pairs)
+    return fn(tri, orient, valid, pxq, pyq, tid, 1, sigma)[0]
 
 
 # -------------------------------------------------------------- the tiling
@@ -185,8 +203,8 @@ def _tile_grid(width: int, height: int, tile: int, dtype):
     return nty, ntx, jnp.asarray(px), jnp.asarray(py)
 
 
-def _bin_faces(tri, valid, radius, nty: int, ntx: int, tile: int, capacity: int):
-    """Candidate faces per tile (stop_gradient'ed; dummy index F pads)."""
+def _overlap(tri, valid, radius, nty: int, ntx: int, tile: int):
+    """(n_tiles, F) whether a face's (cutoff-grown) bounding box reaches a tile's pixel centres."""
     tri, radius = jax.lax.stop_gradient((tri, radius))
     xs, ys = tri[:, 0::2], tri[:, 1::2]
     lox, hix = xs.min(1) - radius, xs.max(1) + radius
@@ -196,18 +214,27 @@ def _bin_faces(tri, valid, radius, nty: int, ntx: int, tile: int, capacity: int)
     cy0 = jnp.arange(nty) * tile + 0.5
     ox = (hix[None, :] >= cx0[:, None]) & (lox[None, :] <= cx0[:, None] + (tile - 1))
     oy = (hiy[None, :] >= cy0[:, None]) & (loy[None, :] <= cy0[:, None] + (tile - 1))
-    over = (oy[:, None, :] & ox[None, :, :] & valid).reshape(nty * ntx, -1)
-    csum = jnp.cumsum(over, axis=1, dtype=jnp.int32)
-    counts = csum[:, -1]
-    # k-th candidate of a tile = first face where the running count reaches k+1
-    # (F, the dummy, once the tile has fewer than k+1 candidates).
-    ks = jnp.arange(1, capacity + 1, dtype=jnp.int32)
-    lists = jax.vmap(lambda c: jnp.searchsorted(c, ks, side="left"))(csum)
-    return lists, counts
+    return (oy[:, None, :] & ox[None, :, :] & valid).reshape(nty * ntx, -1)
+
+
+def _bin_pairs(tri, valid, radius, nty: int, ntx: int, tile: int, max_pairs: int):
+    """A flat list of candidate (tile, face) pairs, sorted by tile (stop_gradient'ed).
+
+    Row-major order of the (tile, face) overlap matrix is tile-sorted, so the
+    per-tile aggregation is a sorted segment sum. The list is padded to
+    `max_pairs` with (last tile, dummy face F), which contributes nothing.
+    Returns (tile_id, face_id, total pairs, largest per-tile count)."""
+    over = _overlap(tri, valid, radius, nty, ntx, tile)
+    n_faces = over.shape[1]
+    counts = jnp.sum(over, axis=1, dtype=jnp.int32)
+    flat = jnp.nonzero(over.reshape(-1), size=max_pairs, fill_value=over.size)[0]
+    tile_id = jnp.minimum(flat // n_faces, nty * ntx - 1).astype(jnp.int32)
+    face_id = jnp.where(flat < over.size, flat % n_faces, n_faces).astype(jnp.int32)
+    return tile_id, face_id, jnp.sum(counts), jnp.max(counts)
 
 
 def _raster_impl(vertices, faces, camera: Camera, sigma, *, capacity: int, tile: int,
-                 cull_backfaces: bool, hard: bool, dense: bool):
+                 cull_backfaces: bool, hard: bool, dense: bool, forward: bool = False):
     width, height = camera.width, camera.height
     pix, depth = project(camera, vertices)
     pix = jnp.clip(pix, -_COORD_CLAMP, _COORD_CLAMP)
@@ -215,28 +242,44 @@ def _raster_impl(vertices, faces, camera: Camera, sigma, *, capacity: int, tile:
     sigma = jnp.asarray(sigma, tri.dtype)
     radius = 0.0 if hard else jnp.sqrt(CUTOFF * sigma)
     nty, ntx, px, py = _tile_grid(width, height, tile, tri.dtype)
-    per_tiles = _hard_tiles if hard else _soft_tiles
+    n_tiles = nty * ntx
 
-    def slow(_):
+    @jax.checkpoint
+    def slow_impl(tri, orient, valid, sigma):
         # Every face against one tile at a time.
-        one = lambda pxy: per_tiles(tri[None], orient[None], valid[None], pxy[0][None], pxy[1][None], sigma)[0]
+        one = lambda pxy: _dense_tile(tri, orient, valid, pxy[0], pxy[1], sigma, hard, forward)  # noqa: E731
         return jax.lax.map(one, (px, py))
+
+    # Rematerialised: under reverse mode `cond` keeps the residuals of both
+    # branches (zero-filled for the branch not taken), and the slow branch's
+    # would be faces x pixels; checkpointed, they are only its inputs.
+    slow = lambda _: slow_impl(tri, orient, valid, sigma)  # noqa: E731
 
     if dense:
         out = slow(None)
     else:
-        lists, counts = _bin_faces(tri, valid, radius, nty, ntx, tile, capacity)
+        tile_id, face_id, total, _ = _bin_pairs(tri, valid, radius, nty, ntx, tile, capacity)
 
         def fast(_):
-            t, o, v = (a[lists] for a in _pad_dummy(tri, orient, valid))
-            return per_tiles(t, o, v, px, py, sigma)
+            t, o, v = (a[face_id] for a in _pad_dummy(tri, orient, valid))
+            fn = _hard_pairs if hard else (_soft_pairs_impl if forward else _soft_pairs)
+            return fn(t, o, v, px[tile_id], py[tile_id], tile_id, n_tiles, sigma)
 
-        out = jax.lax.cond(jnp.max(counts) <= capacity, fast, slow, None)
+        out = jax.lax.cond(total <= capacity, fast, slow, None)
     img = out.reshape(nty, ntx, tile, tile).transpose(0, 2, 1, 3).reshape(nty * tile, ntx * tile)
     return img[:height, :width]
 
 
-_raster_jit = jax.jit(_raster_impl, static_argnames=("capacity", "tile", "cull_backfaces", "hard", "dense"))
+_raster_jit = jax.jit(_raster_impl, static_argnames=("capacity", "tile", "cull_backfaces", "hard", "dense", "forward"))
+
+
+def _pair_capacity(camera, tile, max_faces_per_tile, max_pairs):
+    n_tiles = (-(-camera.height // tile)) * (-(-camera.width // tile))
+    if max_pairs is None:
+        return int(max_faces_per_tile) * n_tiles
+    if isinstance(max_pairs, bool) or not isinstance(max_pairs, (int, np.integer)) or max_pairs < 1:
+        raise WitherInputError(f"max_pairs must be a positive integer, got {max_pairs!r}")
+    return int(max_pairs)
 
 
 # ------------------------------------------------------------------ public
@@ -274,9 +317,11 @@ def soft_silhouette(
     camera: Camera,
     *,
     sigma: float = 0.5,
-    max_faces_per_tile: int = 256,
+    max_faces_per_tile: int = 64,
     tile_size: int = 8,
     cull_backfaces: bool = False,
+    max_pairs: int | None = None,
+    autodiff: str = "reverse",
 ) -> Float[Array, "H W"]:
     """Soft silhouette (SoftRas aggregation) of a mesh seen by `camera`.
 
@@ -286,17 +331,27 @@ def soft_silhouette(
         camera: a `Camera`; the image is (camera.height, camera.width).
         sigma: sharpness in squared pixels (smaller: sharper). The 0.5 level
             set tends to the hard silhouette as sigma -> 0.
-        max_faces_per_tile: capacity of each tile's candidate list (speed
-            only: overflow falls back to an exact but slow path).
+        max_faces_per_tile: mean capacity per tile: the flat (tile, face)
+            candidate list holds `max_faces_per_tile * n_tiles` pairs (speed
+            only: overflow falls back to an exact but slow path). A value at
+            least `tile_occupancy` always fits.
         tile_size: tile edge in pixels.
         cull_backfaces: drop faces that are clockwise on screen (see module doc).
+        max_pairs: the pair list's length, overriding `max_faces_per_tile`
+            (`tile_pairs` counts the pairs a mesh needs; add a margin).
+        autodiff: ``"reverse"`` (hand-written VJP, for `jax.grad`) or
+            ``"forward"`` (plain JAX, for `jax.jvp` / `jax.jacfwd`; a
+            custom-VJP function cannot be forward-differentiated).
 
     Returns:
         (H, W) array in [0, 1].
     """
+    if autodiff not in ("reverse", "forward"):
+        raise WitherInputError(f"autodiff must be 'reverse' or 'forward', got {autodiff!r}")
     vertices, faces, camera = _prepare(vertices, faces, camera, sigma, max_faces_per_tile, tile_size, False)
-    return _raster_jit(vertices, faces, camera, sigma, capacity=int(max_faces_per_tile), tile=int(tile_size),
-                       cull_backfaces=bool(cull_backfaces), hard=False, dense=False)
+    cap = _pair_capacity(camera, int(tile_size), max_faces_per_tile, max_pairs)
+    return _raster_jit(vertices, faces, camera, sigma, capacity=cap, tile=int(tile_size),
+                       cull_backfaces=bool(cull_backfaces), hard=False, dense=False, forward=autodiff == "forward")
 
 
 def hard_silhouette(
@@ -304,21 +359,23 @@ def hard_silhouette(
     faces: Int[ArrayLike, "F 3"],
     camera: Camera,
     *,
-    max_faces_per_tile: int = 256,
+    max_faces_per_tile: int = 64,
     tile_size: int = 8,
     cull_backfaces: bool = False,
+    max_pairs: int | None = None,
 ) -> Bool[Array, "H W"]:
     """Binary silhouette: pixel centres inside any projected (valid) triangle.
 
     Arguments:
-        vertices, faces, camera, max_faces_per_tile, tile_size, cull_backfaces:
+        vertices, faces, camera, max_faces_per_tile, tile_size, cull_backfaces, max_pairs:
             as in `soft_silhouette`.
 
     Returns:
         (H, W) boolean array (no gradient).
     """
     vertices, faces, camera = _prepare(vertices, faces, camera, 1.0, max_faces_per_tile, tile_size, True)
-    return _raster_jit(jax.lax.stop_gradient(vertices), faces, camera, 1.0, capacity=int(max_faces_per_tile),
+    cap = _pair_capacity(camera, int(tile_size), max_faces_per_tile, max_pairs)
+    return _raster_jit(jax.lax.stop_gradient(vertices), faces, camera, 1.0, capacity=cap,
                        tile=int(tile_size), cull_backfaces=bool(cull_backfaces), hard=True, dense=False)
 
 
@@ -335,8 +392,8 @@ def _occupancy_impl(vertices, faces, camera, sigma, tile, cull_backfaces):
     pix = jnp.clip(pix, -_COORD_CLAMP, _COORD_CLAMP)
     tri, _, valid = _face_data(pix, depth, faces, camera.znear, camera.zfar, cull_backfaces)
     nty, ntx, _, _ = _tile_grid(camera.width, camera.height, tile, tri.dtype)
-    _, counts = _bin_faces(tri, valid, jnp.sqrt(CUTOFF * sigma), nty, ntx, tile, 1)
-    return jnp.max(counts)
+    counts = jnp.sum(_overlap(tri, valid, jnp.sqrt(CUTOFF * sigma), nty, ntx, tile), axis=1, dtype=jnp.int32)
+    return jnp.max(counts), jnp.sum(counts)
 
 
 def tile_occupancy(
@@ -355,8 +412,23 @@ def tile_occupancy(
             `soft_silhouette`.
 
     Returns:
-        The smallest `max_faces_per_tile` that keeps `soft_silhouette` on its
-        fast path for these vertices (leave a margin if vertices will move).
+        A `max_faces_per_tile` that keeps `soft_silhouette` on its fast path
+        for these vertices (the pair list needs only `tile_pairs` entries;
+        leave a margin if vertices will move).
     """
     vertices, faces, camera = _prepare(vertices, faces, camera, sigma, 1, tile_size, False)
-    return int(_occupancy_impl(vertices, faces, camera, sigma, int(tile_size), bool(cull_backfaces)))
+    return int(_occupancy_impl(vertices, faces, camera, sigma, int(tile_size), bool(cull_backfaces))[0])
+
+
+def tile_pairs(
+    vertices: Float[ArrayLike, "V 3"],
+    faces: Int[ArrayLike, "F 3"],
+    camera: Camera,
+    *,
+    sigma: float = 0.5,
+    tile_size: int = 8,
+    cull_backfaces: bool = False,
+) -> int:
+    """Number of candidate (tile, face) pairs: the smallest `max_pairs` of the fast path (call outside jit)."""
+    vertices, faces, camera = _prepare(vertices, faces, camera, sigma, 1, tile_size, False)
+    return int(_occupancy_impl(vertices, faces, camera, sigma, int(tile_size), bool(cull_backfaces))[1])

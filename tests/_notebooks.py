@@ -1,5 +1,6 @@
 """Execute a notebook of notebooks/ with nbclient and collect its errors."""
 
+import os
 from pathlib import Path
 
 import nbformat
@@ -15,6 +16,8 @@ def run_notebook(name: str, workdir: Path, timeout: int = 600) -> list[dict]:
         The outputs of its code cells; raises if a cell fails.
     """
     nb = nbformat.read(NOTEBOOKS / name, as_version=4)
+    # The kernel inherits our environment; a forced non-inline backend would hide the plots.
+    os.environ.pop("MPLBACKEND", None)
     NotebookClient(nb, kernel_name="python3", timeout=timeout, resources={"metadata": {"path": str(workdir)}}).execute()
     outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])]
     assert not [o for o in outputs if o.get("output_type") == "error"]

@@ -105,10 +105,11 @@ def test_bad_fit_arguments(tmp_path, capsys, argv, expected):
     assert not (tmp_path / "out").exists()
 
 
-def test_silhouettes_not_available_yet(tmp_path, capsys):
-    rc = main(["fit", "--silhouettes", "manifest.json", "--fit", "ks", "--out", str(tmp_path / "out")])
+def test_silhouettes_with_a_missing_manifest(tmp_path, capsys):
+    rc = main(["fit", "--silhouettes", str(tmp_path / "manifest.json"), "--fit", "ks", "--out", str(tmp_path / "out")])
     assert rc == 2
-    assert "not available yet" in _one_line_error(capsys)
+    assert "manifest" in _one_line_error(capsys)
+    assert not (tmp_path / "out").exists()
 
 
 def test_existing_output_refused(tmp_path, capsys):

@@ -1,4 +1,4 @@
-"""``wither fit``: fit simulation parameters to a mass/volume curve (and, later, silhouettes).
+"""``wither fit``: fit simulation parameters to a mass/volume curve or to silhouettes over time.
 
 The simulate flags fix everything that is not fitted and give the start of
 what is. Writes ``DIR/fit.json``, ``fitted_curve.csv``, ``residuals.csv`` and
@@ -37,7 +37,9 @@ def add_fit_arguments(p) -> None:
 
 def register(sub) -> None:
     p = sub.add_parser("fit", help="fit parameters to a mass/volume curve (and silhouettes)")
-    p.add_argument("--silhouettes", default=None, metavar="MANIFEST.json", help="masks over time (not available yet)")
+    p.add_argument("--silhouettes", default=None, metavar="MANIFEST.json", help="silhouette manifest: cameras and timed masks (fits silhouettes instead of a curve)")
+    p.add_argument("--sigma", type=float, default=0.05, help="soft-rasteriser sharpness for --silhouettes, px^2 (default 0.05)")
+    p.add_argument("--contour-weight", type=float, default=0.0, help="weight of the distance-transform contour term for --silhouettes (default 0)")
     add_fit_arguments(p)
     p.set_defaults(run=run)
 
@@ -45,7 +47,11 @@ def register(sub) -> None:
 def run(args) -> int:
     """Run a fit from parsed arguments; returns the exit status."""
     if getattr(args, "silhouettes", None) is not None:
-        raise WitherInputError("--silhouettes is not available yet (the silhouette fit is not wired into wither fit); fit a curve with --target")
+        if args.target is not None:
+            raise WitherInputError("give --target or --silhouettes, not both (a joint fit is not implemented)")
+        from fitting.silhouettes import run_silhouette_fit
+
+        return run_silhouette_fit(args)
     if args.target is None:
         raise WitherInputError("give a target curve with --target CURVE.csv")
     import fitting

@@ -1,0 +1,180 @@
+"""Synthetic silhouette targets for the silhouette fits, made honestly.
+
+    python data_synthetic/make_silhouette_targets.py [--out data_synthetic/targets/pear_silhouettes]
+
+* the ground truth runs on a *finer and differently tetrahedralised* mesh than
+  the one fitted: the committed pear surface (2.2k skin faces) tetrahedralised
+  by fTetWild at a 6 mm edge length (~5k tets), while fits use the same
+  procedural pear re-sampled at a coarser surface resolution (`pear_surface`,
+  default 12 x 16 -> 352 faces, ~1k tets);
+* masks are rendered with **pyrender** (`tests/_pyrender_utils.py`'s
+  coverage-resolved white-on-black render), not with the JAX rasteriser;
+* boundary jitter: every pixel within 1 px of the mask's boundary flips with
+  probability `jitter` (seeded), i.e. a random 1 px erosion/dilation.
+
+The manifest follows `fitting._manifest` (cameras in pyrender's convention,
+masks as PNGs relative to it); ``truth.json`` beside it records the truth.
+Only the small default target (2 views x 4 times at 96^2) is stored in git;
+tests regenerate what they need.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+
+import numpy as np  # noqa: E402
+import trimesh  # noqa: E402
+from scipy import ndimage  # noqa: E402
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(HERE))
+
+import make_fruits as mf  # noqa: E402
+import wither_jax as wj  # noqa: E402
+from fitting import Observation, camera_from_description, write_manifest, write_mask  # noqa: E402
+
+PEAR_OBJ = HERE / "fruits" / "pear" / "surface.obj"
+PEAR = wj.Fruit(name="pear", water_content=0.84, ks=80.0, density=1000.0, diameter_m=0.0525,
+                source="data_synthetic/fruits/pear/fruit.toml (assumed)")
+# An exaggerated drying climate so that silhouettes change by several pixels.
+CLIMATE = dict(mode="physical", temperature=35.0, rh=0.1)
+TRUTH = dict(ks=80.0, diffusivity=5e-11)
+DAY = 86400.0
+
+
+def pear_surface(n_lat: int = 12, n_lon: int = 16) -> trimesh.Trimesh:
+    """The procedural pear of `make_fruits.py` re-sampled at another resolution (same seed, same
+    placement and scale as the committed 32 x 44 surface)."""
+    rng = np.random.default_rng([mf.SEED, sorted(mf.FRUITS).index("pear")])
+    shape = mf.pear_shape(rng)
+    vh, *_ = mf.revolve(shape, 32, 44)
+    centre = (vh.max(0) + vh.min(0)) / 2
+    scale = 0.09 / (vh.max(0) - vh.min(0))[2]
+    v, f, _, _ = mf.revolve(shape, n_lat, n_lon)
+    m = trimesh.Trimesh((v - centre) * scale, f, process=False)
+    if m.volume < 0:
+        m = trimesh.Trimesh(m.vertices, f[:, ::-1], process=False)
+    assert m.is_watertight and m.volume > 0
+    return m
+
+
+def fit_model(cache_dir: str | os.PathLike, n_lat: int = 12, n_lon: int = 16, edge_length: float = 0.012) -> wj.Model:
+    """The coarse model that fits use (surface written to ``cache_dir``, tetrahedralised, cached there)."""
+    cache_dir = Path(cache_dir)
+    cache_dir.mkdir(parents=True, exist_ok=True)
+    path = cache_dir / f"pear_{n_lat}x{n_lon}.obj"
+    if not path.exists():
+        pear_surface(n_lat, n_lon).export(path)
+    return wj.load_model(path, edge_length=edge_length)
+
+
+def truth_model(edge_length: float = 0.006) -> wj.Model:
+    """The fine ground-truth model: the committed pear surface, fTetWild at ``edge_length``."""
+    return wj.load_model(PEAR_OBJ, edge_length=edge_length)
+
+
+def cameras(size: int = 96, n_views: int = 2, distance: float = 0.2, yfov: float = 0.55):
+    """``n_views`` cameras around the upright (z-up) pear, alternating elevations 0 and 35 degrees."""
+    out = []
+    for i in range(n_views):
+        out.append(camera_from_description(distance, 35.0 * (i % 2), 360.0 * i / n_views + 20.0, yfov, size, size,
+                                           name=f"view{i}", up=(0.0, 0.0, 1.0)))
+    return out
+
+
+def render_mask(vertices, faces, camera):
+    """pyrender's mask of a triangle mesh (coverage >= 1/2)."""
+    sys.path.insert(0, str(ROOT / "tests"))
+    from _pyrender_utils import render_mask as _render
+
+    return _render(trimesh.Trimesh(np.asarray(vertices, np.float64), np.asarray(faces), process=False), camera)
+
+
+def jitter_boundary(mask, rng, p: float = 0.3):
+    """Flip each pixel within 1 px of the boundary with probability ``p`` (random 1 px erosion/dilation)."""
+    m = np.asarray(mask, bool)
+    ring = ndimage.binary_dilation(m) & ~ndimage.binary_erosion(m)
+    flip = ring & (rng.random(m.shape) < p)
+    out = m ^ flip
+    lab, n = ndimage.label(out)
+    if n > 1:  # keep the fruit one piece, as a photo mask would be
+        out = lab == (1 + np.argmax(ndimage.sum(out, lab, range(1, n + 1))))
+    return ndimage.binary_fill_holes(out)
+
+
+def simulate_truth(model, times_s, *, dt: float = 2 * DAY, loss_multiplier=None, **overrides):
+    """Skin positions of the ground-truth run at ``times_s`` (each a multiple of ``dt``)."""
+    import jax.numpy as jnp
+
+    kw = dict(CLIMATE, **TRUTH)
+    kw.update(overrides)
+    params = wj.make_params(model, PEAR, dt=dt, dtype=jnp.float64, loss_multiplier=loss_multiplier, **kw)
+    n = int(round(max(times_s) / dt))
+    _, curve = wj.rollout(model, params, wj.init_state(model, params), n, 1, save_fields=True)
+    idx = [int(round(t / dt)) for t in times_s]
+    return [np.asarray(curve.positions[i]) for i in idx], curve
+
+
+def write_targets(out: str | os.PathLike, model, times_s, cams, *, seed: int = 0, jitter: float = 0.3, truth: dict | None = None,
+                  **sim) -> Path:
+    """Render the truth at ``times_s`` from ``cams``, jitter, write masks + ``manifest.json`` + ``truth.json``."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    positions, curve = simulate_truth(model, times_s, **sim)
+    rng = np.random.default_rng(seed)
+    faces = np.asarray(model.boundary_faces)
+    obs = []
+    for t, pos in zip(times_s, positions):
+        for cam in cams:
+            m = render_mask(pos, faces, cam)
+            if jitter > 0:
+                m = jitter_boundary(m, rng, jitter)
+            name = f"{cam.name}_t{int(round(t / DAY)):03d}d.png"
+            write_mask(out / name, m)
+            obs.append(Observation(float(t), cam.name, m, name))
+    write_manifest(out / "manifest.json", cams, obs)
+    doc = {"fruit": "pear", "truth_mesh": {"surface": str(PEAR_OBJ.relative_to(ROOT)), "tets": model.n_tets,
+                                           "skin_faces": int(len(faces))},
+           "climate": CLIMATE, "params": {**TRUTH, **{k: v for k, v in sim.items() if k != "loss_multiplier"}},
+           "times_s": [float(t) for t in times_s], "jitter": jitter, "seed": seed,
+           "volume_m3": [float(v) for v in np.asarray(curve.observables.volume_m3)]}
+    if truth:
+        doc.update(truth)
+    (out / "truth.json").write_text(json.dumps(doc, indent=1) + "\n")
+    return out / "manifest.json"
+
+
+def plant_cut(truth: wj.Model, patches, patch: int, multiplier: float = 5.0) -> np.ndarray:
+    """Per-face multipliers of the fine mesh: ``multiplier`` on the faces nearest the fit mesh's ``patch``
+    centroid (Voronoi cells of the fit mesh's patch centroids), 1 elsewhere."""
+    x = np.asarray(truth.rest_nodes)[np.asarray(truth.boundary_faces)].mean(axis=1)
+    d = ((x[:, None, :] - np.asarray(patches.centroids)[None]) ** 2).sum(-1)
+    return np.where(np.argmin(d, axis=1) == patch, multiplier, 1.0)
+
+
+def main(argv=None):
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--out", default=str(HERE / "targets" / "pear_silhouettes"))
+    ap.add_argument("--size", type=int, default=96)
+    ap.add_argument("--views", type=int, default=2)
+    ap.add_argument("--days", default="0,10,20,40")
+    ap.add_argument("--seed", type=int, default=0)
+    a = ap.parse_args(argv)
+    times = [float(d) * DAY for d in a.days.split(",")]
+    path = write_targets(a.out, truth_model(), times, cameras(a.size, a.views), seed=a.seed)
+    print(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    main()

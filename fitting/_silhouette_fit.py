@@ -1,0 +1,433 @@
+"""Fitting simulation parameters to silhouettes over time (masks from several cameras).
+
+One `wither_jax.rollout` with ``save_fields=True`` reaches the last observation
+time; the skin at each observation time is the linear interpolation between
+the two recorded rows around it (static weights: the times need not be
+multiples of ``dt``). Each (camera, time) pair is soft-rasterised
+(`fitting.soft_silhouette`) and compared with its mask.
+
+Residuals (least squares, ``0.5 |r|^2`` is minimised):
+
+* per pixel, ``(S(p) - M(p)) / sqrt(area_i)`` with ``S`` the soft silhouette,
+  ``M`` the mask and ``area_i`` the mask's pixel count, so every observation
+  weighs the same whatever its size. At a perfect match of a hard mask this is
+  a smooth surrogate of ``1 - IoU`` (which is reported per observation);
+* optionally (``contour_weight > 0``) ``sqrt(contour_weight) * S(p) * dist(p)``
+  with ``dist`` the distance to the mask (`boundary_distance_map`): a pull
+  towards a target that the prediction does not overlap;
+* for ``loss_field``, the patch smoothness residuals of
+  `fitting.smoothness_residuals`.
+
+Solvers (`fitting.solve`): Levenberg-Marquardt / Gauss-Newton with a
+forward-mode Jacobian (the rasteriser's plain-JAX path, ``autodiff="forward"``)
+for a few scalars; BFGS on ``0.5 |r|^2`` with reverse mode (the rasteriser's
+hand-written VJP) for the loss-multiplier field. Positive parameters are
+fitted in log space (`fitting.ParameterSpace`). ``throw=False``; the result
+code is reported as optimistix gives it.
+
+Uncertainty (scalar fits): Gauss-Newton ``(J^T J)^-1 sigma^2`` with
+``sigma^2 = |r|^2 / (n_eff - p)`` and ``n_eff`` the number of *informative*
+pixels (soft prediction or mask within the boundary band), not all pixels:
+pixels far inside or outside carry no information and would shrink the
+interval. Neighbouring boundary pixels are correlated, so the interval is an
+approximation; treat it as indicative. No interval is given for the
+regularised loss field (the prior dominates the poorly seen patches).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import wither_jax as wj
+from jaxtyping import Array, Float
+from wither_jax import WitherInputError
+
+from ._camera import Camera
+from ._parameters import ParameterSpace
+from ._patches import SkinPatches, make_patches, smoothness_residuals
+from ._raster import soft_silhouette, tile_pairs
+from ._report import CONDITION_LIMIT, Z95, FitReport
+from ._silhouette_loss import boundary_distance_map
+
+
+class SilhouetteData(eqx.Module):
+    """Observed masks as arrays (one entry per observation; sizes may differ per camera).
+
+    Attributes:
+        masks: per observation, (H, W) float mask in {0, 1}.
+        dist: per observation, (H, W) distance to the mask / image diagonal.
+        weights: (n_obs,) ``1 / sqrt(mask area)``.
+        times_s: (n_obs,) observation times.
+    """
+
+    masks: tuple
+    dist: tuple
+    weights: Float[Array, " n"]
+    times_s: Float[Array, " n"]
+
+
+class SilhouetteObjective(eqx.Module):
+    """Residuals of a silhouette fit as a function of the solver's vector ``x``.
+
+    Build with `SilhouetteObjective.create`. Also offers ``predict``,
+    ``scale`` and ``fitted_rows`` (the volume at the observation times) so
+    that `fitting.solve` / `fitting.evaluate` can scale its columns.
+    """
+
+    space: ParameterSpace
+    params: wj.Params
+    model: wj.Model = eqx.field(static=True)
+    state0: wj.State
+    cameras: tuple
+    faces: Array
+    n_steps: int = eqx.field(static=True)
+    rows: tuple = eqx.field(static=True)  # per observation: (row_lo, row_hi, weight_hi)
+    cam_index: tuple = eqx.field(static=True)
+    max_pairs: tuple = eqx.field(static=True)  # per camera
+    sigma: float = eqx.field(static=True)
+    contour_weight: float = eqx.field(static=True)
+    smoothness: float = eqx.field(static=True)
+    cull_backfaces: bool = eqx.field(static=True)
+    autodiff: str = eqx.field(static=True)
+
+    @property
+    def n_extra(self) -> int:
+        if self.smoothness > 0 and self.space.patches is not None and "loss_field" in self.space.names:
+            return int(self.space.patches.adjacency.shape[0])
+        return 0
+
+    @property
+    def n_nuisance(self) -> int:
+        return 0
+
+    def _curve(self, x):
+        params = self.space.apply(self.params, x)
+        _, curve = wj.rollout(self.model, params, self.state0, self.n_steps, 1, save_fields=True)
+        return curve
+
+    def positions_at(self, curve, i: int):
+        lo, hi, w = self.rows[i]
+        return curve.positions[lo] if w == 0.0 else (1.0 - w) * curve.positions[lo] + w * curve.positions[hi]
+
+    def silhouettes(self, x) -> list:
+        """Soft silhouettes at ``x``, one per observation."""
+        curve = self._curve(x)
+        out = []
+        for i, c in enumerate(self.cam_index):
+            out.append(soft_silhouette(self.positions_at(curve, i), self.faces, self.cameras[c], sigma=self.sigma,
+                                       max_pairs=self.max_pairs[c], cull_backfaces=self.cull_backfaces,
+                                       autodiff=self.autodiff))
+        return out
+
+    def residuals(self, x: Float[Array, " p"], data: SilhouetteData) -> Float[Array, " m"]:
+        """Per-pixel residuals of every observation (then contour and regulariser rows)."""
+        sil = self.silhouettes(x)
+        parts = [data.weights[i] * (s - data.masks[i]).reshape(-1) for i, s in enumerate(sil)]
+        if self.contour_weight > 0:
+            cw = math.sqrt(self.contour_weight)
+            parts += [cw * (s * data.dist[i]).reshape(-1) for i, s in enumerate(sil)]
+        if self.n_extra:
+            sl = self.space.slices()["loss_field"]
+            parts.append(smoothness_residuals(self.space.patches, x[sl], self.smoothness))
+        return jnp.concatenate(parts)
+
+    # --- what `fitting.evaluate` expects (a volume curve, for reports and column scaling)
+    def predict(self, x, times_s):
+        curve = self._curve(x)
+        return jnp.interp(times_s, curve.observables.time_s, curve.observables.volume_m3)
+
+    def scale(self, pred, data):
+        return jnp.ones((), pred.dtype)
+
+    def fitted_rows(self, x, data):
+        curve = self._curve(x)
+        return curve.observables.time_s, curve.observables.volume_m3
+
+    @classmethod
+    def create(cls, model, params, space, cameras: dict, observations, *, sigma=1.0, contour_weight=0.0,
+               smoothness=1.0, cull_backfaces=True, autodiff="forward", pair_margin=1.5):
+        """The objective of fitting ``space`` to ``observations`` seen by ``cameras``."""
+        dt = float(params.dt)
+        t_max = max(o.time_s for o in observations)
+        n_steps = max(1, math.ceil(t_max / dt - 1e-9))
+        rows = []
+        for o in observations:
+            f = o.time_s / dt
+            lo = min(int(math.floor(f + 1e-9)), n_steps)
+            w = f - lo
+            w = 0.0 if abs(w) < 1e-9 else float(w)
+            rows.append((lo, min(lo + 1, n_steps), w))
+        names = list(cameras)
+        cam_index = tuple(names.index(o.camera) for o in observations)
+        faces = jnp.asarray(model.boundary_faces, jnp.int32)
+        rest = jnp.asarray(model.rest_nodes, params.dt.dtype)
+        max_pairs = []
+        for n in names:
+            k = tile_pairs(rest, faces, cameras[n], sigma=sigma, cull_backfaces=cull_backfaces)
+            max_pairs.append(int(-(-int(k * pair_margin + 64) // 256) * 256))
+        return cls(space=space, params=params, model=model, state0=wj.init_state(model, params), cameras=tuple(cameras[n] for n in names),
+                   faces=faces, n_steps=n_steps, rows=tuple(rows), cam_index=cam_index, max_pairs=tuple(max_pairs),
+                   sigma=float(sigma), contour_weight=float(contour_weight),
+                   smoothness=float(smoothness) if "loss_field" in space.names else 0.0,
+                   cull_backfaces=bool(cull_backfaces), autodiff=autodiff)
+
+
+def silhouette_data(cameras: dict, observations, dtype) -> SilhouetteData:
+    """The `SilhouetteData` of observations (checks each mask's size against its camera)."""
+    masks, dist, w = [], [], []
+    for i, o in enumerate(observations):
+        cam = cameras[o.camera]
+        m = np.asarray(o.mask).astype(bool)
+        if m.shape != (cam.height, cam.width):
+            raise WitherInputError(f"observation {i} (camera {o.camera!r}, t = {o.time_s:g} s): mask is "
+                                   f"{m.shape[1]}x{m.shape[0]} but the camera is {cam.width}x{cam.height}")
+        if not m.any():
+            raise WitherInputError(f"observation {i} (camera {o.camera!r}, t = {o.time_s:g} s): the mask is empty")
+        masks.append(jnp.asarray(m, dtype))
+        dist.append(jnp.asarray(boundary_distance_map(m), dtype))
+        w.append(1.0 / math.sqrt(m.sum()))
+    return SilhouetteData(masks=tuple(masks), dist=tuple(dist), weights=jnp.asarray(w, dtype),
+                          times_s=jnp.asarray([o.time_s for o in observations], dtype))
+
+
+@eqx.filter_jit
+def _soft_all(objective, x):
+    return objective.silhouettes(x)
+
+
+@eqx.filter_jit
+def _jac(objective, x, data):
+    f = lambda z: objective.residuals(z, data)  # noqa: E731
+    return f(x), jax.jacfwd(f)(x)
+
+
+@eqx.filter_jit
+def _rows_at(objective, x):
+    curve = objective._curve(x)
+    return curve.observables.time_s, curve.observables.volume_m3, curve.observables.mass_kg
+
+
+@dataclasses.dataclass
+class SilhouetteFit:
+    """A silhouette fit's outcome.
+
+    Attributes:
+        report: the `FitReport` (values, ci95, correlation, stats, warnings; see `write_fit_json`).
+        objective: the solved `SilhouetteObjective`.
+        data: its `SilhouetteData`.
+        silhouettes: fitted soft silhouettes, one (H, W) array per observation.
+        iou: hard IoU (fitted soft > 0.5 vs mask) per observation.
+        curve: dict ``time_s``, ``volume_m3``, ``mass_kg`` of the fitted run.
+        observations: the observations fitted.
+    """
+
+    report: FitReport
+    objective: SilhouetteObjective
+    data: SilhouetteData
+    silhouettes: list
+    iou: list
+    curve: dict
+    observations: list
+
+
+def fit_silhouettes(
+    model: wj.Model,
+    base_params: wj.Params,
+    cameras,
+    observations,
+    fit=("ks", "diffusivity"),
+    *,
+    method: str = "auto",
+    max_steps: int = 50,
+    start: dict | None = None,
+    patches: SkinPatches | int | None = None,
+    smoothness: float = 1.0,
+    sigma: float = 0.05,
+    contour_weight: float = 0.0,
+    multistart: int = 0,
+    seed: int = 0,
+    rtol: float | None = None,
+    atol: float | None = None,
+    cull_backfaces: bool = True,
+) -> SilhouetteFit:
+    """Fit parameters of a withering run to silhouettes over time.
+
+    Arguments:
+        model: the `wither_jax.Model` fitted (its file's coordinates are where the cameras see it).
+        base_params: the run's `wither_jax.Params`: fix everything not fitted; the
+            fitted parameters start from their values (or from ``start``).
+        cameras: `Camera`s by name (a dict, or a list).
+        observations: `fitting.Observation`s (``time_s``, ``camera``, ``mask``), e.g. from `load_manifest`.
+        fit: parameter names (``"ks,diffusivity"``, ``("loss_field",)``, ...; see `fitting.PARAMETERS`).
+        method: ``"auto"`` (LM; BFGS for loss_field), ``"lm"``, ``"gauss-newton"`` or ``"bfgs"``.
+        max_steps: solver step limit.
+        start: optional {name: starting value} (CLI units).
+        patches: `SkinPatches` or a patch count for ``loss_field`` (default 32).
+        smoothness: loss-field smoothness weight.
+        sigma: rasteriser sharpness, squared pixels.
+        contour_weight: weight of the distance-transform contour term (0: off).
+        multistart: extra Latin-hypercube starts.
+        seed: seed of the hypercube and of the patches.
+        rtol, atol: solver tolerances (default by dtype).
+        cull_backfaces: rasterise only front faces (exact for a closed, outward-wound skin; half the work).
+
+    Returns:
+        The `SilhouetteFit` (check ``report.converged`` and ``report.warnings``).
+
+    Raises:
+        WitherInputError: bad names, masks whose size differs from their camera's, unknown cameras, no observations.
+    """
+    from ._solve import pick_method, solve
+
+    if isinstance(cameras, (list, tuple)):
+        cameras = {c.name: c for c in cameras}
+    if not isinstance(cameras, dict) or not cameras or not all(isinstance(c, Camera) for c in cameras.values()):
+        raise WitherInputError("cameras must be a non-empty dict (or list) of fitting.Camera")
+    observations = list(observations)
+    if not observations:
+        raise WitherInputError("no silhouette observations to fit")
+    for i, o in enumerate(observations):
+        if o.camera not in cameras:
+            raise WitherInputError(f"observation {i}: unknown camera {o.camera!r} (known: {', '.join(cameras)})")
+        if not (math.isfinite(o.time_s) and o.time_s >= 0):
+            raise WitherInputError(f"observation {i}: time_s must be finite and >= 0, got {o.time_s}")
+    names = tuple(n.strip() for n in fit.split(",")) if isinstance(fit, str) else tuple(fit)
+    if "loss_field" in names and not isinstance(patches, SkinPatches):
+        patches = make_patches(model, 32 if patches is None else int(patches), seed=seed)
+    space = ParameterSpace.create(names, base_params, patches if isinstance(patches, SkinPatches) else None, start)
+    method = pick_method(method, space)
+    autodiff = "reverse" if method == "bfgs" else "forward"
+    dtype = base_params.dt.dtype
+    data = silhouette_data(cameras, observations, dtype)
+    objective = SilhouetteObjective.create(model, base_params, space, cameras, observations, sigma=sigma,
+                                           contour_weight=contour_weight, smoothness=smoothness,
+                                           cull_backfaces=cull_backfaces, autodiff=autodiff)
+    t0 = time.perf_counter()
+    result = solve(objective, data, method=method, max_steps=max_steps, multistart=multistart, seed=seed,
+                   rtol=rtol, atol=atol, scale_columns=method != "bfgs")
+    x = jnp.asarray(result.x, dtype)
+    fwd = dataclasses.replace(objective, autodiff="forward")
+    sil = [np.asarray(s, np.float64) for s in _soft_all(fwd, x)]
+    iou = []
+    n_eff = 0
+    for s, m in zip(sil, data.masks):
+        m = np.asarray(m) > 0.5
+        h = s > 0.5
+        iou.append(float((h & m).sum() / max((h | m).sum(), 1)))
+        band = (s > 0.01) & (s < 0.99)
+        from scipy import ndimage
+
+        edge = m ^ ndimage.binary_erosion(m)
+        n_eff += int((band | edge).sum())
+    warnings = []
+    p = space.size
+    labels = space.labels()
+    values_x = np.asarray(space.values(x), np.float64)
+    if "loss_field" in space.names:
+        r = np.asarray(objective.residuals(x, data), np.float64)
+        se = np.full(p, np.nan)
+        corr = np.full((p, p), np.nan)
+        np.fill_diagonal(corr, 1.0)
+        cond, identifiable = float("nan"), True
+        lo = hi = np.full(p, np.nan)
+        warnings.append("no confidence intervals for the regularised loss field (the smoothness prior dominates poorly seen patches)")
+    else:
+        r, jac = (np.asarray(a, np.float64) for a in _jac(fwd, x, data))
+        jtj = jac.T @ jac
+        eig = np.linalg.eigvalsh(jtj) if np.all(np.isfinite(jtj)) else np.array([np.nan])
+        cond = float(eig.max() / eig.min()) if np.all(np.isfinite(eig)) and eig.min() > 0 else float("inf")
+        zero_cols = [labels[j] for j in range(p) if not np.any(jac[:, j])]
+        identifiable = cond < CONDITION_LIMIT and not zero_cols
+        dof = n_eff - p
+        sigma2 = float(r @ r) / dof if dof > 0 else float("nan")
+        cov = np.linalg.pinv(jtj) * sigma2 if np.all(np.isfinite(jtj)) else np.full((p, p), np.nan)
+        se = np.sqrt(np.clip(np.diag(cov), 0, None))
+        if not identifiable:
+            msg = f"identifiability: J^T J is near singular (condition number {cond:.3g})"
+            if zero_cols:
+                msg += f"; {', '.join(zero_cols)} has no effect on the silhouettes"
+            warnings.append(msg + "; intervals are not meaningful")
+            se = np.where(np.diag(jtj) <= (eig.max() if np.all(np.isfinite(eig)) else 0) / CONDITION_LIMIT, np.inf, se)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            corr = cov / np.outer(se, se)
+        np.fill_diagonal(corr, 1.0)
+        log, typ = space.is_log(), space.typical()
+        with np.errstate(over="ignore", invalid="ignore"):
+            lo = np.where(log, values_x * np.exp(-Z95 * se), values_x - Z95 * typ * se)
+            hi = np.where(log, values_x * np.exp(Z95 * se), values_x + Z95 * typ * se)
+    values, ci = {}, {}
+    for name, sl in space.slices().items():
+        if name == "loss_field":
+            values[name] = values_x[sl].tolist()
+            ci[name] = [[float(a), float(b)] for a, b in zip(lo[sl], hi[sl])]
+        else:
+            values[name] = float(values_x[sl][0])
+            ci[name] = [float(lo[sl][0]), float(hi[sl][0])]
+    bounds = space.at_bounds(result.x)
+    if bounds:
+        warnings.append(f"at a bound: {', '.join(bounds)} (the interval ignores the bound)")
+    if not result.converged:
+        warnings.append(f"not converged: {result.result} after {result.num_steps} steps (max {result.max_steps})")
+    t_rows, v_rows, m_rows = (np.asarray(a, np.float64) for a in _rows_at(fwd, x))
+    n_obs = len(observations)
+    stats = {
+        "solver": result.method,
+        "result": result.result,
+        "num_steps": result.num_steps,
+        "max_steps": result.max_steps,
+        "wall_s": result.wall_s,
+        "wall_s_total": time.perf_counter() - t0,
+        "n_observations": n_obs,
+        "n_pixels": int(sum(int(np.asarray(m).size) for m in data.masks)),
+        "n_informative_pixels": n_eff,
+        "n_params": p,
+        "ssr": float(r @ r),
+        "loss_1_minus_iou": [1.0 - v for v in iou],
+        "mean_iou": float(np.mean(iou)),
+        "condition_number": cond,
+        "identifiable": identifiable,
+        "n_starts": len(result.starts),
+        "starts": result.starts,
+        "n_steps_simulated": objective.n_steps,
+        "sigma_px2": objective.sigma,
+        "contour_weight": objective.contour_weight,
+        "smoothness": objective.smoothness,
+        "dtype": str(jnp.dtype(dtype)),
+    }
+    report = FitReport(names=list(space.names), labels=labels, x=np.asarray(result.x), values=values, ci95=ci,
+                       stderr_x=se, correlation=corr, condition_number=cond, identifiable=identifiable, warnings=warnings,
+                       converged=bool(result.converged), stats=stats, fitted_times_s=t_rows, fitted_values=v_rows,
+                       residuals=r, predicted=np.interp(np.asarray(data.times_s), t_rows, v_rows))
+    return SilhouetteFit(report=report, objective=objective, data=data, silhouettes=sil, iou=iou,
+                         curve={"time_s": t_rows, "volume_m3": v_rows, "mass_kg": m_rows}, observations=observations)
+
+
+def plot_overlays(out_dir, fit: SilhouetteFit, filename: str = "silhouette_overlay.png") -> list[str]:
+    """One panel per observation: target mask (grey) and the fitted silhouette's 0.5 outline (red)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from pathlib import Path
+
+    obs = fit.observations
+    cams = sorted({o.camera for o in obs}, key=[o.camera for o in obs].index)
+    times = sorted({o.time_s for o in obs})
+    fig, axes = plt.subplots(len(cams), len(times), figsize=(2.2 * len(times), 2.3 * len(cams)), dpi=100, squeeze=False)
+    for ax in axes.ravel():
+        ax.axis("off")
+    for i, o in enumerate(obs):
+        ax = axes[cams.index(o.camera), times.index(o.time_s)]
+        ax.imshow(np.asarray(fit.data.masks[i]), cmap="gray_r", vmin=0, vmax=2.5, interpolation="nearest")
+        ax.contour(fit.silhouettes[i], levels=[0.5], colors="red", linewidths=0.8)
+        ax.set_title(f"{o.camera}, {o.time_s / 86400:.3g} d\nIoU {fit.iou[i]:.3f}", fontsize=7)
+    fig.tight_layout()
+    fig.savefig(Path(out_dir) / filename)
+    plt.close(fig)
+    return [filename]
