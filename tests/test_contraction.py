@@ -48,3 +48,14 @@ def test_thesis_mode_overshoots_where_shape_mode_does_not(sphere_5k, apple_fruit
     assert dev_thesis[-1] < -0.05  # volume well below what the water implies
     assert abs(dev_shape[-1]) < abs(dev_thesis[-1]) / 3
     assert inv_shape.max() == 0
+
+
+def test_volume_projection_holds_the_implied_volume_under_uneven_drying(sphere_5k, apple_fruit):
+    """Skin-confined drying (k = 2e-6/s, dt = 1 h, D = 5e-10): the plain shape mean
+    lags the water-implied volume by ~3.9 %; 8 projection sweeps bring it under 1 %
+    (measured 0.35 %) without inverting a tet."""
+    kw = dict(rate=2e-6, dt=3600.0, diffusivity=5e-10)
+    dev0, _, _ = _run(sphere_5k, apple_fruit, "shape", 1500, **kw)
+    dev8, inverted, _ = _run(sphere_5k, apple_fruit, "shape", 1500, volume_iterations=8, **kw)
+    assert np.max(np.abs(dev0)) > 0.02
+    assert np.max(np.abs(dev8)) < 0.01 and inverted.max() == 0

@@ -35,11 +35,16 @@ CASES = {
 }
 
 
+# "shape+volume": the shape mean followed by volume-projection sweeps.
+CONTRACTIONS = {"shape": dict(contraction="shape"), "thesis": dict(contraction="thesis"),
+                "shape+volume": dict(contraction="shape", volume_iterations=8)}
+
+
 @pytest.mark.parametrize("mode", sorted(CASES))
-@pytest.mark.parametrize("contraction", ["shape", "thesis"])
+@pytest.mark.parametrize("contraction", sorted(CONTRACTIONS))
 def test_gradients_match_finite_differences(sphere_1k, apple_fruit, mode, contraction):
     names, values, kw = CASES[mode]
-    base = wj.make_params(sphere_1k, apple_fruit, contraction=contraction, dtype=jnp.float64, **kw)
+    base = wj.make_params(sphere_1k, apple_fruit, **CONTRACTIONS[contraction], dtype=jnp.float64, **kw)
     loss = _loss_fn(sphere_1k, base, names)
     theta = jnp.asarray(values, jnp.float64)
     mult = jnp.asarray(np.random.default_rng(0).uniform(0.5, 1.5, sphere_1k.n_faces))
@@ -70,10 +75,10 @@ def _one_step_grads(model, params, state):
     return jax.grad(f)(params)
 
 
-@pytest.mark.parametrize("contraction", ["shape", "thesis"])
+@pytest.mark.parametrize("contraction", sorted(CONTRACTIONS))
 @pytest.mark.parametrize("mode", ["physical", "constant", "random"])
 def test_no_nan_gradients_at_rest_floor_and_clamp(sphere_1k, apple_fruit, mode, contraction):
-    p = wj.make_params(sphere_1k, apple_fruit, mode=mode, contraction=contraction, rate=1e-5, dt=3600.0, dtype=jnp.float64)
+    p = wj.make_params(sphere_1k, apple_fruit, mode=mode, **CONTRACTIONS[contraction], rate=1e-5, dt=3600.0, dtype=jnp.float64)
     rest = wj.init_state(sphere_1k, p)
     at_floor = eqx.tree_at(lambda s: s.phi, rest, jnp.full(sphere_1k.n_tets, float(p.phi_min)))
     # Skin tets just above the floor: this step's loss is clamped at phi_min.

@@ -156,3 +156,27 @@ def test_bad_manifest_files(tmp_path):
         write_manifest(tmp_path / "w.json", [cam], [{"time_s": 0.0, "camera": "side", "mask": "m.png"}])
     assert not (tmp_path / "w.json").exists()
     assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
+
+
+def test_wither_masks_cli_writes_a_manifest_and_refuses_bad_input(tmp_path, capsys):
+    import imageio.v3 as iio
+
+    from wither_jax.cli import main
+
+    rng = np.random.default_rng(0)
+    photos = []
+    for i in range(2):
+        img = np.full((48, 64, 3), 200, np.uint8) + rng.integers(0, 8, (48, 64, 3), dtype=np.uint8)
+        yy, xx = np.mgrid[:48, :64]
+        img[(yy - 24) ** 2 + (xx - 32) ** 2 < (12 - i) ** 2] = (180, 30, 20)
+        photos.append(tmp_path / f"p{i}.png")
+        iio.imwrite(photos[-1], img)
+    out = tmp_path / "m"
+    assert main(["masks", *map(str, photos), "--out", str(out), "--distance", "0.3", "--yfov", "30", "--times", "0,5"]) == 0
+    cameras, observations = load_manifest(out / "manifest.json")
+    assert len(observations) == 2 and observations[1].time_s == 5 * 86400.0
+    assert abs(observations[0].mask.sum() - np.pi * 12**2) / (np.pi * 12**2) < 0.15
+    assert main(["masks", *map(str, photos), "--out", str(tmp_path / "n"), "--distance", "0.3", "--yfov", "30", "--times", "5,0"]) == 2
+    assert "non-decreasing" in capsys.readouterr().err
+    assert main(["masks", str(tmp_path / "missing.png"), "--out", str(tmp_path / "n"), "--distance", "0.3", "--yfov", "30"]) == 2
+    assert not (tmp_path / "n").exists()

@@ -10,6 +10,15 @@ to the mean of the targets of its tets (thesis §4.1, eq. 5; §5.5).
   at the current centroid; nodes take the rest-volume-weighted mean. A fixed
   point of this update has every tet at its water-implied volume.
 Core tets target their rotated rest shape at scale 1 in both modes.
+
+``shape`` with ``volume_iterations`` = n > 0 follows the mean with n Jacobi
+sweeps of position-based volume projection: per tet C = V(x) - V*, each corner
+moves by -omega C g_k / sum_j |g_j|^2 (g_k = dV/dx_k), nodes take the same
+weighted mean of their corners' moves. The mean alone cannot thin a
+one-tet-thick skin at the floor against a wet interior (its targets are
+similar shapes), so its volume error grows on coarse meshes; the projection
+lets such tets flatten. It can invert tets where the skin collapses within a
+few steps (D = 0, k = 1e-3/s), so it is off by default.
 """
 
 from __future__ import annotations
@@ -57,12 +66,61 @@ def segment_mean(model: Model, targets: Float[Array, "tets 4 3"], weights: np.nd
     return jax.ops.segment_sum(data, jnp.asarray(model.tets.reshape(-1)), num_segments=model.n_nodes)
 
 
+# Relaxation of the volume sweeps. Over-relaxing (2) converges faster (the mean
+# dilutes a skin tet's move with its neighbours' zeros) but inverts more tets.
+VOLUME_RELAXATION = 1.0
+
+
+def project_volumes(model: Model, positions: Float[Array, "nodes 3"], vstar: Float[Array, " tets"],
+                    iterations: int, relaxation: float | None = None) -> Float[Array, "nodes 3"]:
+    """Jacobi sweeps of position-based projection onto the tet volumes ``vstar``.
+
+    Arguments:
+        model: the `Model` (``corner_volume_weight`` combines the moves).
+        positions: (N, 3) positions (after the shape-target mean).
+        vstar: (T,) target volumes.
+        iterations: number of sweeps (static).
+        relaxation: omega, the fraction of each tet's linearised correction
+            (default `VOLUME_RELAXATION`).
+
+    Returns:
+        (N, 3) positions.
+    """
+    relaxation = VOLUME_RELAXATION if relaxation is None else relaxation
+    tets = [jnp.asarray(model.tets[:, k]) for k in range(4)]
+    w = jnp.asarray(model.corner_volume_weight, positions.dtype)
+    idx = jnp.asarray(model.tets.T.reshape(-1))  # corner-major, matches the stacks below
+    wk = w.T.reshape(-1)
+    for _ in range(iterations):
+        # Component-wise (T,) arrays: gathers of 1-D columns are cheaper than (T, 4, 3).
+        px, py, pz = positions[:, 0], positions[:, 1], positions[:, 2]
+        x0, y0, z0 = px[tets[0]], py[tets[0]], pz[tets[0]]
+        e = [(px[t] - x0, py[t] - y0, pz[t] - z0) for t in tets[1:]]
+
+        def cross(a, b):
+            return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+        g1, g2, g3 = cross(e[1], e[2]), cross(e[2], e[0]), cross(e[0], e[1])
+        g1, g2, g3 = [tuple(c / 6.0 for c in g) for g in (g1, g2, g3)]
+        g0 = tuple(-(a + b + c) for a, b, c in zip(g1, g2, g3))
+        vol = e[2][0] * g3[0] + e[2][1] * g3[1] + e[2][2] * g3[2]
+        gsq = sum(c * c for g in (g0, g1, g2, g3) for c in g)
+        # Double where: a fully degenerate tet (zero gradient) proposes no move.
+        ok = gsq > 0
+        lam = jnp.where(ok, -relaxation * (vol - vstar) / jnp.where(ok, gsq, 1.0), 0.0)
+        grads = (g0, g1, g2, g3)
+        moves = [jnp.concatenate([lam * g[c] for g in grads]) * wk for c in range(3)]
+        delta = jnp.stack([jax.ops.segment_sum(m, idx, num_segments=model.n_nodes) for m in moves], axis=-1)
+        positions = positions + delta
+    return positions
+
+
 def contract(model: Model, params: Params, positions: Float[Array, "nodes 3"], phi: Float[Array, " tets"]) -> Float[Array, "nodes 3"]:
     """New node positions after one contraction step.
 
     Arguments:
         model: the static `Model`.
-        params: ``contraction`` and ``shrinkage`` are used.
+        params: ``contraction``, ``shrinkage`` and ``volume_iterations`` are used.
         positions: (N, 3) current positions.
         phi: (T,) water fractions (after this step's loss and diffusion).
 
@@ -90,4 +148,6 @@ def contract(model: Model, params: Params, positions: Float[Array, "nodes 3"], p
         v0 = jnp.asarray(model.rest_volume, phi.dtype)
         targets = _rotated_rest(model, corners, centroid, jnp.cbrt(vstar / v0))
         weights = model.corner_volume_weight
+        if params.volume_iterations:
+            return project_volumes(model, segment_mean(model, targets, weights), vstar, params.volume_iterations)
     return segment_mean(model, targets, weights)

@@ -15,13 +15,14 @@ from ._fruits import Fruit
 
 MODES = ("physical", "constant", "random")
 CONTRACTIONS = ("shape", "thesis")
+DEFAULT_VOLUME_ITERATIONS = 0
 
 
 class Params(eqx.Module):
     """Everything a rollout depends on besides the mesh and the state.
 
     Every array field is a leaf that `jax.grad` can differentiate; ``mode`` and
-    ``contraction`` are static (they pick code paths). Build one with
+    ``contraction`` and ``volume_iterations`` are static (they pick code paths). Build one with
     `make_params`, which fills defaults from a `Fruit` and validates values.
 
     Attributes:
@@ -39,6 +40,8 @@ class Params(eqx.Module):
         loss_multiplier: (F,) per-skin-face factor on the loss rate (skin porosity).
         mode: ``"physical"``, ``"constant"`` or ``"random"``.
         contraction: ``"shape"`` (default) or ``"thesis"``.
+        volume_iterations: volume-projection sweeps after the ``shape`` mean
+            (0: the mean alone; ignored by ``thesis``).
     """
 
     ks: Float[Array, ""]
@@ -55,6 +58,7 @@ class Params(eqx.Module):
     loss_multiplier: Float[Array, " faces"]
     mode: str = eqx.field(static=True, default="physical")
     contraction: str = eqx.field(static=True, default="shape")
+    volume_iterations: int = eqx.field(static=True, default=DEFAULT_VOLUME_ITERATIONS)
 
 
 def _check(name: str, value, lo=None, hi=None, lo_open=False, hi_open=False) -> float:
@@ -76,6 +80,7 @@ def make_params(
     *,
     mode: str = "physical",
     contraction: str = "shape",
+    volume_iterations: int = DEFAULT_VOLUME_ITERATIONS,
     ks: float | None = None,
     rate: float = 1e-6,
     diffusivity: float = 5e-10,
@@ -97,6 +102,9 @@ def make_params(
             ``"random"`` (the thesis's two modes, rate ``rate`` in 1/s).
         contraction: ``"shape"`` (rotation-aware rest shape, default) or
             ``"thesis"`` (shrink towards the centroid, exact reproduction).
+        volume_iterations: Jacobi sweeps of volume projection after the
+            ``shape`` mean (0: the mean alone); more hold each tet's
+            water-implied volume closer where drying is non-uniform.
         ks: transpiration coefficient, mg/(kg*s*MPa); default the fruit's.
         rate: loss rate k, 1/s, of the thesis modes.
         diffusivity: D, m^2/s.
@@ -117,6 +125,8 @@ def make_params(
         raise WitherInputError(f"unknown mode {mode!r}; choose one of {', '.join(MODES)}")
     if contraction not in CONTRACTIONS:
         raise WitherInputError(f"unknown contraction {contraction!r}; choose one of {', '.join(CONTRACTIONS)}")
+    if isinstance(volume_iterations, bool) or int(volume_iterations) != volume_iterations or volume_iterations < 0:
+        raise WitherInputError(f"volume_iterations must be a non-negative integer, got {volume_iterations!r}")
     dtype = resolve_dtype(dtype)
     ks = fruit.ks if ks is None else ks
     if shrinkage is None:
@@ -148,7 +158,8 @@ def make_params(
         if mode != "physical" and lm.max() * values["rate"] * values["dt"] >= 1.0:
             raise WitherInputError("max(loss_multiplier)*rate*dt must be below 1; use a smaller --dt")
     leaves = {k: jnp.asarray(v, dtype) for k, v in values.items()}
-    return Params(loss_multiplier=jnp.asarray(loss_multiplier, dtype), mode=mode, contraction=contraction, **leaves)
+    return Params(loss_multiplier=jnp.asarray(loss_multiplier, dtype), mode=mode, contraction=contraction,
+                  volume_iterations=int(volume_iterations), **leaves)
 
 
 def resolve_dtype(dtype):

@@ -28,6 +28,7 @@ def add_simulation_arguments(p) -> None:
     add_mesh_arguments(p)
     p.add_argument("--mode", choices=("physical", "constant", "random"), default="physical", help="water-loss law (default: physical)")
     p.add_argument("--contraction", choices=("shape", "thesis"), default="shape", help="contraction (default: shape)")
+    p.add_argument("--volume-iterations", type=int, default=0, help="volume-projection sweeps after the shape mean (default 0; ~8 hold the water-implied volume under uneven drying)")
     p.add_argument("--dt", type=float, default=3600.0, help="time step, s (default: 3600)")
     p.add_argument("--temperature", type=float, default=20.0, help="air temperature, C (default: 20)")
     p.add_argument("--rh", type=float, default=0.6, help="relative humidity 0..1 (default: 0.6)")
@@ -88,6 +89,7 @@ def setup_run(args):
         fruit,
         mode=args.mode,
         contraction=args.contraction,
+        volume_iterations=args.volume_iterations,
         ks=args.ks,
         rate=args.rate,
         diffusivity=args.diffusivity,
