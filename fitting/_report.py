@@ -69,6 +69,82 @@ class FitReport:
     predicted: np.ndarray
 
 
+def gauss_newton_uncertainty(jac, sigma2: float, labels: list[str], what: str, warnings: list[str]):
+    """Gauss-Newton covariance (J^T J)^-1 sigma^2 and what it can say.
+
+    Arguments:
+        jac: (n, p) Jacobian of the residuals at the fit, in the solver's coordinates.
+        sigma2: residual variance (1 when residuals are already divided by their sigma).
+        labels: parameter labels, for the warnings.
+        what: what was fitted ("the curve", "the silhouettes"), for the warnings.
+        warnings: list the identifiability warning is appended to.
+
+    Returns:
+        ``(condition_number, identifiable, stderr (p,), correlation (p, p))``; the
+        standard error is inf along directions J^T J does not determine.
+    """
+    p = jac.shape[1]
+    jtj = jac.T @ jac
+    finite = bool(np.all(np.isfinite(jtj)))
+    eig = np.linalg.eigvalsh(jtj) if finite else np.array([np.nan])
+    cond = float(eig.max() / eig.min()) if np.all(np.isfinite(eig)) and eig.min() > 0 else float("inf")
+    zero_cols = [labels[j] for j in range(p) if not np.any(jac[:, j])]
+    identifiable = cond < CONDITION_LIMIT and not zero_cols
+    if not identifiable:
+        worst = np.linalg.eigh(jtj)[1][:, 0] if finite else np.zeros(p)
+        combo = " and ".join(lab for lab, w in zip(labels, worst) if abs(w) > 0.3) or "some parameters"
+        msg = f"identifiability: J^T J is near singular (condition number {cond:.3g}); {what} does not determine {combo}"
+        if zero_cols:
+            msg += f" ({', '.join(zero_cols)} has no effect on {what})"
+        warnings.append(msg + "; its interval is not meaningful")
+    cov = np.linalg.pinv(jtj) * sigma2 if finite else np.full((p, p), np.nan)
+    se = np.sqrt(np.clip(np.diag(cov), 0, None))
+    if not identifiable:
+        se = np.where(np.diag(jtj) <= (eig.max() if np.all(np.isfinite(eig)) else 0) / CONDITION_LIMIT, np.inf, se)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = cov / np.outer(se, se)
+    np.fill_diagonal(corr, 1.0)
+    return cond, identifiable, se, corr
+
+
+def parameter_intervals(space, x, result, se, identifiable: bool, warnings: list[str]):
+    """Values and 95 % intervals in the user's units (log-space parameters: multiplicative).
+
+    Arguments:
+        space: the `ParameterSpace`.
+        x: the solution in the solver's coordinates.
+        result: the `SolveResult` (for bounds and convergence warnings).
+        se: standard errors in the solver's coordinates.
+        identifiable: from `gauss_newton_uncertainty`.
+        warnings: list the warnings are appended to.
+
+    Returns:
+        ``(values, ci95)``: dicts by parameter name (lists for ``loss_field``).
+    """
+    values_x = np.asarray(space.values(x), np.float64)
+    log, typ = space.is_log(), space.typical()
+    with np.errstate(over="ignore", invalid="ignore"):
+        lo = np.where(log, values_x * np.exp(-Z95 * se), values_x - Z95 * typ * se)
+        hi = np.where(log, values_x * np.exp(Z95 * se), values_x + Z95 * typ * se)
+    loose = [lab for lab, s_, lg in zip(space.labels(), se, log) if lg and identifiable and s_ > 1.0]
+    if loose:
+        warnings.append(f"poorly determined: {', '.join(loose)} (the 95 % interval spans more than a factor 50)")
+    values, ci = {}, {}
+    for name, sl in space.slices().items():
+        if name == "loss_field":
+            values[name] = values_x[sl].tolist()
+            ci[name] = [[float(a), float(b)] for a, b in zip(lo[sl], hi[sl])]
+        else:
+            values[name] = float(values_x[sl][0])
+            ci[name] = [float(lo[sl][0]), float(hi[sl][0])]
+    bounds = space.at_bounds(result.x)
+    if bounds:
+        warnings.append(f"at a bound: {', '.join(bounds)} (the interval ignores the bound)")
+    if not result.converged:
+        warnings.append(f"not converged: {result.result} after {result.num_steps} steps (max {result.max_steps})")
+    return values, ci
+
+
 def analyse(objective, data, result, *, jac_mode: str | None = None) -> FitReport:
     """Uncertainty, correlations and warnings of a solved fit.
 
@@ -100,47 +176,9 @@ def analyse(objective, data, result, *, jac_mode: str | None = None) -> FitRepor
         sigma2 = 1.0
     else:
         sigma2 = ssr / dof if dof > 0 else float("nan")
-    jtj = jac.T @ jac
     warnings = []
-    eig = np.linalg.eigvalsh(jtj) if np.all(np.isfinite(jtj)) else np.array([np.nan])
-    cond = float(eig.max() / eig.min()) if np.all(np.isfinite(eig)) and eig.min() > 0 else float("inf")
-    zero_cols = [space.labels()[j] for j in range(p) if not np.any(jac[:, j])]
-    identifiable = cond < CONDITION_LIMIT and not zero_cols
-    if not identifiable:
-        worst = np.linalg.eigh(jtj)[1][:, 0] if np.all(np.isfinite(jtj)) else np.zeros(p)
-        combo = " and ".join(lab for lab, w in zip(space.labels(), worst) if abs(w) > 0.3) or "some parameters"
-        msg = f"identifiability: J^T J is near singular (condition number {cond:.3g}); the target does not determine {combo}"
-        if zero_cols:
-            msg += f" ({', '.join(zero_cols)} has no effect on the curve)"
-        warnings.append(msg + "; its interval is not meaningful")
-    cov = np.linalg.pinv(jtj) * sigma2 if np.all(np.isfinite(jtj)) else np.full((p, p), np.nan)
-    se = np.sqrt(np.clip(np.diag(cov), 0, None))
-    if not identifiable:
-        se = np.where(np.diag(jtj) <= eig.max() / CONDITION_LIMIT, np.inf, se)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        corr = cov / np.outer(se, se)
-    np.fill_diagonal(corr, 1.0)
-    values_x = np.asarray(space.values(x), np.float64)
-    log, typ = space.is_log(), space.typical()
-    with np.errstate(over="ignore", invalid="ignore"):
-        lo = np.where(log, values_x * np.exp(-Z95 * se), values_x - Z95 * typ * se)
-        hi = np.where(log, values_x * np.exp(Z95 * se), values_x + Z95 * typ * se)
-    loose = [lab for lab, s_, lg in zip(space.labels(), se, log) if lg and identifiable and s_ > 1.0]
-    if loose:
-        warnings.append(f"poorly determined: {', '.join(loose)} (the 95 % interval spans more than a factor 50)")
-    values, ci = {}, {}
-    for name, sl in space.slices().items():
-        if name == "loss_field":
-            values[name] = values_x[sl].tolist()
-            ci[name] = [[float(a), float(b)] for a, b in zip(lo[sl], hi[sl])]
-        else:
-            values[name] = float(values_x[sl][0])
-            ci[name] = [float(lo[sl][0]), float(hi[sl][0])]
-    bounds = space.at_bounds(result.x)
-    if bounds:
-        warnings.append(f"at a bound: {', '.join(bounds)} (the interval ignores the bound)")
-    if not result.converged:
-        warnings.append(f"not converged: {result.result} after {result.num_steps} steps (max {result.max_steps})")
+    cond, identifiable, se, corr = gauss_newton_uncertainty(jac, sigma2, space.labels(), "the curve", warnings)
+    values, ci = parameter_intervals(space, x, result, se, identifiable, warnings)
     pred, scale, t_rows, v_rows = np.asarray(ev["predicted"], np.float64), float(ev["scale"]), ev["row_times"], ev["row_values"]
     stats = {
         "solver": result.method,

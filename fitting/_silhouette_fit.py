@@ -52,7 +52,7 @@ from ._camera import Camera
 from ._parameters import ParameterSpace
 from ._patches import SkinPatches, make_patches, smoothness_residuals
 from ._raster import soft_silhouette, tile_pairs
-from ._report import CONDITION_LIMIT, Z95, FitReport
+from ._report import FitReport, gauss_newton_uncertainty, parameter_intervals
 from ._silhouette_loss import boundary_distance_map
 
 
@@ -328,52 +328,19 @@ def fit_silhouettes(
     warnings = []
     p = space.size
     labels = space.labels()
-    values_x = np.asarray(space.values(x), np.float64)
     if "loss_field" in space.names:
         r = np.asarray(objective.residuals(x, data), np.float64)
         se = np.full(p, np.nan)
         corr = np.full((p, p), np.nan)
         np.fill_diagonal(corr, 1.0)
         cond, identifiable = float("nan"), True
-        lo = hi = np.full(p, np.nan)
         warnings.append("no confidence intervals for the regularised loss field (the smoothness prior dominates poorly seen patches)")
     else:
         r, jac = (np.asarray(a, np.float64) for a in _jac(fwd, x, data))
-        jtj = jac.T @ jac
-        eig = np.linalg.eigvalsh(jtj) if np.all(np.isfinite(jtj)) else np.array([np.nan])
-        cond = float(eig.max() / eig.min()) if np.all(np.isfinite(eig)) and eig.min() > 0 else float("inf")
-        zero_cols = [labels[j] for j in range(p) if not np.any(jac[:, j])]
-        identifiable = cond < CONDITION_LIMIT and not zero_cols
         dof = n_eff - p
         sigma2 = float(r @ r) / dof if dof > 0 else float("nan")
-        cov = np.linalg.pinv(jtj) * sigma2 if np.all(np.isfinite(jtj)) else np.full((p, p), np.nan)
-        se = np.sqrt(np.clip(np.diag(cov), 0, None))
-        if not identifiable:
-            msg = f"identifiability: J^T J is near singular (condition number {cond:.3g})"
-            if zero_cols:
-                msg += f"; {', '.join(zero_cols)} has no effect on the silhouettes"
-            warnings.append(msg + "; intervals are not meaningful")
-            se = np.where(np.diag(jtj) <= (eig.max() if np.all(np.isfinite(eig)) else 0) / CONDITION_LIMIT, np.inf, se)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            corr = cov / np.outer(se, se)
-        np.fill_diagonal(corr, 1.0)
-        log, typ = space.is_log(), space.typical()
-        with np.errstate(over="ignore", invalid="ignore"):
-            lo = np.where(log, values_x * np.exp(-Z95 * se), values_x - Z95 * typ * se)
-            hi = np.where(log, values_x * np.exp(Z95 * se), values_x + Z95 * typ * se)
-    values, ci = {}, {}
-    for name, sl in space.slices().items():
-        if name == "loss_field":
-            values[name] = values_x[sl].tolist()
-            ci[name] = [[float(a), float(b)] for a, b in zip(lo[sl], hi[sl])]
-        else:
-            values[name] = float(values_x[sl][0])
-            ci[name] = [float(lo[sl][0]), float(hi[sl][0])]
-    bounds = space.at_bounds(result.x)
-    if bounds:
-        warnings.append(f"at a bound: {', '.join(bounds)} (the interval ignores the bound)")
-    if not result.converged:
-        warnings.append(f"not converged: {result.result} after {result.num_steps} steps (max {result.max_steps})")
+        cond, identifiable, se, corr = gauss_newton_uncertainty(jac, sigma2, labels, "the silhouettes", warnings)
+    values, ci = parameter_intervals(space, x, result, se, identifiable, warnings)
     t_rows, v_rows, m_rows = (np.asarray(a, np.float64) for a in _rows_at(fwd, x))
     n_obs = len(observations)
     stats = {
