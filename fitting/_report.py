@@ -312,3 +312,39 @@ def plot_fit(out_dir: str | os.PathLike, report: FitReport, target, title: str =
     fig.savefig(out_dir / "fit_residuals.png")
     plt.close(fig)
     return ["fit_overlay.png", "fit_residuals.png"]
+
+
+EXIT_NOT_CONVERGED = 3
+
+
+def exit_status(report: FitReport, out) -> int:
+    """0 when the fit converged; else say so on stderr (what it reached is on disk) and return 3."""
+    import sys
+
+    if report.converged:
+        return 0
+    st = report.stats
+    print(f"error: the fit did not converge ({st['result']} after {st['num_steps']} of {st['max_steps']} steps); "
+          f"wrote what it reached to {out}/ with \"converged\": false", file=sys.stderr)
+    return EXIT_NOT_CONVERGED
+
+
+def script_main(argv, prog: str, doc: str, add_arguments, required: str, run) -> int:
+    """Entry point of a ``python -m fitting.<script>``: parse, run, one-line errors (exit 2)."""
+    import argparse
+    import os
+    import sys
+
+    from wither_jax import WitherInputError
+
+    os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+    parser = argparse.ArgumentParser(prog=prog, description=doc.split("\n")[0])
+    add_arguments(parser)
+    args = parser.parse_args(argv)
+    if getattr(args, required) is None:
+        parser.error(f"--{required} is required")
+    try:
+        return int(run(args) or 0)
+    except WitherInputError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2

@@ -16,11 +16,8 @@ converged; results still written, ``"converged": false``).
 
 from __future__ import annotations
 
-import argparse
-import os
 import sys
 
-EXIT_NOT_CONVERGED = 3
 
 
 def add_silhouette_arguments(p) -> None:
@@ -93,29 +90,16 @@ def run_silhouette_fit(args) -> int:
         st = report.stats
         print(f"{st['solver']}: {st['result']} in {st['num_steps']} steps, {st['wall_s']:.1f} s; mean IoU {st['mean_iou']:.4f}; "
               f"wrote {out}/ (fit.json, silhouette_overlay.png, fitted_curve.csv)")
-    if not report.converged:
-        st = report.stats
-        print(f"error: the fit did not converge ({st['result']} after {st['num_steps']} of {st['max_steps']} steps); "
-              f"wrote what it reached to {out}/ with \"converged\": false", file=sys.stderr)
-        return EXIT_NOT_CONVERGED
-    return 0
+    from fitting._report import exit_status
+
+    return exit_status(report, out)
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit status."""
-    from wither_jax import WitherInputError
+    from ._report import script_main
 
-    os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
-    parser = argparse.ArgumentParser(prog="python -m fitting.silhouettes", description=__doc__.split("\n")[0])
-    add_silhouette_arguments(parser)
-    args = parser.parse_args(argv)
-    if args.silhouettes is None:
-        parser.error("--silhouettes is required")
-    try:
-        return int(run_silhouette_fit(args) or 0)
-    except WitherInputError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+    return script_main(argv, "python -m fitting.silhouettes", __doc__, add_silhouette_arguments, "silhouettes", run_silhouette_fit)
 
 
 if __name__ == "__main__":

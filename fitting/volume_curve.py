@@ -11,27 +11,16 @@ what is; ``DIR`` gets ``fit.json``, ``fitted_curve.csv``, ``residuals.csv``,
 
 from __future__ import annotations
 
-import argparse
-import os
 import sys
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit status."""
-    from wither_jax import WitherInputError
     from wither_jax.cli._fit_cmd import add_fit_arguments, run
 
-    os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
-    parser = argparse.ArgumentParser(prog="python -m fitting.volume_curve", description=__doc__.split("\n")[0])
-    add_fit_arguments(parser)
-    args = parser.parse_args(argv)
-    if args.target is None:
-        parser.error("--target is required")
-    try:
-        return int(run(args) or 0)
-    except WitherInputError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+    from ._report import script_main
+
+    return script_main(argv, "python -m fitting.volume_curve", __doc__, add_fit_arguments, "target", run)
 
 
 if __name__ == "__main__":

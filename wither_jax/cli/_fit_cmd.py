@@ -14,7 +14,6 @@ from .._errors import WitherInputError
 from ._output import atomic_output_dir, check_output_dir
 from ._simulate_cmd import add_simulation_arguments, setup_run
 
-EXIT_NOT_CONVERGED = 3
 
 
 def add_fit_arguments(p) -> None:
@@ -96,9 +95,6 @@ def run(args) -> int:
                 print(f"{n} = {report.values[n]:.6g}  (95 % CI {lo:.6g} .. {hi:.6g})")
         st = report.stats
         print(f"{st['solver']}: {st['result']} in {st['num_steps']} steps, {st['wall_s']:.1f} s; wrote {out}/ (fit.json, fitted_curve.csv, residuals.csv, fit_overlay.png, fit_residuals.png)")
-    if not report.converged:
-        st = report.stats
-        print(f"error: the fit did not converge ({st['result']} after {st['num_steps']} of {st['max_steps']} steps); "
-              f"wrote what it reached to {out}/ with \"converged\": false", file=sys.stderr)
-        return EXIT_NOT_CONVERGED
-    return 0
+    from fitting._report import exit_status
+
+    return exit_status(report, out)
