@@ -396,6 +396,13 @@ def _occupancy_impl(vertices, faces, camera, sigma, tile, cull_backfaces):
     return jnp.max(counts), jnp.sum(counts)
 
 
+def _tile_counts(vertices, faces, camera, sigma, tile_size, cull_backfaces) -> tuple[int, int]:
+    """(busiest tile's face count, total (tile, face) pairs), computed outside jit."""
+    vertices, faces, camera = _prepare(vertices, faces, camera, sigma, 1, tile_size, False)
+    busiest, total = _occupancy_impl(vertices, faces, camera, sigma, int(tile_size), bool(cull_backfaces))
+    return int(busiest), int(total)
+
+
 def tile_occupancy(
     vertices: Float[ArrayLike, "V 3"],
     faces: Int[ArrayLike, "F 3"],
@@ -416,8 +423,7 @@ def tile_occupancy(
         for these vertices (the pair list needs only `tile_pairs` entries;
         leave a margin if vertices will move).
     """
-    vertices, faces, camera = _prepare(vertices, faces, camera, sigma, 1, tile_size, False)
-    return int(_occupancy_impl(vertices, faces, camera, sigma, int(tile_size), bool(cull_backfaces))[0])
+    return _tile_counts(vertices, faces, camera, sigma, tile_size, cull_backfaces)[0]
 
 
 def tile_pairs(
@@ -430,5 +436,4 @@ def tile_pairs(
     cull_backfaces: bool = False,
 ) -> int:
     """Number of candidate (tile, face) pairs: the smallest `max_pairs` of the fast path (call outside jit)."""
-    vertices, faces, camera = _prepare(vertices, faces, camera, sigma, 1, tile_size, False)
-    return int(_occupancy_impl(vertices, faces, camera, sigma, int(tile_size), bool(cull_backfaces))[1])
+    return _tile_counts(vertices, faces, camera, sigma, tile_size, cull_backfaces)[1]

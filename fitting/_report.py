@@ -145,6 +145,12 @@ def parameter_intervals(space, x, result, se, identifiable: bool, warnings: list
     return values, ci
 
 
+def solver_stats(result) -> dict:
+    """What every fit report says about its solve: solver, result code, steps, wall time."""
+    return {"solver": result.method, "result": result.result, "num_steps": result.num_steps, "max_steps": result.max_steps, "wall_s": result.wall_s,
+            "n_starts": len(result.starts), "starts": result.starts}
+
+
 def analyse(objective, data, result, *, jac_mode: str | None = None) -> FitReport:
     """Uncertainty, correlations and warnings of a solved fit.
 
@@ -181,11 +187,7 @@ def analyse(objective, data, result, *, jac_mode: str | None = None) -> FitRepor
     values, ci = parameter_intervals(space, x, result, se, identifiable, warnings)
     pred, scale, t_rows, v_rows = np.asarray(ev["predicted"], np.float64), float(ev["scale"]), ev["row_times"], ev["row_values"]
     stats = {
-        "solver": result.method,
-        "result": result.result,
-        "num_steps": result.num_steps,
-        "max_steps": result.max_steps,
-        "wall_s": result.wall_s,
+        **solver_stats(result),
         "n_points": n,
         "n_params": p,
         "n_nuisance": objective.n_nuisance,
@@ -197,8 +199,6 @@ def analyse(objective, data, result, *, jac_mode: str | None = None) -> FitRepor
         "scale": scale,
         "condition_number": cond,
         "identifiable": identifiable,
-        "n_starts": len(result.starts),
-        "starts": result.starts,
         "n_steps_simulated": objective.simulator.n_steps,
         "save_every": objective.simulator.save_every,
         "dtype": str(space.start.dtype),

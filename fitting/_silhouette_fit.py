@@ -52,7 +52,7 @@ from ._camera import Camera
 from ._parameters import ParameterSpace
 from ._patches import SkinPatches, make_patches, smoothness_residuals
 from ._raster import soft_silhouette, tile_pairs
-from ._report import FitReport, gauss_newton_uncertainty, parameter_intervals
+from ._report import FitReport, gauss_newton_uncertainty, parameter_intervals, solver_stats
 from ._silhouette_loss import boundary_distance_map
 
 
@@ -344,11 +344,7 @@ def fit_silhouettes(
     t_rows, v_rows, m_rows = (np.asarray(a, np.float64) for a in _rows_at(fwd, x))
     n_obs = len(observations)
     stats = {
-        "solver": result.method,
-        "result": result.result,
-        "num_steps": result.num_steps,
-        "max_steps": result.max_steps,
-        "wall_s": result.wall_s,
+        **solver_stats(result),
         "wall_s_total": time.perf_counter() - t0,
         "n_observations": n_obs,
         "n_pixels": int(sum(int(np.asarray(m).size) for m in data.masks)),
@@ -359,8 +355,6 @@ def fit_silhouettes(
         "mean_iou": float(np.mean(iou)),
         "condition_number": cond,
         "identifiable": identifiable,
-        "n_starts": len(result.starts),
-        "starts": result.starts,
         "n_steps_simulated": objective.n_steps,
         "sigma_px2": objective.sigma,
         "contour_weight": objective.contour_weight,

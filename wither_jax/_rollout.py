@@ -60,8 +60,18 @@ def _rows(model, params, state, n_rows, save_every, save_fields):
     return jax.lax.scan(chunk, state, None, length=n_rows)
 
 
-def _stack(first, rest):
-    return jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), first, rest)
+def _one_row(record):
+    return jax.tree.map(lambda a: a[None], record)
+
+
+def _curve(chunks, n_steps: int, save_every: int) -> Curve:
+    """Concatenate row chunks (each with a leading axis) into a `Curve`."""
+    obs, pos, phi = jax.tree.map(lambda *a: jnp.concatenate(a), *chunks)
+    n_full, tail = divmod(n_steps, save_every)
+    steps = jnp.arange(n_full + 1) * save_every
+    if tail:
+        steps = jnp.concatenate([steps, jnp.array([n_steps])])
+    return Curve(step=steps, observables=obs, positions=pos, phi=phi)
 
 
 def rollout(
@@ -92,20 +102,13 @@ def rollout(
     if n_steps < 0 or save_every < 1:
         raise ValueError("n_steps must be >= 0 and save_every >= 1")
     n_full, tail = divmod(n_steps, save_every)
-    first = _record(model, params, state, save_fields)
+    chunks = [_one_row(_record(model, params, state, save_fields))]
     state, rest = _rows(model, params, state, n_full, save_every, save_fields)
-    records = _stack(first, rest)
-    steps = [jnp.arange(n_full + 1) * save_every]
+    chunks.append(rest)
     if tail:
         state = _advance(model, params, state, tail)
-        records = _stack_tail(records, _record(model, params, state, save_fields))
-        steps.append(jnp.array([n_steps]))
-    obs, pos, phi = records
-    return state, Curve(step=jnp.concatenate(steps), observables=obs, positions=pos, phi=phi)
-
-
-def _stack_tail(records, last):
-    return jax.tree.map(lambda a, b: jnp.concatenate([a, b[None]]), records, last)
+        chunks.append(_one_row(_record(model, params, state, save_fields)))
+    return state, _curve(chunks, n_steps, save_every)
 
 
 _jit_rows = eqx.filter_jit(_rows)
@@ -137,7 +140,7 @@ def simulate(
 
     n_full, tail = divmod(n_steps, save_every)
     per_call = max(1, math.ceil(n_full / 50))
-    records = jax.tree.map(lambda a: a[None], _record(model, params, state, save_fields))
+    chunks = [_one_row(_record(model, params, state, save_fields))]
     timed_s, timed_steps = 0.0, 0
     with tqdm(total=n_steps, desc=description, unit="step", disable=not progress, leave=False) as bar:
         done = 0
@@ -148,17 +151,13 @@ def simulate(
             if done > 0 and n == per_call:
                 timed_s += time.perf_counter() - t0
                 timed_steps += n * save_every
-            records = jax.tree.map(lambda a, b: jnp.concatenate([a, b]), records, rec)
+            chunks.append(rec)  # concatenated once at the end
             done += n
             bar.update(n * save_every)
         if tail:
             state = _jit_advance(model, params, state, tail)
-            records = _stack_tail(records, _record(model, params, state, save_fields))
+            chunks.append(_one_row(_record(model, params, state, save_fields)))
             bar.update(tail)
-    steps = jnp.arange(n_full + 1) * save_every
-    if tail:
-        steps = jnp.concatenate([steps, jnp.array([n_steps])])
     if timing is not None:
         timing["ms_per_step"] = 1e3 * timed_s / timed_steps if timed_steps else None
-    obs, pos, phi = records
-    return state, Curve(step=steps, observables=obs, positions=pos, phi=phi)
+    return state, _curve(chunks, n_steps, save_every)

@@ -8,11 +8,9 @@ and the segment mean. The state after the step carries time + dt.
 from __future__ import annotations
 
 import jax
-import jax.numpy as jnp
 
 from ._contraction import contract
 from ._diffusion import diffuse
-from ._geometry import face_areas
 from ._params import Params
 from ._state import State
 from ._topology import Model
@@ -31,8 +29,7 @@ def step(model: Model, params: Params, state: State) -> State:
         The `State` after the step.
     """
     key, sub = jax.random.split(state.key)
-    skin_area = face_areas(state.positions, jnp.asarray(model.boundary_faces))
-    phi = lose_water(model, params, state.phi, skin_area, sub)
+    phi = lose_water(model, params, state.phi, state.positions, sub)
     phi = diffuse(model, phi, params.diffusivity, params.dt)
     positions = contract(model, params, state.positions, phi)
     return State(positions=positions, phi=phi, time=state.time + params.dt, key=key)

@@ -10,6 +10,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float, Key
 
+from ._geometry import face_areas
 from ._params import Params
 from ._topology import FLESH, Model
 
@@ -47,7 +48,7 @@ def lose_water(
     model: Model,
     params: Params,
     phi: Float[Array, " tets"],
-    skin_area: Float[Array, " faces"],
+    positions: Float[Array, "nodes 3"],
     key: Key[Array, ""],
 ) -> Float[Array, " tets"]:
     """One step of water loss at the skin.
@@ -56,7 +57,8 @@ def lose_water(
         model: the static `Model`.
         params: ``mode`` picks the law (see `Params`).
         phi: water fractions before the step.
-        skin_area: current area of every skin face (physical mode shares by it).
+        positions: current node positions (physical mode shares the loss by
+            the current area of the skin faces).
         key: PRNG key (``random`` mode only).
 
     Returns:
@@ -67,6 +69,7 @@ def lose_water(
     mult = params.loss_multiplier
     if params.mode == "physical":
         total = transpiration_rate(params) * fruit_mass(model, params, phi)  # kg/s
+        skin_area = face_areas(positions, jnp.asarray(model.boundary_faces))
         share = skin_area * mult / jnp.sum(skin_area)
         lost = jax.ops.segment_sum(share, owner, num_segments=n_tets) * total * params.dt
         w0 = initial_water(model, params)
