@@ -1,51 +1,62 @@
 """Accuracy experiment (issue 3): Ks and D from two-view pear silhouettes, cross-mesh.
 
-Truth: the pear meshed finely (pyrender masks with 1 px jitter, data_synthetic/
-make_silhouette_targets.py); fit: a coarser, differently tetrahedralised pear.
-Goal: both within 5 %. Measured so far (2-core CPU): not met -- the coarse mesh
-loses volume ~2x faster than the fine one at the same parameters, so the fit
-lands near ks ~ 24-89 depending on sigma (truth 80). Run:
+Truth: the pear meshed finely (7.2k tets; pyrender masks, 4x4-supersampled
+coverage, 1 px boundary jitter; data_synthetic/make_silhouette_targets.py).
+Fit: a coarser, differently tetrahedralised pear (3.1k tets), the ``solve``
+contraction, contour-aggregated soft silhouettes, Levenberg-Marquardt from
+Ks x 1.5, D x 0.5. Goal: both within 5 %. Run (minutes on 2 cores):
 
-    python benchmarks/accuracy_fit_silhouettes.py
+    python benchmarks/accuracy_fit_silhouettes.py [--size 256] [--days 0,5,...,40] [--seeds 1,2]
 """
 
+import argparse
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 import jax
 
 jax.config.update("jax_enable_x64", True)
 
-import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import fitting  # noqa: E402
-import wither_jax as wj  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "data_synthetic"))
 import make_silhouette_targets as mst  # noqa: E402
 
 DAY = 86400.0
-TIMES = [0.0, 10 * DAY, 20 * DAY, 40 * DAY]
 
 
-def _params(model, **kw):
-    return wj.make_params(model, mst.PEAR, dt=2 * DAY, dtype=jnp.float64, **{**mst.CLIMATE, **kw})
-
-
-def main():
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--size", type=int, default=256)
+    ap.add_argument("--views", type=int, default=2)
+    ap.add_argument("--days", default="0,5,10,15,20,25,30,35,40")
+    ap.add_argument("--seeds", default="1")
+    ap.add_argument("--sigma", type=float, default=1.0)
+    ap.add_argument("--truth-edge", type=float, default=0.006, help="tet edge length of the truth mesh, m")
+    ap.add_argument("--fit-edge", type=float, default=0.010, help="tet edge length of the fitted mesh, m")
+    a = ap.parse_args(argv)
     tmp = Path(tempfile.mkdtemp())
-    truth, model = mst.truth_model(), mst.fit_model(tmp / "pear")
-    man = mst.write_targets(tmp / "t", truth, TIMES, mst.cameras(96, 2), seed=1)
-    cams, obs = fitting.load_manifest(man)
-    fit = fitting.fit_silhouettes(model, _params(model, ks=80 * 1.5, diffusivity=5e-11 * 0.5), cams, obs,
-                                  ("ks", "diffusivity"), max_steps=40, sigma=0.05)
-    v = fit.report.values
-    print("fitted", v, "ci95", fit.report.ci95, "steps", fit.report.stats["num_steps"], fit.report.stats["result"], "IoU", np.round(fit.iou, 3))
-    for name in ("ks", "diffusivity"):
-        print(f"{name}: error {100 * (v[name] / mst.TRUTH[name] - 1):+.1f} % (goal: within 5 %)")
+    truth, model = mst.truth_model(a.truth_edge), mst.fit_model(tmp / "pear", edge_length=a.fit_edge)
+    times = [float(d) * DAY for d in a.days.split(",")]
+    print(f"truth {truth.n_tets} tets, fit {model.n_tets} tets; {a.views} views x {len(times)} times at {a.size}^2")
+    for seed in (int(s) for s in a.seeds.split(",")):
+        man = mst.write_targets(tmp / f"t{seed}", truth, times, mst.cameras(a.size, a.views), seed=seed)
+        cams, obs = fitting.load_manifest(man)
+        t0 = time.perf_counter()
+        start = mst.run_params(model, ks=mst.TRUTH["ks"] * 1.5, diffusivity=mst.TRUTH["diffusivity"] * 0.5)
+        fit = fitting.fit_silhouettes(model, start, cams, obs, ("ks", "diffusivity"), max_steps=60, sigma=a.sigma)
+        v, ci = fit.report.values, fit.report.ci95
+        print(f"seed {seed}: {fit.report.stats['num_steps']} steps, {fit.report.stats['result']}, "
+              f"{time.perf_counter() - t0:.0f} s, mean IoU {np.mean(fit.iou):.3f}")
+        for name in ("ks", "diffusivity"):
+            err = 100 * (v[name] / mst.TRUTH[name] - 1)
+            print(f"  {name}: {v[name]:.4g} (truth {mst.TRUTH[name]:.4g}) error {err:+.1f} %, 95 % CI "
+                  f"[{ci[name][0]:.4g}, {ci[name][1]:.4g}] (goal: within 5 %)")
 
 
 if __name__ == "__main__":

@@ -58,6 +58,24 @@ def bench(nodes, tets, contraction, reps, warmup, use_warp):
     return ms, spread, iters, compile_s
 
 
+def bench_solve(nodes, tets, reps, warmup):
+    """Median ms of a ``solve`` step and of a ``shape`` step, interleaved. The state is
+    advanced 20 steps first so that CG starts from a moving mesh, not from rest."""
+    steps = {c: jax_stepper(nodes, tets, c) for c in ("solve", "shape")}
+    states = {}
+    for c, (fn, p, s) in steps.items():
+        for _ in range(20):
+            s = fn(p, s)
+        states[c] = s
+    samples = {c: [] for c in steps}
+    for i in range(warmup + reps):
+        for c, (fn, p, _) in steps.items():
+            t = time_call(lambda: fn(p, states[c]).positions.block_until_ready())
+            if i >= warmup:
+                samples[c].append(t)
+    return median_ms(samples["solve"]), median_ms(samples["shape"])
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="22k tets, 20 repetitions")
@@ -85,6 +103,10 @@ def main(argv=None):
         print(f"#   {contraction}: " + ", ".join(f"{n} {v:.2f} ms (IQR {spread[n][0]:.2f}-{spread[n][1]:.2f})"
                                                  for n, v in ms.items())
               + f"; CG iterations/step {iters}; JAX compile {compile_s:.1f} s", flush=True)
+
+    solve_ms, shape_ms = bench_solve(nodes, tets, reps, args.warmup)
+    print(f"#   solve (JAX only, no peer implements it): {solve_ms:.2f} ms vs shape {shape_ms:.2f} ms "
+          f"in the same loop = {solve_ms / shape_ms:.2f}x", flush=True)
 
     print()
     print(f"| contraction | tets | JAX ms/step | Warp ms/step | NumPy ms/step | JAX/Warp | NumPy/JAX |")

@@ -3,10 +3,10 @@
     python data_synthetic/make_silhouette_targets.py [--out data_synthetic/targets/pear_silhouettes]
 
 * the ground truth runs on a *finer and differently tetrahedralised* mesh than
-  the one fitted: the committed pear surface (2.2k skin faces) tetrahedralised
-  by fTetWild at a 6 mm edge length (~5k tets), while fits use the same
-  procedural pear re-sampled at a coarser surface resolution (`pear_surface`,
-  default 12 x 16 -> 352 faces, ~1k tets);
+  the one fitted: the committed pear surface (32 x 44 samples) tetrahedralised
+  by fTetWild at a 6 mm edge length (7.2k tets, 2.3k skin faces), while fits use
+  the same procedural pear re-sampled at a coarser surface resolution
+  (`pear_surface`, default 24 x 32) and meshed at 10 mm (3.1k tets, 1.3k faces);
 * masks are rendered with **pyrender** (`tests/_pyrender_utils.py`'s
   coverage-resolved white-on-black render), not with the JAX rasteriser;
 * boundary jitter: every pixel within 1 px of the mask's boundary flips with
@@ -44,9 +44,16 @@ from fitting import Observation, camera_from_description, write_manifest, write_
 PEAR_OBJ = HERE / "fruits" / "pear" / "surface.obj"
 PEAR = wj.Fruit(name="pear", water_content=0.84, ks=80.0, density=1000.0, diameter_m=0.0525,
                 source="data_synthetic/fruits/pear/fruit.toml (assumed)")
-# An exaggerated drying climate so that silhouettes change by several pixels.
-CLIMATE = dict(mode="physical", temperature=35.0, rh=0.1)
-TRUTH = dict(ks=80.0, diffusivity=5e-11)
+# A warm, dry store so that silhouettes change by several pixels in 40 days
+# (V/V0 0.60), without the skin reaching phi_min (min phi 0.24): at the floor the
+# loss becomes limited by the skin tets' thickness, i.e. by the mesh.
+MODE = dict(mode="physical")
+CLIMATE = dict(temperature=25.0, rh=0.4)
+# The contraction solved to its fixed point each step: the volume a mesh reaches
+# does not depend on its resolution (the one-sweep "shape" mean lags by a
+# mesh-dependent amount: V/V0 0.87 on the truth mesh vs 0.75 on a 1k-tet one).
+SETTINGS = dict(contraction="solve")
+TRUTH = dict(ks=80.0, diffusivity=1e-10)
 DAY = 86400.0
 
 
@@ -66,7 +73,7 @@ def pear_surface(n_lat: int = 12, n_lon: int = 16) -> trimesh.Trimesh:
     return m
 
 
-def fit_model(cache_dir: str | os.PathLike, n_lat: int = 12, n_lon: int = 16, edge_length: float = 0.012) -> wj.Model:
+def fit_model(cache_dir: str | os.PathLike, n_lat: int = 24, n_lon: int = 32, edge_length: float = 0.010) -> wj.Model:
     """The coarse model that fits use (surface written to ``cache_dir``, tetrahedralised, cached there)."""
     cache_dir = Path(cache_dir)
     cache_dir.mkdir(parents=True, exist_ok=True)
@@ -110,13 +117,18 @@ def jitter_boundary(mask, rng, p: float = 0.3):
     return ndimage.binary_fill_holes(out)
 
 
-def simulate_truth(model, times_s, *, dt: float = 2 * DAY, loss_multiplier=None, **overrides):
-    """Skin positions of the ground-truth run at ``times_s`` (each a multiple of ``dt``)."""
+def run_params(model, *, dt: float = 2 * DAY, loss_multiplier=None, **overrides):
+    """`wither_jax.Params` of the pear run: mode, climate, settings and truth, with ``overrides``."""
     import jax.numpy as jnp
 
-    kw = dict(CLIMATE, **TRUTH)
+    kw = dict(MODE, **CLIMATE, **SETTINGS, **TRUTH)
     kw.update(overrides)
-    params = wj.make_params(model, PEAR, dt=dt, dtype=jnp.float64, loss_multiplier=loss_multiplier, **kw)
+    return wj.make_params(model, PEAR, dt=dt, dtype=jnp.float64, loss_multiplier=loss_multiplier, **kw)
+
+
+def simulate_truth(model, times_s, *, dt: float = 2 * DAY, loss_multiplier=None, **overrides):
+    """Skin positions of the ground-truth run at ``times_s`` (each a multiple of ``dt``)."""
+    params = run_params(model, dt=dt, loss_multiplier=loss_multiplier, **overrides)
     n = int(round(max(times_s) / dt))
     _, curve = wj.rollout(model, params, wj.init_state(model, params), n, 1, save_fields=True)
     idx = [int(round(t / dt)) for t in times_s]
@@ -143,7 +155,7 @@ def write_targets(out: str | os.PathLike, model, times_s, cams, *, seed: int = 0
     write_manifest(out / "manifest.json", cams, obs)
     doc = {"fruit": "pear", "truth_mesh": {"surface": str(PEAR_OBJ.relative_to(ROOT)), "tets": model.n_tets,
                                            "skin_faces": int(len(faces))},
-           "climate": CLIMATE, "params": {**TRUTH, **{k: v for k, v in sim.items() if k != "loss_multiplier"}},
+           "climate": CLIMATE, "settings": {**MODE, **SETTINGS}, "params": {**TRUTH, **{k: v for k, v in sim.items() if k != "loss_multiplier"}},
            "times_s": [float(t) for t in times_s], "jitter": jitter, "seed": seed,
            "volume_m3": [float(v) for v in np.asarray(curve.observables.volume_m3)]}
     if truth:

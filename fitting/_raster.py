@@ -1,10 +1,25 @@
-"""Differentiable (SoftRas-style) silhouettes of a triangle mesh, tiled.
+"""Differentiable silhouettes of a triangle mesh, tiled.
 
-Per face j and pixel centre p, with d_j(p) the distance from p to the projected
-triangle's boundary (in pixels) and sign +1 inside, -1 outside:
+Two aggregations of the faces into a pixel value S(p), p a pixel centre:
 
-    D_j(p) = sigmoid(sign_j(p) * d_j(p)**2 / sigma)
-    S(p)   = 1 - prod_j (1 - D_j(p)) = -expm1(sum_j log_sigmoid(-sign_j d_j**2 / sigma))
+* ``contour`` (default). With c(p) the distance (pixels) from p to the nearest
+  *contour edge* -- an edge of a kept face whose neighbour across it is not
+  kept or faces the other way, i.e. the projected outline -- and sign +1 where
+  p is inside any kept face, -1 elsewhere:
+
+      S(p) = sigmoid(sign(p) * c(p)**2 / sigma)
+
+  Its 0.5 level set *is* the hard silhouette, for every sigma, so a fit is not
+  biased by the blur. (SoftRas's product below is not: near the outline
+  several thin, nearly edge-on faces each add a little coverage, and at
+  sigma = 0.5 px^2 its 0.5 level lies ~0.8 px outside the outline -- a 7 %
+  larger area on a 50-px pear, which a silhouette fit turned into a 28 % error
+  in Ks.) Interior edges do not enter, so S is not dimmed along them.
+* ``softras``. Per face j, d_j(p) the distance from p to the projected
+  triangle's boundary and sign_j +1 inside, -1 outside:
+
+      D_j(p) = sigmoid(sign_j(p) * d_j(p)**2 / sigma)
+      S(p)   = 1 - prod_j (1 - D_j(p)) = -expm1(sum_j log_sigmoid(-sign_j d_j**2 / sigma))
 
 `log(1 - sigmoid(s)) = log_sigmoid(-s) = -softplus(s)` is finite for every s
 (and so is its gradient), so neither the value nor the gradient can become NaN
@@ -58,6 +73,7 @@ from wither_jax._errors import WitherInputError
 from ._camera import Camera, project
 
 CUTOFF = 20.0  # truncate D below sigmoid(-20) ~ 2e-9
+AGGREGATES = ("contour", "softras")
 _COORD_CLAMP = 1e6  # pixels
 
 
@@ -151,9 +167,16 @@ def _soft_pairs_bwd(n_tiles, res, g):
     # dL/d(d2) = g * dS/dterm * dterm/ds * ds/dd2 = g (1 - S) sigmoid(s) (+-1/sigma)
     gs = (g * (1.0 - out))[tile_id]
     coef = jnp.where(keep, gs * jax.nn.sigmoid(s) * jnp.where(inside, 1.0, -1.0) / sigma, 0.0)
+    dtri = _edge_gradients(tri, coef, per_edge, [e[3] for e in per_edge], d2)
+    return dtri, None, None, None, None, None, None
+
+
+def _edge_gradients(tri, coef, per_edge, d2k, d2):
+    """(Q, 6) gradient w.r.t. the screen triangles of sum(coef * d2), d2 the
+    smallest of the per-edge squared distances ``d2k``."""
     # Envelope theorem: d(d2)/dv_k = -2 (1 - t) r, d(d2)/dv_{k+1} = -2 t r on the closest edge.
-    closest = [per_edge[0][3] == d2, None, None]
-    closest[1] = ~closest[0] & (per_edge[1][3] == d2)
+    closest = [d2k[0] == d2, None, None]
+    closest[1] = ~closest[0] & (d2k[1] == d2)
     closest[2] = ~closest[0] & ~closest[1]
     gx, gy = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
     for k in range(3):
@@ -168,11 +191,64 @@ def _soft_pairs_bwd(n_tiles, res, g):
     # One variadic reduction: separate sums would each recompute the pair geometry.
     sums = jax.lax.reduce(parts, [jnp.zeros((), coef.dtype)] * 6,
                           lambda x, y: [a + b for a, b in zip(x, y)], (1,))
-    dtri = jnp.stack(sums, axis=-1)
-    return dtri.astype(tri.dtype), None, None, None, None, None, None
+    return jnp.stack(sums, axis=-1).astype(tri.dtype)
 
 
 _soft_pairs.defvjp(_soft_pairs_fwd, _soft_pairs_bwd)
+
+
+def _contour_terms(tri, orient, valid, sil, px, py):
+    """Per pair: inside flag, squared distance to the face's nearest *contour*
+    edge (inf where it has none), and the per-edge geometry."""
+    inside, per_edge = _pair_geometry(tri, orient, px, py, True)
+    d2k = [jnp.where(sil[..., k] & valid, per_edge[k][3], jnp.inf) for k in range(3)]
+    return inside & valid, jnp.minimum(jnp.minimum(d2k[0], d2k[1]), d2k[2]), d2k, per_edge
+
+
+def _contour_value(ins, d2, sigma):
+    """S = sigmoid(+-d^2 / sigma), exactly 0 / 1 beyond the cutoff."""
+    far = d2 > CUTOFF * sigma
+    s = jnp.where(ins, 1.0, -1.0) * jnp.where(far, CUTOFF * sigma, d2) / sigma
+    return jnp.where(far, ins.astype(s.dtype), jax.nn.sigmoid(s))
+
+
+def _contour_pairs_impl(tri, orient, valid, sil, px, py, tile_id, n_tiles: int, sigma):
+    """Contour silhouette of every tile's pixels: the hard inside test (any face)
+    and the distance to the nearest contour edge (segment max / min per tile)."""
+    ins, d2, _, _ = _contour_terms(tri[:, None, :], orient[:, None], valid[:, None], sil[:, None, :], px, py)
+    ins_t = jax.ops.segment_max(ins.astype(jnp.int32), tile_id, num_segments=n_tiles, indices_are_sorted=True) > 0
+    d2_t = jax.ops.segment_min(d2, tile_id, num_segments=n_tiles, indices_are_sorted=True)
+    return _contour_value(ins_t, d2_t, sigma), (ins_t, d2_t, d2)
+
+
+def _contour_pairs_plain(tri, orient, valid, sil, px, py, tile_id, n_tiles, sigma):
+    return _contour_pairs_impl(tri, orient, valid, sil, px, py, tile_id, n_tiles, sigma)[0]
+
+
+_contour_pairs = jax.custom_vjp(_contour_pairs_plain, nondiff_argnums=(7,))
+
+
+def _contour_pairs_fwd(tri, orient, valid, sil, px, py, tile_id, n_tiles, sigma):
+    out, (ins_t, d2_t, d2) = _contour_pairs_impl(tri, orient, valid, sil, px, py, tile_id, n_tiles, sigma)
+    # The pairs' distances are kept, not recomputed: a recomputation in another
+    # fusion may differ in the last bit and miss the equality with the minimum.
+    return out, (tri, orient, valid, sil, px, py, tile_id, sigma, out, ins_t, d2_t, d2)
+
+
+def _contour_pairs_bwd(n_tiles, res, g):
+    # Only the pair(s) holding a pixel's nearest contour edge move it; ties (an
+    # edge seen from both its faces without culling) share the gradient.
+    tri, orient, valid, sil, px, py, tile_id, sigma, out, ins_t, d2_t, d2_fwd = res
+    _, d2, d2k, per_edge = _contour_terms(tri[:, None, :], orient[:, None], valid[:, None], sil[:, None, :], px, py)
+    live = d2_t <= CUTOFF * sigma
+    dsd = jnp.where(live, g * out * (1.0 - out) * jnp.where(ins_t, 1.0, -1.0) / sigma, 0.0)  # dL/d(d2)
+    hit = (d2_fwd == d2_t[tile_id]) & live[tile_id]
+    ties = jax.ops.segment_sum(hit.astype(dsd.dtype), tile_id, num_segments=n_tiles, indices_are_sorted=True)
+    coef = jnp.where(hit, (dsd / jnp.maximum(ties, 1.0))[tile_id], 0.0)
+    return _edge_gradients(tri, coef, per_edge, d2k, d2), None, None, None, None, None, None, None
+
+
+_contour_pairs.defvjp(_contour_pairs_fwd, _contour_pairs_bwd)
 
 
 def _hard_pairs(tri, orient, valid, px, py, tile_id, n_tiles, sigma):
@@ -181,13 +257,22 @@ def _hard_pairs(tri, orient, valid, px, py, tile_id, n_tiles, sigma):
     return jax.ops.segment_max(hit, tile_id, num_segments=n_tiles, indices_are_sorted=True) > 0
 
 
-def _dense_tile(tri, orient, valid, px, py, sigma, hard: bool, forward: bool):
+def _pair_function(hard: bool, forward: bool, aggregate: str):
+    """The per-tile aggregation, as f(tri, orient, valid, sil, px, py, tile_id, n_tiles, sigma)."""
+    if hard:
+        return lambda t, o, v, sil, *rest: _hard_pairs(t, o, v, *rest)
+    if aggregate == "contour":
+        return _contour_pairs_plain if forward else _contour_pairs
+    soft = _soft_pairs_impl if forward else _soft_pairs
+    return lambda t, o, v, sil, *rest: soft(t, o, v, *rest)
+
+
+def _dense_tile(tri, orient, valid, sil, px, py, sigma, fn):
     """Every face against the pixels of one tile (the exact fallback)."""
     n = tri.shape[0]
     tid = jnp.zeros((n,), jnp.int32)
     pxq, pyq = jnp.broadcast_to(px, (n, px.shape[0])), jnp.broadcast_to(py, (n, py.shape[0]))
-    fn = _hard_pairs if hard else (_soft_pairs_impl if forward else _soft_pairs)
-    return fn(tri, orient, valid, pxq, pyq, tid, 1, sigma)[0]
+    return fn(tri, orient, valid, sil, pxq, pyq, tid, 1, sigma)[0]
 
 
 # -------------------------------------------------------------- the tiling
@@ -233,12 +318,24 @@ def _bin_pairs(tri, valid, radius, nty: int, ntx: int, tile: int, max_pairs: int
     return tile_id, face_id, jnp.sum(counts), jnp.max(counts)
 
 
-def _raster_impl(vertices, faces, camera: Camera, sigma, *, capacity: int, tile: int,
-                 cull_backfaces: bool, hard: bool, dense: bool, forward: bool = False):
+def _contour_edges(faces, adjacency, orient, valid):
+    """(F, 3) whether edge k (v_k -> v_k+1) of a valid face bounds the silhouette:
+    no valid neighbour across it, or one facing the other way."""
+    if adjacency is None:
+        return jnp.zeros(faces.shape, bool)
+    nb = jnp.maximum(adjacency, 0)
+    across = (adjacency >= 0) & valid[nb] & (orient[nb] == orient[:, None])
+    return valid[:, None] & ~across
+
+
+def _raster_impl(vertices, faces, adjacency, camera: Camera, sigma, *, capacity: int, tile: int,
+                 cull_backfaces: bool, hard: bool, dense: bool, forward: bool = False, aggregate: str = "softras"):
     width, height = camera.width, camera.height
     pix, depth = project(camera, vertices)
     pix = jnp.clip(pix, -_COORD_CLAMP, _COORD_CLAMP)
     tri, orient, valid = _face_data(pix, depth, faces, camera.znear, camera.zfar, cull_backfaces)
+    sil = _contour_edges(faces, adjacency, orient, valid)
+    fn = _pair_function(hard, forward, aggregate)
     sigma = jnp.asarray(sigma, tri.dtype)
     radius = 0.0 if hard else jnp.sqrt(CUTOFF * sigma)
     nty, ntx, px, py = _tile_grid(width, height, tile, tri.dtype)
@@ -247,7 +344,7 @@ def _raster_impl(vertices, faces, camera: Camera, sigma, *, capacity: int, tile:
     @jax.checkpoint
     def slow_impl(tri, orient, valid, sigma):
         # Every face against one tile at a time.
-        one = lambda pxy: _dense_tile(tri, orient, valid, pxy[0], pxy[1], sigma, hard, forward)  # noqa: E731
+        one = lambda pxy: _dense_tile(tri, orient, valid, sil, pxy[0], pxy[1], sigma, fn)  # noqa: E731
         return jax.lax.map(one, (px, py))
 
     # Rematerialised: under reverse mode `cond` keeps the residuals of both
@@ -262,15 +359,16 @@ def _raster_impl(vertices, faces, camera: Camera, sigma, *, capacity: int, tile:
 
         def fast(_):
             t, o, v = (a[face_id] for a in _pad_dummy(tri, orient, valid))
-            fn = _hard_pairs if hard else (_soft_pairs_impl if forward else _soft_pairs)
-            return fn(t, o, v, px[tile_id], py[tile_id], tile_id, n_tiles, sigma)
+            e = jnp.concatenate([sil, jnp.zeros((1, 3), bool)])[face_id]
+            return fn(t, o, v, e, px[tile_id], py[tile_id], tile_id, n_tiles, sigma)
 
         out = jax.lax.cond(total <= capacity, fast, slow, None)
     img = out.reshape(nty, ntx, tile, tile).transpose(0, 2, 1, 3).reshape(nty * tile, ntx * tile)
     return img[:height, :width]
 
 
-_raster_jit = jax.jit(_raster_impl, static_argnames=("capacity", "tile", "cull_backfaces", "hard", "dense", "forward"))
+_raster_jit = jax.jit(_raster_impl, static_argnames=("capacity", "tile", "cull_backfaces", "hard", "dense", "forward",
+                                                    "aggregate"))
 
 
 def _pair_capacity(camera, tile, max_faces_per_tile, max_pairs):
@@ -322,8 +420,10 @@ def soft_silhouette(
     cull_backfaces: bool = False,
     max_pairs: int | None = None,
     autodiff: str = "reverse",
+    aggregate: str = "contour",
+    adjacency: Int[ArrayLike, "F 3"] | None = None,
 ) -> Float[Array, "H W"]:
-    """Soft silhouette (SoftRas aggregation) of a mesh seen by `camera`.
+    """Soft silhouette of a mesh seen by `camera` (see the module doc for both aggregations).
 
     Arguments:
         vertices: world positions (V, 3); differentiable.
@@ -342,16 +442,57 @@ def soft_silhouette(
         autodiff: ``"reverse"`` (hand-written VJP, for `jax.grad`) or
             ``"forward"`` (plain JAX, for `jax.jvp` / `jax.jacfwd`; a
             custom-VJP function cannot be forward-differentiated).
+        aggregate: ``"contour"`` (default: sigmoid of the signed squared
+            distance to the silhouette's contour; its 0.5 level set is the
+            hard silhouette) or ``"softras"`` (1 - prod(1 - D_j); fatter than
+            the hard silhouette by up to ~1 px at sigma = 0.5).
+        adjacency: `edge_adjacency(faces)`, for ``"contour"`` when ``faces``
+            is traced (computed from ``faces`` otherwise).
 
     Returns:
         (H, W) array in [0, 1].
     """
     if autodiff not in ("reverse", "forward"):
         raise WitherInputError(f"autodiff must be 'reverse' or 'forward', got {autodiff!r}")
+    if aggregate not in AGGREGATES:
+        raise WitherInputError(f"aggregate must be one of {', '.join(AGGREGATES)}, got {aggregate!r}")
     vertices, faces, camera = _prepare(vertices, faces, camera, sigma, max_faces_per_tile, tile_size, False)
+    adjacency = _adjacency_for(faces, adjacency) if aggregate == "contour" else None
     cap = _pair_capacity(camera, int(tile_size), max_faces_per_tile, max_pairs)
-    return _raster_jit(vertices, faces, camera, sigma, capacity=cap, tile=int(tile_size),
-                       cull_backfaces=bool(cull_backfaces), hard=False, dense=False, forward=autodiff == "forward")
+    return _raster_jit(vertices, faces, adjacency, camera, sigma, capacity=cap, tile=int(tile_size),
+                       cull_backfaces=bool(cull_backfaces), hard=False, dense=False, forward=autodiff == "forward",
+                       aggregate=aggregate)
+
+
+def edge_adjacency(faces: Int[ArrayLike, "F 3"]) -> np.ndarray:
+    """(F, 3) the face across edge k (v_k -> v_k+1) of every face, -1 where none
+    (an open border, or an edge shared by more than two faces). NumPy."""
+    f = np.asarray(faces, np.int64)
+    if f.ndim != 2 or f.shape[1] != 3:
+        raise WitherInputError(f"faces must have shape (F, 3), got {f.shape}")
+    edges = np.stack([f, np.roll(f, -1, axis=1)], axis=-1).reshape(-1, 2)
+    key = np.sort(edges, axis=1)
+    order = np.lexsort(key.T[::-1])
+    ks = key[order]
+    new = np.r_[True, np.any(ks[1:] != ks[:-1], axis=1)]
+    group = np.cumsum(new) - 1
+    size = np.bincount(group)[group]
+    out = np.full(len(edges), -1, np.int64)
+    first = np.flatnonzero(new & (size == 2))
+    a, b = order[first], order[first + 1]
+    out[a], out[b] = b // 3, a // 3
+    return out.reshape(-1, 3).astype(np.int32)
+
+
+def _adjacency_for(faces, adjacency):
+    if adjacency is not None:
+        adjacency = jnp.asarray(adjacency, jnp.int32)
+        if adjacency.shape != faces.shape:
+            raise WitherInputError(f"adjacency must have the shape of faces {faces.shape}, got {adjacency.shape}")
+        return adjacency
+    if isinstance(faces, jax.core.Tracer):
+        raise WitherInputError("aggregate='contour' with traced faces needs adjacency=edge_adjacency(faces)")
+    return jnp.asarray(edge_adjacency(np.asarray(faces)))
 
 
 def hard_silhouette(
@@ -375,15 +516,16 @@ def hard_silhouette(
     """
     vertices, faces, camera = _prepare(vertices, faces, camera, 1.0, max_faces_per_tile, tile_size, True)
     cap = _pair_capacity(camera, int(tile_size), max_faces_per_tile, max_pairs)
-    return _raster_jit(jax.lax.stop_gradient(vertices), faces, camera, 1.0, capacity=cap,
+    return _raster_jit(jax.lax.stop_gradient(vertices), faces, None, camera, 1.0, capacity=cap,
                        tile=int(tile_size), cull_backfaces=bool(cull_backfaces), hard=True, dense=False)
 
 
-def _soft_silhouette_dense(vertices, faces, camera, *, sigma=0.5, cull_backfaces=False, hard=False):
+def _soft_silhouette_dense(vertices, faces, camera, *, sigma=0.5, cull_backfaces=False, hard=False, aggregate="contour"):
     """Reference: every face against every pixel (same formula, no binning)."""
     vertices, faces, camera = _prepare(vertices, faces, camera, sigma, 1, 8, hard)
-    return _raster_jit(vertices, faces, camera, sigma, capacity=1, tile=8,
-                       cull_backfaces=bool(cull_backfaces), hard=hard, dense=True)
+    adjacency = _adjacency_for(faces, None) if aggregate == "contour" and not hard else None
+    return _raster_jit(vertices, faces, adjacency, camera, sigma, capacity=1, tile=8,
+                       cull_backfaces=bool(cull_backfaces), hard=hard, dense=True, aggregate=aggregate)
 
 
 @functools.partial(jax.jit, static_argnames=("tile", "cull_backfaces"))

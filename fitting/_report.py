@@ -281,17 +281,23 @@ def write_residuals(path: str | os.PathLike, report: FitReport, target) -> None:
     _atomic_write_text(Path(path), "\n".join(lines) + "\n")
 
 
+def agg_subplots(*grid, figsize, dpi=100, **kw):
+    """A bare matplotlib Figure on the Agg canvas and its axes (no pyplot state,
+    so writing plots never switches a notebook's backend)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=figsize, dpi=dpi)
+    FigureCanvasAgg(fig)
+    return fig, fig.subplots(*grid, **kw)
+
+
 def plot_fit(out_dir: str | os.PathLike, report: FitReport, target, title: str = "") -> list[str]:
     """``fit_overlay.png`` (target vs fitted curve) and ``fit_residuals.png``; returns the file names."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     out_dir = Path(out_dir)
     col, to_unit = target.value_unit
     days = np.asarray(target.times_s) / 86400.0
-    fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=100)
+    fig, ax = agg_subplots(figsize=(6.4, 4.0), dpi=100)
     ax.plot(report.fitted_times_s / 86400.0, report.fitted_values * to_unit, "-", color="C0", label="fitted model")
     yerr = None if target.sigma is None else np.asarray(target.sigma) * to_unit
     ax.errorbar(days, np.asarray(target.values) * to_unit, yerr=yerr, fmt="o", ms=4, color="C1", label="target")
@@ -302,15 +308,13 @@ def plot_fit(out_dir: str | os.PathLike, report: FitReport, target, title: str =
     ax.legend()
     fig.tight_layout()
     fig.savefig(out_dir / "fit_overlay.png")
-    plt.close(fig)
-    fig, ax = plt.subplots(figsize=(6.4, 3.0), dpi=100)
+    fig, ax = agg_subplots(figsize=(6.4, 3.0), dpi=100)
     ax.axhline(0.0, color="0.6", lw=1)
     ax.plot(days, report.residuals, "o", ms=4, color="C3")
     ax.set_xlabel("time (days)")
     ax.set_ylabel("weighted residual" + (" (sigmas)" if target.sigma is not None else " (of max)"))
     fig.tight_layout()
     fig.savefig(out_dir / "fit_residuals.png")
-    plt.close(fig)
     return ["fit_overlay.png", "fit_residuals.png"]
 
 

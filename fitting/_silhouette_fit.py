@@ -51,8 +51,8 @@ from wither_jax import WitherInputError
 from ._camera import Camera
 from ._parameters import ParameterSpace
 from ._patches import SkinPatches, make_patches, smoothness_residuals
-from ._raster import soft_silhouette, tile_pairs
-from ._report import FitReport, gauss_newton_uncertainty, parameter_intervals, solver_stats
+from ._raster import edge_adjacency, soft_silhouette, tile_pairs
+from ._report import FitReport, agg_subplots, gauss_newton_uncertainty, parameter_intervals, solver_stats
 from ._silhouette_loss import boundary_distance_map
 
 
@@ -86,6 +86,7 @@ class SilhouetteObjective(eqx.Module):
     state0: wj.State
     cameras: tuple
     faces: Array
+    adjacency: Array  # edge_adjacency(faces), for the contour aggregation under jit
     n_steps: int = eqx.field(static=True)
     rows: tuple = eqx.field(static=True)  # per observation: (row_lo, row_hi, weight_hi)
     cam_index: tuple = eqx.field(static=True)
@@ -95,6 +96,7 @@ class SilhouetteObjective(eqx.Module):
     smoothness: float = eqx.field(static=True)
     cull_backfaces: bool = eqx.field(static=True)
     autodiff: str = eqx.field(static=True)
+    aggregate: str = eqx.field(static=True, default="contour")
 
     @property
     def n_extra(self) -> int:
@@ -122,7 +124,7 @@ class SilhouetteObjective(eqx.Module):
         for i, c in enumerate(self.cam_index):
             out.append(soft_silhouette(self.positions_at(curve, i), self.faces, self.cameras[c], sigma=self.sigma,
                                        max_pairs=self.max_pairs[c], cull_backfaces=self.cull_backfaces,
-                                       autodiff=self.autodiff))
+                                       autodiff=self.autodiff, aggregate=self.aggregate, adjacency=self.adjacency))
         return out
 
     def residuals(self, x: Float[Array, " p"], data: SilhouetteData) -> Float[Array, " m"]:
@@ -151,7 +153,7 @@ class SilhouetteObjective(eqx.Module):
 
     @classmethod
     def create(cls, model, params, space, cameras: dict, observations, *, sigma=1.0, contour_weight=0.0,
-               smoothness=1.0, cull_backfaces=True, autodiff="forward", pair_margin=1.5):
+               smoothness=1.0, cull_backfaces=True, autodiff="forward", pair_margin=1.5, aggregate="contour"):
         """The objective of fitting ``space`` to ``observations`` seen by ``cameras``."""
         dt = float(params.dt)
         t_max = max(o.time_s for o in observations)
@@ -172,10 +174,10 @@ class SilhouetteObjective(eqx.Module):
             k = tile_pairs(rest, faces, cameras[n], sigma=sigma, cull_backfaces=cull_backfaces)
             max_pairs.append(int(-(-int(k * pair_margin + 64) // 256) * 256))
         return cls(space=space, params=params, model=model, state0=wj.init_state(model, params), cameras=tuple(cameras[n] for n in names),
-                   faces=faces, n_steps=n_steps, rows=tuple(rows), cam_index=cam_index, max_pairs=tuple(max_pairs),
+                   faces=faces, adjacency=jnp.asarray(edge_adjacency(model.boundary_faces)), n_steps=n_steps, rows=tuple(rows), cam_index=cam_index, max_pairs=tuple(max_pairs),
                    sigma=float(sigma), contour_weight=float(contour_weight),
                    smoothness=float(smoothness) if "loss_field" in space.names else 0.0,
-                   cull_backfaces=bool(cull_backfaces), autodiff=autodiff)
+                   cull_backfaces=bool(cull_backfaces), autodiff=autodiff, aggregate=aggregate)
 
 
 def silhouette_data(cameras: dict, observations, dtype) -> SilhouetteData:
@@ -248,7 +250,7 @@ def fit_silhouettes(
     start: dict | None = None,
     patches: SkinPatches | int | None = None,
     smoothness: float = 1.0,
-    sigma: float = 0.05,
+    sigma: float = 1.0,
     contour_weight: float = 0.0,
     multistart: int = 0,
     seed: int = 0,
@@ -371,16 +373,12 @@ def fit_silhouettes(
 
 def plot_overlays(out_dir, fit: SilhouetteFit, filename: str = "silhouette_overlay.png") -> list[str]:
     """One panel per observation: target mask (grey) and the fitted silhouette's 0.5 outline (red)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     from pathlib import Path
 
     obs = fit.observations
     cams = sorted({o.camera for o in obs}, key=[o.camera for o in obs].index)
     times = sorted({o.time_s for o in obs})
-    fig, axes = plt.subplots(len(cams), len(times), figsize=(2.2 * len(times), 2.3 * len(cams)), dpi=100, squeeze=False)
+    fig, axes = agg_subplots(len(cams), len(times), figsize=(2.2 * len(times), 2.3 * len(cams)), dpi=100, squeeze=False)
     for ax in axes.ravel():
         ax.axis("off")
     for i, o in enumerate(obs):
@@ -390,5 +388,4 @@ def plot_overlays(out_dir, fit: SilhouetteFit, filename: str = "silhouette_overl
         ax.set_title(f"{o.camera}, {o.time_s / 86400:.3g} d\nIoU {fit.iou[i]:.3f}", fontsize=7)
     fig.tight_layout()
     fig.savefig(Path(out_dir) / filename)
-    plt.close(fig)
     return [filename]

@@ -26,7 +26,7 @@ def add_silhouette_arguments(p) -> None:
 
     add_fit_arguments(p)
     p.add_argument("--silhouettes", default=None, metavar="MANIFEST.json", help="silhouette manifest (cameras, timed masks)")
-    p.add_argument("--sigma", type=float, default=0.05, help="soft-rasteriser sharpness, px^2 (default 0.05)")
+    p.add_argument("--sigma", type=float, default=1.0, help="soft-rasteriser blur, px^2 (default 1)")
     p.add_argument("--contour-weight", type=float, default=0.0, help="weight of the distance-transform contour term (default 0)")
 
 
@@ -54,7 +54,7 @@ def run_silhouette_fit(args) -> int:
         raise WitherInputError("--max-steps must be at least 1")
     if args.multistart < 0:
         raise WitherInputError("--multistart must be >= 0")
-    sigma = float(getattr(args, "sigma", 0.05))
+    sigma = float(getattr(args, "sigma", 1.0))
     if not sigma > 0:
         raise WitherInputError("--sigma must be > 0")
     model, fruit, params = setup_run(args)

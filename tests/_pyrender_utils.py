@@ -1,5 +1,6 @@
 """Rendering reference images with pyrender (tests only)."""
 
+import dataclasses
 import os
 
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
@@ -15,20 +16,27 @@ def pyrender_camera(camera):
     return cam, np.asarray(camera.pose, dtype=float)
 
 
-def render_mask(mesh, camera):
-    """pyrender's mask of `mesh`: pixels whose resolved coverage is >= 1/2.
+def render_mask(mesh, camera, supersample: int = 4):
+    """pyrender's mask of `mesh`: pixels whose coverage is >= 1/2.
 
     pyrender renders into a 4x multisampled framebuffer. Its depth output is
     one of those samples (measured: at offset (0.375, 0.875) px from the
     pixel's top-left corner, not at the centre), so a depth-based mask is
     shifted by a fraction of a pixel; the resolved colour of a white,
     unlit object on black is the 4-sample coverage, centred on the pixel
-    centre. Back faces are culled: wind triangles outward.
+    centre. With 4 samples, a quarter of the outline's pixels tie at exactly
+    1/2 (+1.2 % area on a 50-px pear if counted in, -1.3 % if not), so the
+    coverage is taken at ``supersample`` x the resolution and averaged over
+    each pixel's block (4 s^2 samples). Back faces are culled: wind triangles
+    outward.
     """
     m = mesh.copy()
     m.visual = trimesh.visual.ColorVisuals(m, face_colors=np.tile([255, 255, 255, 255], (len(m.faces), 1)))
-    rgb, _ = render_color([(m, np.eye(4))], camera)
-    return rgb[..., 0] >= 128
+    s = int(supersample)
+    big = dataclasses.replace(camera, width=camera.width * s, height=camera.height * s)
+    rgb, _ = render_color([(m, np.eye(4))], big)
+    cover = rgb[..., 0].astype(np.float64).reshape(camera.height, s, camera.width, s).mean(axis=(1, 3))
+    return cover >= 127.5
 
 
 def render_color(meshes, camera, bg_color=(0, 0, 0)):

@@ -16,7 +16,8 @@ The step, for state (positions ``x`` (N,3), water fraction ``phi`` (T,)):
 
    solved exactly (sparse LU, factorised once per rollout);
 3. target volumes ``V* = V0 (1 - beta (1 - phi))`` (flesh), ``V0`` (core);
-4. per-tet target node positions (``"thesis"`` or ``"shape"`` contraction);
+4. per-tet target node positions (``"thesis"`` or ``"shape"`` contraction; or,
+   for ``"solve"``, the sparse least-squares fit of the targets' gradients);
 5. every node moves to the mean of its tets' targets (simultaneous update;
    plain mean for ``"thesis"``, rest-volume-weighted mean for ``"shape"``).
 
@@ -153,6 +154,26 @@ def _polar_rotation_svd(F: np.ndarray) -> np.ndarray:
     return U @ Vt
 
 
+def _shape_solve_move(topo: Topology, x, s):
+    """The ``solve`` contraction's move u: minimise sum_t V0_t |F_t(x + u) - s_t R_t|^2
+    (R_t from the SVD of F_t(x)) with sum_i m_i u_i = 0 (m: node share of the
+    rest volume). Assembled sparse P1 stiffness, bordered system, direct solve."""
+    F = _edge_matrices(x, topo.tets) @ topo.Dm_inv
+    G = s[:, None, None] * _polar_rotation_svd(F)
+    grad_n = np.concatenate([-topo.Dm_inv.sum(axis=1, keepdims=True), topo.Dm_inv], axis=1)  # (T, 4, 3)
+    N, T = len(x), len(topo.V0)
+    a = np.repeat(topo.tets, 4, axis=1).ravel()
+    b = np.tile(topo.tets, (1, 4)).ravel()
+    vals = (topo.V0[:, None, None] * np.einsum("tki,tli->tkl", grad_n, grad_n)).ravel()
+    K = sp.csc_matrix((vals, (a, b)), shape=(N, N))
+    rhs = np.zeros((N, 3))
+    np.add.at(rhs, topo.tets.ravel(), np.einsum("tij,tkj->tki", topo.V0[:, None, None] * (G - F), grad_n).reshape(-1, 3))
+    m = np.bincount(topo.tets.ravel(), weights=np.repeat(topo.V0 / 4.0, 4), minlength=N)
+    bordered = sp.bmat([[K, sp.csc_matrix(m[:, None])], [sp.csc_matrix(m[None, :]), None]], format="csc")
+    sol = spla.splu(bordered).solve(np.vstack([rhs, np.zeros((1, 3))]))
+    return sol[:N]
+
+
 def reference_step(topo: Topology, x, phi, *, k, D, beta=1.0, phi_min=0.1, dt,
                    contraction="shape", mult=None, solve=None):
     """One step; returns (x_new, phi_new).  ``solve`` solves the diffusion system."""
@@ -191,6 +212,8 @@ def reference_step(topo: Topology, x, phi, *, k, D, beta=1.0, phi_min=0.1, dt,
     elif contraction == "shape":
         disp = rotated_rest(np.where(flesh, np.cbrt(Vstar / topo.V0), 1.0)) - p
         w = topo.V0
+    elif contraction == "solve":
+        return x + _shape_solve_move(topo, x, np.where(flesh, np.cbrt(Vstar / topo.V0), 1.0)), phi
     else:
         raise ValueError(f"unknown contraction {contraction!r}")
     # 5. node = weighted mean of its tets' targets = x_i + weighted mean of d_ek

@@ -1,6 +1,6 @@
 """The JAX core (wither_jax) against the independent NumPy reference.
 
-Float64, constant (thesis) loss mode, both contractions, with and without
+Float64, constant (thesis) loss mode, all three contractions, with and without
 diffusion, with a core, with a per-face loss multiplier: the curves agree to
 1e-4 relative (in practice ~1e-14) in volume and water fraction, and the
 inverted-tet counts are identical.
@@ -84,7 +84,7 @@ def _assert_agree(jx, ref):
 
 
 @pytest.mark.parametrize("D", [0.0, 1e-7], ids=["no-diffusion", "diffusion"])
-@pytest.mark.parametrize("contraction", ["shape", "thesis"])
+@pytest.mark.parametrize("contraction", ["shape", "solve", "thesis"])
 def test_curve_matches_reference(sphere, apple, contraction, D):
     nodes, tets = sphere
     jx, ref = _run_both(nodes, tets, apple, contraction=contraction, k=1e-3, D=D)
@@ -126,7 +126,7 @@ def test_thesis_inverted_tets(sphere, apple):
     _assert_agree(jx, ref)
 
 
-@pytest.mark.parametrize("contraction", ["shape", "thesis"])
+@pytest.mark.parametrize("contraction", ["shape", "solve", "thesis"])
 def test_single_step_from_deformed_state(sphere, apple, contraction):
     # a random deformed state with a rotation: exercises the polar rotation
     # (SVD here, the core's own method there) away from F = I
@@ -145,6 +145,8 @@ def test_single_step_from_deformed_state(sphere, apple, contraction):
     state = wj.State(positions=jnp.asarray(x), phi=jnp.asarray(phi), time=state.time, key=state.key)
     out = wj.step(model, params, state)
     x_ref, phi_ref = reference_step(topo, x, phi, k=1e-3, D=1e-7, dt=1.0, contraction=contraction)
-    # The core stops CG at a 1e-12 relative residual (float64); the reference solves exactly.
+    # The core stops CG at a 1e-12 relative residual (float64; 1e-10 for the shape
+    # solve); the reference solves exactly.
     np.testing.assert_allclose(np.asarray(out.phi), phi_ref, rtol=1e-10)
-    np.testing.assert_allclose(np.asarray(out.positions), x_ref, rtol=0, atol=1e-12 * 0.035)
+    atol = (1e-11 if contraction == "solve" else 1e-12) * 0.035
+    np.testing.assert_allclose(np.asarray(out.positions), x_ref, rtol=0, atol=atol)

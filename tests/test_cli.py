@@ -9,6 +9,8 @@ import numpy as np
 import pytest
 import trimesh
 
+import wither_jax as wj
+
 from conftest import MESHES
 from wither_jax.cli import main
 
@@ -104,3 +106,9 @@ def test_existing_output_is_kept_unless_overwrite(tmp_path, capsys):
     assert main(["simulate", "--steps", "2", "--save-every", "1", "--out", str(out), "--overwrite", "--quiet"]) == 0
     assert not (out / "precious.txt").exists() and (out / "curve.csv").exists()
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".run")]
+
+
+def test_cli_contraction_choices_are_the_simulators():
+    from wither_jax.cli._simulate_cmd import CONTRACTIONS
+
+    assert tuple(sorted(CONTRACTIONS)) == tuple(sorted(wj.CONTRACTIONS))

@@ -6,6 +6,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import wither_jax as wj
+from wither_jax._contraction import contract
 
 
 def _run(model, fruit, contraction, n_steps, **kw):
@@ -17,7 +18,7 @@ def _run(model, fruit, contraction, n_steps, **kw):
 
 
 def test_rest_state_is_a_fixed_point(sphere_1k, apple_fruit):
-    for contraction in ("shape", "thesis"):
+    for contraction in ("shape", "solve", "thesis"):
         p = wj.make_params(sphere_1k, apple_fruit, mode="constant", rate=0.0, contraction=contraction, dtype=jnp.float64)
         s = wj.step(sphere_1k, p, wj.init_state(sphere_1k, p))
         np.testing.assert_allclose(np.asarray(s.positions), sphere_1k.rest_nodes, atol=1e-15)
@@ -59,3 +60,36 @@ def test_volume_projection_holds_the_implied_volume_under_uneven_drying(sphere_5
     dev8, inverted, _ = _run(sphere_5k, apple_fruit, "shape", 1500, volume_iterations=8, **kw)
     assert np.max(np.abs(dev0)) > 0.02
     assert np.max(np.abs(dev8)) < 0.01 and inverted.max() == 0
+
+
+def test_solve_meets_uniform_targets_in_one_step(sphere_1k, apple_fruit):
+    """Uniform water: the solved contraction lands on the similar rest shape
+    (every tet at its implied volume, centre of volume kept) in a single step,
+    where the one-sweep mean only starts moving the skin."""
+    p = wj.make_params(sphere_1k, apple_fruit, mode="constant", rate=0.0, contraction="solve", dtype=jnp.float64)
+    rest = wj.init_state(sphere_1k, p)
+    phi = jnp.full(sphere_1k.n_tets, 0.7)
+    x = contract(sphere_1k, p, rest.positions, phi)
+    s = np.cbrt(1 - float(p.shrinkage) * 0.3)
+    x0 = sphere_1k.rest_nodes
+    m = np.bincount(sphere_1k.tets.ravel(), np.repeat(sphere_1k.rest_volume / 4, 4))
+    centre = (m[:, None] * x0).sum(0) / m.sum()
+    np.testing.assert_allclose(np.asarray(x), centre + s * (x0 - centre), rtol=0, atol=1e-9 * 0.035)
+    p_shape = wj.make_params(sphere_1k, apple_fruit, mode="constant", rate=0.0, dtype=jnp.float64)
+    v_shape = float(wj.tet_volumes(contract(sphere_1k, p_shape, rest.positions, phi), sphere_1k.tets).sum())
+    assert v_shape > 1.05 * s**3 * sphere_1k.rest_volume.sum()
+
+
+def test_solve_volume_does_not_depend_on_the_mesh(sphere_1k, sphere_5k, apple_fruit):
+    """Skin-confined drying where the shape mean lags by a mesh-dependent amount
+    (k = 2e-6/s, dt = 1 h, D = 5e-10, 1500 steps): the solved contraction's
+    volume follows the water on the 1k and on the 5k sphere alike."""
+    kw = dict(rate=2e-6, dt=3600.0, diffusivity=5e-10)
+    dev = {}
+    for name, model in (("1k", sphere_1k), ("5k", sphere_5k)):
+        for c in ("shape", "solve"):
+            d, inverted, _ = _run(model, apple_fruit, c, 1500, **kw)
+            dev[name, c] = np.max(np.abs(d))
+            assert inverted.max() == 0
+    assert abs(dev["1k", "shape"] - dev["5k", "shape"]) > 0.01  # the mean's lag depends on the mesh
+    assert dev["1k", "solve"] < 0.01 and dev["5k", "solve"] < 0.01, dev

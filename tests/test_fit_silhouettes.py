@@ -27,7 +27,7 @@ def models(tmp_path_factory):
 
 
 def _params(model, **kw):
-    return wj.make_params(model, mst.PEAR, dt=2 * DAY, dtype=jnp.float64, **{**mst.CLIMATE, **kw})
+    return mst.run_params(model, **kw)
 
 
 def test_bad_mask_size(models, tmp_path):

@@ -36,7 +36,7 @@ CASES = {
 
 
 # "shape+volume": the shape mean followed by volume-projection sweeps.
-CONTRACTIONS = {"shape": dict(contraction="shape"), "thesis": dict(contraction="thesis"),
+CONTRACTIONS = {"shape": dict(contraction="shape"), "solve": dict(contraction="solve"), "thesis": dict(contraction="thesis"),
                 "shape+volume": dict(contraction="shape", volume_iterations=8)}
 
 

@@ -33,3 +33,21 @@ def test_polar_gradient_finite_at_identity_and_pure_scaling():
     w = jnp.array([[0.0, 1.0, 2.0], [0.5, 0.0, -1.0], [0.3, 0.2, 0.0]])
     _, dr = jax.jvp(polar_rotation, (jnp.eye(3),), (w,))
     np.testing.assert_allclose(dr, 0.5 * (w - w.T), atol=1e-12)
+
+
+def test_polar_derivative_matches_finite_differences_away_from_identity():
+    # The closed-form JVP (and the reverse mode JAX transposes from it) against
+    # central differences of the iteration itself, on rotated stretches.
+    rng = np.random.default_rng(3)
+    q, _ = np.linalg.qr(rng.normal(size=(50, 3, 3)))
+    q *= np.sign(np.linalg.det(q))[:, None, None]
+    f = jnp.asarray(q @ (np.eye(3) + 0.3 * rng.normal(size=(50, 3, 3))) * rng.uniform(0.3, 2.0, (50, 1, 1)))
+    f = jnp.where(jnp.linalg.det(f)[:, None, None] > 0, f, -f)
+    df = jnp.asarray(rng.normal(size=f.shape))
+    _, jvp = jax.jvp(polar_rotation, (f,), (df,))
+    h = 1e-6
+    fd = (polar_rotation(f + h * df) - polar_rotation(f - h * df)) / (2 * h)
+    np.testing.assert_allclose(jvp, fd, atol=1e-7)
+    ct = jnp.asarray(rng.normal(size=f.shape))
+    (vjp,) = jax.vjp(polar_rotation, f)[1](ct)
+    np.testing.assert_allclose(jnp.sum(vjp * df), jnp.sum(ct * jvp), rtol=1e-10)

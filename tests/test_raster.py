@@ -6,7 +6,7 @@ import trimesh
 
 from _pyrender_utils import iou, render_mask
 from fitting import camera_from_description, hard_silhouette, soft_iou_loss, soft_silhouette, tile_occupancy
-from fitting._raster import CUTOFF, _soft_silhouette_dense
+from fitting._raster import AGGREGATES, CUTOFF, _soft_silhouette_dense
 from wither_jax._errors import WitherInputError
 
 
@@ -35,9 +35,12 @@ def test_matches_pyrender(name):
     for cam in CAMERAS:
         ref = render_mask(mesh, cam)
         hard = np.asarray(hard_silhouette(mesh.vertices, mesh.faces, cam))
-        soft = np.asarray(soft_silhouette(mesh.vertices, mesh.faces, cam, sigma=0.02)) > 0.5
+        soft = np.asarray(soft_silhouette(mesh.vertices, mesh.faces, cam, sigma=0.02, aggregate="softras")) > 0.5
         assert iou(hard, ref) >= 0.99, (name, cam.name, iou(hard, ref))
         assert iou(soft, ref) >= 0.99, (name, cam.name, iou(soft, ref))
+        # The contour aggregation's 0.5 level set is the hard silhouette at any sigma.
+        contour = np.asarray(soft_silhouette(mesh.vertices, mesh.faces, cam, sigma=2.0)) > 0.5
+        np.testing.assert_array_equal(contour, hard)
         # Culling back faces leaves a closed outward-wound mesh's silhouette unchanged.
         if name != "blob":
             culled = np.asarray(hard_silhouette(mesh.vertices, mesh.faces, cam, cull_backfaces=True))
@@ -76,20 +79,50 @@ def test_single_triangle_formula():
     np.testing.assert_allclose(out, expected, atol=1e-12)
 
 
-def test_tiling_is_exact_and_overflow_falls_back():
+@pytest.mark.parametrize("aggregate", AGGREGATES)
+def test_tiling_is_exact_and_overflow_falls_back(aggregate):
     v, f, cam = _small_case()
-    dense = np.asarray(_soft_silhouette_dense(v, f, cam, sigma=0.8))
+    dense = np.asarray(_soft_silhouette_dense(v, f, cam, sigma=0.8, aggregate=aggregate))
     occ = tile_occupancy(v, f, cam, sigma=0.8, tile_size=8)
-    tiled = np.asarray(soft_silhouette(v, f, cam, sigma=0.8, max_faces_per_tile=occ, tile_size=8))
+    kw = dict(sigma=0.8, aggregate=aggregate, tile_size=8)
+    tiled = np.asarray(soft_silhouette(v, f, cam, max_faces_per_tile=occ, **kw))
     np.testing.assert_allclose(tiled, dense, atol=1e-6, rtol=0)
     assert 0.3 < dense.mean() < 0.9
     # Capacity exceeded: still exact (slow path), value and gradient.
-    small = np.asarray(soft_silhouette(v, f, cam, sigma=0.8, max_faces_per_tile=2, tile_size=8))
+    small = np.asarray(soft_silhouette(v, f, cam, max_faces_per_tile=2, **kw))
     np.testing.assert_allclose(small, dense, atol=1e-6, rtol=0)
     tgt = dense > 0.5
     g = lambda k: jax.jit(jax.grad(
-        lambda x: soft_iou_loss(soft_silhouette(x, f, cam, sigma=0.8, max_faces_per_tile=k), tgt)))(v * 1.05)
+        lambda x: soft_iou_loss(soft_silhouette(x, f, cam, max_faces_per_tile=k, **kw), tgt)))(v * 1.05)
     np.testing.assert_allclose(np.asarray(g(2)), np.asarray(g(occ + 8)), atol=1e-9)
+
+
+def test_contour_aggregation_is_unbiased_where_softras_is_fat():
+    """Area of the soft silhouette against the hard one (a fine sphere at 96^2,
+    edge-on faces at the rim): the contour sum stays within 0.5 % at sigma = 0.5
+    and 2 px^2; SoftRas's product is several per cent larger."""
+    mesh = trimesh.creation.icosphere(subdivisions=4, radius=0.5)
+    cam = camera_from_description(3.0, 10.0, 20.0, 0.5, 96, 96)
+    hard = float(np.asarray(hard_silhouette(mesh.vertices, mesh.faces, cam)).sum())
+    for sigma in (0.5, 2.0):
+        contour = float(np.asarray(soft_silhouette(mesh.vertices, mesh.faces, cam, sigma=sigma)).sum())
+        softras = float(np.asarray(soft_silhouette(mesh.vertices, mesh.faces, cam, sigma=sigma, aggregate="softras")).sum())
+        assert abs(contour / hard - 1) < 0.005, (sigma, contour, hard)
+        assert softras / hard - 1 > 0.02, (sigma, softras, hard)
+
+
+def test_contour_forward_and_reverse_modes_agree():
+    v, f, cam = _small_case()
+    target = np.asarray(hard_silhouette(v * 0.9, f, cam))
+
+    def loss(x, autodiff):
+        return soft_iou_loss(soft_silhouette(x, f, cam, sigma=0.8, autodiff=autodiff), target)
+
+    d = jnp.asarray(np.random.default_rng(0).normal(size=v.shape))
+    rev = jnp.vdot(jax.grad(loss)(v, "reverse"), d)
+    fwd = jax.jvp(lambda x: loss(x, "forward"), (v,), (d,))[1]
+    assert abs(float(rev)) > 1e-3
+    assert float(fwd) == pytest.approx(float(rev), rel=1e-9)
 
 
 def test_jit_loss_rebins_moving_vertices():
@@ -103,12 +136,13 @@ def test_jit_loss_rebins_moving_vertices():
     assert float(loss(v)) < float(loss(v + jnp.asarray([0.1, 0.0, 0.0])))
 
 
-def test_gradient_matches_finite_differences():
+@pytest.mark.parametrize("aggregate", AGGREGATES)
+def test_gradient_matches_finite_differences(aggregate):
     v, f, cam = _small_case()
     target = np.asarray(hard_silhouette(v * 0.8, f, cam))
 
     def loss(scale):
-        return soft_iou_loss(soft_silhouette(v * scale, f, cam, sigma=2.0), target)
+        return soft_iou_loss(soft_silhouette(v * scale, f, cam, sigma=2.0, aggregate=aggregate), target)
 
     s0, h = 1.1, 1e-6
     g = float(jax.jit(jax.grad(loss))(s0))
@@ -118,7 +152,8 @@ def test_gradient_matches_finite_differences():
     assert abs(g - fd) <= 1e-4 * abs(fd)
 
 
-def test_gradient_is_finite_in_edge_cases():
+@pytest.mark.parametrize("aggregate", AGGREGATES)
+def test_gradient_is_finite_in_edge_cases(aggregate):
     cam = camera_from_description(2.0, 0.0, 0.0, 0.6, 32, 32)
     f_px = 16.0 / np.tan(0.3)  # focal length in pixels
     # Vertex 0 projects exactly onto a pixel centre (16.5, 16.5); edge 0-1 runs through pixel centres.
@@ -133,21 +168,22 @@ def test_gradient_is_finite_in_edge_cases():
     target = np.zeros((32, 32), bool)
     target[10:20, 10:20] = True
     value_and_grad = jax.jit(jax.value_and_grad(
-        lambda x, sigma: soft_iou_loss(soft_silhouette(x, f, cam, sigma=sigma), target)))
+        lambda x, sigma: soft_iou_loss(soft_silhouette(x, f, cam, sigma=sigma, aggregate=aggregate), target)))
     for sigma in (1e-4, 0.5, 50.0):
         loss, g = value_and_grad(v, sigma)
         assert np.isfinite(float(loss))
         assert np.all(np.isfinite(np.asarray(g)))
         if sigma == 0.5:
             assert np.abs(np.asarray(g[:3])).sum() > 0
-        sil = soft_silhouette(v, f, cam, sigma=0.5)
+        sil = soft_silhouette(v, f, cam, sigma=0.5, aggregate=aggregate)
     assert float(sil[16, 16]) == pytest.approx(0.5)  # on the vertex
 
 
 @pytest.mark.parametrize(
     "kwargs",
     [dict(faces=np.array([[0, 1, 99]])), dict(faces=np.array([[0.0, 1.0, 2.0]])), dict(vertices=np.zeros((3, 2))),
-     dict(sigma=0.0), dict(max_faces_per_tile=0), dict(faces=np.zeros((0, 3), int)), dict(camera="front")],
+     dict(sigma=0.0), dict(max_faces_per_tile=0), dict(faces=np.zeros((0, 3), int)), dict(camera="front"),
+     dict(aggregate="max"), dict(adjacency=np.zeros((2, 3), int))],
 )
 def test_bad_inputs(kwargs):
     base = dict(vertices=np.eye(3), faces=np.array([[0, 1, 2]]),

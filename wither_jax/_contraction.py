@@ -9,9 +9,13 @@ to the mean of the targets of its tets (thesis §4.1, eq. 5; §5.5).
   polar rotation of its deformation gradient and scaled by cbrt(V*/V0), placed
   at the current centroid; nodes take the rest-volume-weighted mean. A fixed
   point of this update has every tet at its water-implied volume.
-Core tets target their rotated rest shape at scale 1 in both modes.
+* ``solve``: the same targets as ``shape`` (as gradients s R), met by the whole
+  mesh in the least-squares sense each step (`solve_shape`): the mean of
+  ``shape`` is one Jacobi sweep of that system, so ``shape`` lags the water by
+  a mesh-dependent amount where ``solve`` converges under refinement.
+Core tets target their rotated rest shape at scale 1 in every mode.
 
-``shape`` with ``volume_iterations`` = n > 0 follows the mean with n Jacobi
+``shape`` or ``solve`` with ``volume_iterations`` = n > 0 follows the mean with n Jacobi
 sweeps of position-based volume projection: per tet C = V(x) - V*, each corner
 moves by -omega C g_k / sum_j |g_j|^2 (g_k = dV/dx_k), nodes take the same
 weighted mean of their corners' moves. The mean alone cannot thin a
@@ -31,6 +35,7 @@ from jaxtyping import Array, Float
 from ._geometry import tet_volumes_from_corners
 from ._params import Params
 from ._polar import polar_rotation
+from ._shape_solve import deformation_gradients, solve_shape
 from ._topology import FLESH, Model
 
 
@@ -146,8 +151,14 @@ def contract(model: Model, params: Params, positions: Float[Array, "nodes 3"], p
         weights = model.corner_plain_weight
     else:
         v0 = jnp.asarray(model.rest_volume, phi.dtype)
-        targets = _rotated_rest(model, corners, centroid, jnp.cbrt(vstar / v0))
-        weights = model.corner_volume_weight
+        scale = jnp.cbrt(vstar / v0)
+        if params.contraction == "solve":
+            f = deformation_gradients(model, positions)
+            moved = solve_shape(model, positions, scale[:, None, None] * polar_rotation(f))
+        else:
+            targets = _rotated_rest(model, corners, centroid, scale)
+            moved = segment_mean(model, targets, model.corner_volume_weight)
         if params.volume_iterations:
-            return project_volumes(model, segment_mean(model, targets, weights), vstar, params.volume_iterations)
+            return project_volumes(model, moved, vstar, params.volume_iterations)
+        return moved
     return segment_mean(model, targets, weights)

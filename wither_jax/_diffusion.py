@@ -15,6 +15,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
+from ._cg import pcg
 from ._topology import FLESH, Model
 
 CG_RTOL = {jnp.dtype(jnp.float32): 1e-6, jnp.dtype(jnp.float64): 1e-12}
@@ -25,37 +26,6 @@ def _exchange(phi, neighbors, conductance):
     """sum_f c_ef (phi_f - phi_e): the net inflow of each tet. Four 1-D gathers
     (no scatter; 1-D gathers are ~5x faster on CPU than one (T, 4) gather)."""
     return sum(c * (phi[n] - phi) for n, c in zip(neighbors, conductance))
-
-
-def _pcg(matvec, b, x0, diag, rtol, max_iter):
-    """Jacobi-preconditioned CG from x0, stopping at ||r|| <= rtol ||b||."""
-    x = x0
-    r = b - matvec(x)
-    z = r / diag
-    p = z
-    rz = jnp.vdot(r, z)
-    bound = (rtol * jnp.linalg.norm(b)) ** 2
-
-    def cond(carry):
-        _, r, _, _, it = carry
-        # "not converged" rather than "residual large": a NaN residual keeps
-        # iterating, so NaN inputs give a NaN result instead of a silent no-op.
-        return jnp.logical_not(jnp.vdot(r, r) <= bound) & (it < max_iter)
-
-    def body(carry):
-        x, r, p, rz, it = carry
-        ap = matvec(p)
-        pap = jnp.vdot(p, ap)
-        alpha = rz / jnp.where(pap > 0, pap, 1.0)
-        x = x + alpha * p
-        r = r - alpha * ap
-        z = r / diag
-        rz_new = jnp.vdot(r, z)
-        p = z + (rz_new / jnp.where(rz > 0, rz, 1.0)) * p
-        return x, r, p, rz_new, it + 1
-
-    x, *_ = jax.lax.while_loop(cond, body, (x, r, p, rz, 0))
-    return x
 
 
 def diffuse(model: Model, phi: Float[Array, " tets"], diffusivity, dt) -> Float[Array, " tets"]:
@@ -81,7 +51,7 @@ def diffuse(model: Model, phi: Float[Array, " tets"], diffusivity, dt) -> Float[
 
     def solve(mv, b):
         # Start from b / V0: that is phi itself for the forward solve.
-        return _pcg(mv, b, b / v0, diag, CG_RTOL[jnp.dtype(dtype)], CG_MAX_ITER)
+        return pcg(mv, b, b / v0, diag, CG_RTOL[jnp.dtype(dtype)], CG_MAX_ITER)
 
     implicit = jax.lax.custom_linear_solve(matvec, v0 * phi, solve, symmetric=True)
     # Conservation to rounding, whatever CG's residual: hand the (tiny) deficit back

@@ -14,7 +14,7 @@ from ._errors import WitherInputError
 from ._fruits import Fruit
 
 MODES = ("physical", "constant", "random")
-CONTRACTIONS = ("shape", "thesis")
+CONTRACTIONS = ("shape", "solve", "thesis")
 DEFAULT_VOLUME_ITERATIONS = 0
 
 

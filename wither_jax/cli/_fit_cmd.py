@@ -18,7 +18,7 @@ from ._simulate_cmd import add_simulation_arguments, setup_run
 
 def add_fit_arguments(p) -> None:
     """The flags of a fit (shared by ``wither fit`` and ``python -m fitting.volume_curve``)."""
-    add_simulation_arguments(p)
+    add_simulation_arguments(p, contraction="solve")
     p.add_argument("--target", default=None, metavar="CURVE.csv", help="mass/volume curve: time_days|time_h|time_s, mass_kg|mass_g|volume_m3|volume_ml, optional sigma")
     p.add_argument("--fit", required=True, metavar="NAMES", help="comma-separated: ks, rate, diffusivity, shrinkage, temperature, rh, loss_field")
     p.add_argument("--out", required=True, help="output folder (refused if it exists, unless --overwrite)")
@@ -37,7 +37,7 @@ def add_fit_arguments(p) -> None:
 def register(sub) -> None:
     p = sub.add_parser("fit", help="fit parameters to a mass/volume curve (and silhouettes)")
     p.add_argument("--silhouettes", default=None, metavar="MANIFEST.json", help="silhouette manifest: cameras and timed masks (fits silhouettes instead of a curve)")
-    p.add_argument("--sigma", type=float, default=0.05, help="soft-rasteriser sharpness for --silhouettes, px^2 (default 0.05)")
+    p.add_argument("--sigma", type=float, default=1.0, help="soft-rasteriser blur for --silhouettes, px^2 (default 1)")
     p.add_argument("--contour-weight", type=float, default=0.0, help="weight of the distance-transform contour term for --silhouettes (default 0)")
     add_fit_arguments(p)
     p.set_defaults(run=run)

@@ -9,6 +9,9 @@ import time
 from .._errors import WitherInputError
 from ._output import atomic_output_dir, check_output_dir
 
+# wither_jax.CONTRACTIONS, spelled out so that parsing flags does not import jax.
+CONTRACTIONS = ("shape", "solve", "thesis")
+
 SECONDS_PER_DAY = 86400.0
 
 
@@ -20,15 +23,19 @@ def add_mesh_arguments(p) -> None:
     p.add_argument("--core", default=None, help="inner closed surface (pit/core): material 1")
 
 
-def add_simulation_arguments(p) -> None:
-    """The flags that define a run (shared by ``simulate``, ``fit`` and ``batch``)."""
+def add_simulation_arguments(p, contraction: str = "shape") -> None:
+    """The flags that define a run (shared by ``simulate``, ``fit`` and ``batch``; ``fit``
+    defaults to the ``solve`` contraction, whose result does not depend on the mesh)."""
     p.add_argument("--fruit", default="apple", help="fruit name: apple, grape, orange, plum, or one in --fruits (default: apple)")
     p.add_argument("--fruits", default=None, metavar="FILE.toml", help="TOML file of extra fruits")
     p.add_argument("--mesh", default=None, help="surface .obj (tetrahedralised, cached) or TetGen .node (used as it is); default: the embedded apple")
     add_mesh_arguments(p)
     p.add_argument("--mode", choices=("physical", "constant", "random"), default="physical", help="water-loss law (default: physical)")
-    p.add_argument("--contraction", choices=("shape", "thesis"), default="shape", help="contraction (default: shape)")
-    p.add_argument("--volume-iterations", type=int, default=0, help="volume-projection sweeps after the shape mean (default 0; ~8 hold the water-implied volume under uneven drying)")
+    p.add_argument("--contraction", choices=CONTRACTIONS, default=contraction,
+                   help=f"shape: one mean of rotated rest-shape targets per step (fast); solve: those targets met by the "
+                        f"whole mesh each step (mesh-independent, ~3x slower); thesis: the thesis's shrink-only mean "
+                        f"(default: {contraction})")
+    p.add_argument("--volume-iterations", type=int, default=0, help="volume-projection sweeps after the shape/solve step (default 0)")
     p.add_argument("--dt", type=float, default=3600.0, help="time step, s (default: 3600)")
     p.add_argument("--temperature", type=float, default=20.0, help="air temperature, C (default: 20)")
     p.add_argument("--rh", type=float, default=0.6, help="relative humidity 0..1 (default: 0.6)")

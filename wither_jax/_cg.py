@@ -1,0 +1,52 @@
+"""Jacobi-preconditioned conjugate gradients, for the implicit solves of a step
+(diffusion, the global shape solve). Used inside ``lax.custom_linear_solve`` so
+that gradients come from the implicit-function theorem, not the iterations."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+
+def pcg(matvec, b, x0, diag, rtol, max_iter):
+    """Jacobi-preconditioned CG for ``matvec(x) = b`` from ``x0``.
+
+    Arguments:
+        matvec: the symmetric positive definite operator (a function of an array
+            shaped like ``b``).
+        b: right-hand side.
+        x0: first iterate.
+        diag: the operator's diagonal (the preconditioner), shaped like ``b``.
+        rtol: stop at ``||r|| <= rtol ||b||``.
+        max_iter: at most this many iterations.
+
+    Returns:
+        The last iterate.
+    """
+    x = x0
+    r = b - matvec(x)
+    z = r / diag
+    p = z
+    rz = jnp.vdot(r, z)
+    bound = (rtol * jnp.linalg.norm(b)) ** 2
+
+    def cond(carry):
+        _, r, _, _, it = carry
+        # "not converged" rather than "residual large": a NaN residual keeps
+        # iterating, so NaN inputs give a NaN result instead of a silent no-op.
+        return jnp.logical_not(jnp.vdot(r, r) <= bound) & (it < max_iter)
+
+    def body(carry):
+        x, r, p, rz, it = carry
+        ap = matvec(p)
+        pap = jnp.vdot(p, ap)
+        alpha = rz / jnp.where(pap > 0, pap, 1.0)
+        x = x + alpha * p
+        r = r - alpha * ap
+        z = r / diag
+        rz_new = jnp.vdot(r, z)
+        p = z + (rz_new / jnp.where(rz > 0, rz, 1.0)) * p
+        return x, r, p, rz_new, it + 1
+
+    x, *_ = jax.lax.while_loop(cond, body, (x, r, p, rz, 0))
+    return x

@@ -1,0 +1,98 @@
+"""The ``solve`` contraction: every tet's rotated, water-scaled rest shape, met
+in the least-squares sense by the whole mesh at once.
+
+The ``shape`` contraction moves each node once per step to the weighted mean of
+its tets' targets. That is one Jacobi sweep of a linear system, and the sweep
+carries a shrinkage at the skin only about one tet further inwards per step: how
+far the mesh is from its targets after a given time then depends on how many
+tets lie across the fruit (on the 7k-tet pear the volume lags the water twice as
+much as on a 1k-tet one). Here the step solves for positions ``x`` minimising
+
+    E(x) = sum_t V0_t |F_t(x) - s_t R_t|_F^2,   s_t = cbrt(V*_t / V0_t),
+
+with R_t the polar rotation of F_t at the start of the step (one local-global
+iteration of as-rigid-as-possible fitting, per time step). F_t is linear in x,
+so E is the P1 finite-element Laplacian of the positions against the targets'
+gradients: the minimiser converges as the mesh is refined, instead of
+depending on it. Translation is fixed by keeping the centre of (rest) volume,
+through a rank-one term that stiffens only the translation mode. Jacobi-PCG in
+``lax.custom_linear_solve`` solves it; gradients use the implicit function
+theorem.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from ._cg import pcg
+from ._topology import Model
+
+CG_RTOL = {jnp.dtype(jnp.float32): 1e-5, jnp.dtype(jnp.float64): 1e-10}
+CG_MAX_ITER = 400
+
+
+@functools.lru_cache(maxsize=8)
+def _operator_constants(model: Model):
+    """Rest-shape gradients dN_k (T, 4, 3), the Jacobi diagonal (N,), node volumes (N,)."""
+    dm_inv = np.asarray(model.rest_edges_inv)  # F = Ds @ dm_inv, so grad N_{k+1} = row k
+    grads = np.concatenate([-dm_inv.sum(axis=1, keepdims=True), dm_inv], axis=1)
+    v0 = np.asarray(model.rest_volume)
+    diag = np.zeros(model.n_nodes)
+    np.add.at(diag, model.tets.reshape(-1), (v0[:, None] * (grads**2).sum(-1)).reshape(-1))
+    node_volume = np.zeros(model.n_nodes)
+    np.add.at(node_volume, model.tets.reshape(-1), np.repeat(v0 / 4.0, 4))
+    return grads, diag, node_volume
+
+
+def deformation_gradients(model: Model, positions: Float[Array, "nodes 3"]) -> Float[Array, "tets 3 3"]:
+    """F_t = sum_k x_k (grad N_k)^T of every tet (linear in the positions)."""
+    grads, _, _ = _operator_constants(model)
+    corners = positions[jnp.asarray(model.tets)]
+    return jnp.einsum("tki,tkj->tij", corners, jnp.asarray(grads, positions.dtype))
+
+
+def _forces(model: Model, h: Float[Array, "tets 3 3"]) -> Float[Array, "nodes 3"]:
+    """The transpose of `deformation_gradients` applied to per-tet matrices H_t."""
+    grads, _, _ = _operator_constants(model)
+    per_corner = jnp.einsum("tij,tkj->tki", h, jnp.asarray(grads, h.dtype)).reshape(-1, 3)
+    return jax.ops.segment_sum(per_corner, jnp.asarray(model.tets.reshape(-1)), num_segments=model.n_nodes)
+
+
+def solve_shape(model: Model, positions: Float[Array, "nodes 3"], targets: Float[Array, "tets 3 3"]) -> Float[Array, "nodes 3"]:
+    """Positions whose tet gradients best match ``targets`` (rest-volume weighted).
+
+    Arguments:
+        model: the `Model`.
+        positions: (N, 3) positions at the start of the step (the first iterate,
+            and the centre of volume to keep).
+        targets: (T, 3, 3) target deformation gradients s_t R_t.
+
+    Returns:
+        (N, 3) positions minimising sum_t V0_t |F_t(x) - targets_t|^2 with the
+        centre of rest volume of ``positions``.
+    """
+    dtype = positions.dtype
+    _, diag, node_volume = _operator_constants(model)
+    v0 = jnp.asarray(model.rest_volume, dtype)
+    m = jnp.asarray(node_volume, dtype)
+    # Stiffness of the translation mode only: c m m^T / sum(m), c ~ the mean diagonal.
+    c = float(diag.mean())
+    m_unit = m / jnp.sum(m)
+
+    def matvec(u):
+        return _forces(model, v0[:, None, None] * deformation_gradients(model, u)) + c * m[:, None] * (m_unit @ u)[None, :]
+
+    precond = jnp.broadcast_to(jnp.asarray(diag, dtype)[:, None], positions.shape)
+
+    def solve(mv, b):
+        return pcg(mv, b, jnp.zeros_like(b), precond, CG_RTOL[jnp.dtype(dtype)], CG_MAX_ITER)
+
+    # Solve for the move: its right-hand side is the residual at the start of the
+    # step, which sums to zero per coordinate, so the solution keeps the centre.
+    rhs = _forces(model, v0[:, None, None] * (targets - deformation_gradients(model, positions)))
+    return positions + jax.lax.custom_linear_solve(matvec, rhs, solve, symmetric=True)
