@@ -80,8 +80,13 @@ def _residual_fn(z, args):
 def _value_and_jacfwd(objective, x, data, d=None):
     d = jnp.ones_like(x) if d is None else d
     f = lambda z: _scaled_residuals(objective, z, data, d)  # noqa: E731
-    jac, r = jax.jacfwd(lambda z: (f(z), f(z)), has_aux=True)(x)
-    return r, jac
+    # One primal pass, then the tangent program once per parameter in a loop
+    # (lax.map). jacfwd's vmap over the tangents would batch every gather and
+    # run each batched CG solve to the slowest tangent: 2.4x slower for a
+    # two-parameter silhouette fit.
+    r, lin = jax.linearize(f, x)
+    jac = jax.lax.map(lin, jnp.eye(x.shape[0], dtype=x.dtype))
+    return r, jac.T
 
 
 @eqx.filter_custom_jvp
@@ -107,8 +112,21 @@ def _cached_residual_fn(z, args):
 
 
 def _scalar_fn(z, args):
-    r = _residual_fn(z, args)
-    return 0.5 * jnp.sum(r * r)
+    objective, data, d, fscale = args
+    r = _residual_fn(z, (objective, data, d))
+    return fscale * 0.5 * jnp.sum(r * r)
+
+
+# BFGS starts from the identity Hessian: its first step is the gradient itself. The
+# loss is scaled so that this step is BFGS_FIRST_STEP long (in the solver's units,
+# log-multipliers for the loss field); unscaled, a small gradient gives a tiny first
+# step and the relative-change test stops it where it began.
+BFGS_FIRST_STEP = 0.5
+
+
+@eqx.filter_jit
+def _gradient_norm(x0, objective, data, d):
+    return jnp.linalg.norm(jax.grad(_scalar_fn)(x0 * d, (objective, data, d, jnp.ones((), x0.dtype))))
 
 
 @eqx.filter_jit
@@ -120,7 +138,9 @@ def _run_least_squares(solver, x0, objective, data, d, max_steps):
 
 @eqx.filter_jit
 def _run_minimise(solver, x0, objective, data, d, max_steps):
-    sol = optx.minimise(_scalar_fn, solver, x0 * d, args=(objective, data, d), max_steps=max_steps, throw=False)
+    g = _gradient_norm(x0, objective, data, d)
+    fscale = jnp.where(g > 0, BFGS_FIRST_STEP / jnp.where(g > 0, g, 1.0), 1.0)
+    sol = optx.minimise(_scalar_fn, solver, x0 * d, args=(objective, data, d, fscale), max_steps=max_steps, throw=False)
     return sol.value / d, sol.result, sol.stats["num_steps"]
 
 
@@ -138,7 +158,7 @@ def column_scales(jac) -> np.ndarray:
 
 @eqx.filter_jit
 def _loss(x, objective, data):
-    return _scalar_fn(x, (objective, data, jnp.ones_like(x)))
+    return _scalar_fn(x, (objective, data, jnp.ones_like(x), jnp.ones((), x.dtype)))
 
 
 def pick_method(method: str, space) -> str:

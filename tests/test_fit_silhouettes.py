@@ -45,3 +45,20 @@ def test_malformed_manifest_is_one_line(tmp_path):
                         "--fit", "ks", "--out", str(tmp_path / "o")], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert r.returncode == 2
     assert r.stderr.strip().count("\n") == 0 and r.stderr.startswith("error: ") and "cameras" in r.stderr
+
+
+def test_ks_and_d_from_two_view_pear_silhouettes(models):
+    """The stored targets (pyrender masks of the 7.2k-tet truth, 2 views x 4 times at
+    96^2, 1 px boundary jitter) fitted on the 3.1k-tet pear from Ks x 1.5, D x 0.5:
+    Ks within 5 % (measured -0.1 %). D is weakly seen at this size (measured -14 %,
+    its 95 % interval +-20 %): the interval must cover the truth."""
+    _, model = models
+    cams, obs = fitting.load_manifest(ROOT / "data_synthetic" / "targets" / "pear_silhouettes" / "manifest.json")
+    start = _params(model, ks=1.5 * mst.TRUTH["ks"], diffusivity=0.5 * mst.TRUTH["diffusivity"])
+    fit = fitting.fit_silhouettes(model, start, cams, obs, ("ks", "diffusivity"))
+    assert fit.report.converged, fit.report.stats["result"]
+    v, ci = fit.report.values, fit.report.ci95
+    assert abs(v["ks"] / mst.TRUTH["ks"] - 1) < 0.05, v
+    lo, hi = ci["diffusivity"]
+    assert lo < mst.TRUTH["diffusivity"] < hi, ci
+    assert min(fit.iou) > 0.9

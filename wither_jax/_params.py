@@ -39,9 +39,9 @@ class Params(eqx.Module):
         dt: time step, s.
         loss_multiplier: (F,) per-skin-face factor on the loss rate (skin porosity).
         mode: ``"physical"``, ``"constant"`` or ``"random"``.
-        contraction: ``"shape"`` (default) or ``"thesis"``.
+        contraction: ``"shape"`` (default), ``"solve"`` or ``"thesis"``.
         volume_iterations: volume-projection sweeps after the ``shape`` mean
-            (0: the mean alone; ignored by ``thesis``).
+            or the ``solve`` step (0: none; ignored by ``thesis``).
     """
 
     ks: Float[Array, ""]
@@ -100,8 +100,11 @@ def make_params(
         fruit: supplies ``ks``, ``water_content`` and ``density`` defaults.
         mode: ``"physical"`` (Becker & Fricke transpiration), ``"constant"`` or
             ``"random"`` (the thesis's two modes, rate ``rate`` in 1/s).
-        contraction: ``"shape"`` (rotation-aware rest shape, default) or
-            ``"thesis"`` (shrink towards the centroid, exact reproduction).
+        contraction: ``"shape"`` (rotation-aware rest shape, one weighted mean
+            per step; default), ``"solve"`` (the same targets met by the whole
+            mesh in the least-squares sense each step: the volume reached does
+            not depend on the mesh; ~3x the cost) or ``"thesis"`` (shrink
+            towards the centroid, exact reproduction).
         volume_iterations: Jacobi sweeps of volume projection after the
             ``shape`` mean (0: the mean alone); more hold each tet's
             water-implied volume closer where drying is non-uniform.
