@@ -44,22 +44,22 @@ def _median_ms(fn, *args, reps: int) -> float:
     return 1e3 * float(np.median(ts))
 
 
-def _case(subdivisions, size, reps, sigma, with_dense, cull):
+def _case(subdivisions, size, reps, sigma, with_dense, cull, aggregate="contour"):
     v, f = _mesh(subdivisions)
     cam = camera_from_description(3.0, 20.0, 30.0, 0.8, size, size)
     occ = tile_occupancy(v, f, cam, sigma=sigma, cull_backfaces=cull)
     pairs = tile_pairs(v, f, cam, sigma=sigma, cull_backfaces=cull)
     cap = -(-int(pairs * 1.25) // 256) * 256  # a margin for vertices that move during a fit
     target = np.asarray(soft_silhouette(v * 0.9, f, cam, sigma=sigma)) > 0.5
-    kw = dict(sigma=sigma, max_pairs=cap, cull_backfaces=cull)
+    kw = dict(sigma=sigma, max_pairs=cap, cull_backfaces=cull, aggregate=aggregate)
     fwd = jax.jit(lambda x: soft_silhouette(x, f, cam, **kw))
     vg = jax.jit(jax.value_and_grad(lambda x: soft_iou_loss(soft_silhouette(x, f, cam, **kw), target)))
     row = dict(faces=int(f.shape[0]), size=size, cull=cull, cap=cap, occ=occ, pairs=pairs,
                fwd=_median_ms(fwd, v, reps=reps), grad=_median_ms(vg, v, reps=reps))
     if with_dense:
-        dfwd = jax.jit(lambda x: _soft_silhouette_dense(x, f, cam, sigma=sigma, cull_backfaces=cull))
+        dfwd = jax.jit(lambda x: _soft_silhouette_dense(x, f, cam, sigma=sigma, cull_backfaces=cull, aggregate=aggregate))
         dvg = jax.jit(jax.value_and_grad(
-            lambda x: soft_iou_loss(_soft_silhouette_dense(x, f, cam, sigma=sigma, cull_backfaces=cull), target)))
+            lambda x: soft_iou_loss(_soft_silhouette_dense(x, f, cam, sigma=sigma, cull_backfaces=cull, aggregate=aggregate), target)))
         row["dense_fwd"] = _median_ms(dfwd, v, reps=max(3, reps // 3))
         row["dense_grad"] = _median_ms(dvg, v, reps=max(3, reps // 3))
         err = float(jnp.max(jnp.abs(fwd(v) - dfwd(v))))
@@ -71,13 +71,14 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--reps", type=int, default=9)
     ap.add_argument("--sigma", type=float, default=0.5)
+    ap.add_argument("--aggregate", default="contour", choices=("contour", "softras"))
     args = ap.parse_args()
     print(f"# {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, jax {jax.__version__}, "
-          f"{jax.devices()[0].platform}, load average {os.getloadavg()[0]:.2f}, sigma={args.sigma} px^2")
+          f"{jax.devices()[0].platform}, load average {os.getloadavg()[0]:.2f}, sigma={args.sigma} px^2, aggregate={args.aggregate}")
     rows = [
-        _case(4, 128, args.reps, args.sigma, True, False),
-        _case(4, 128, args.reps, args.sigma, False, True),
-        _case(3, 64, args.reps, args.sigma, True, False),
+        _case(4, 128, args.reps, args.sigma, True, False, args.aggregate),
+        _case(4, 128, args.reps, args.sigma, False, True, args.aggregate),
+        _case(3, 64, args.reps, args.sigma, True, False, args.aggregate),
     ]
     print("| faces | image | cull | pair capacity (pairs; busiest tile) | forward ms | fwd+grad ms | brute fwd ms | brute fwd+grad ms "
           "| speed-up fwd / fwd+grad | max abs diff |")

@@ -103,7 +103,7 @@ def make_params(
         contraction: ``"shape"`` (rotation-aware rest shape, one weighted mean
             per step; default), ``"solve"`` (the same targets met by the whole
             mesh in the least-squares sense each step: the volume reached does
-            not depend on the mesh; ~3x the cost) or ``"thesis"`` (shrink
+            not depend on the mesh; 11-18x the cost) or ``"thesis"`` (shrink
             towards the centroid, exact reproduction).
         volume_iterations: Jacobi sweeps of volume projection after the
             ``shape`` mean (0: the mean alone); more hold each tet's

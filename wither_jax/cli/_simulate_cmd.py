@@ -33,7 +33,7 @@ def add_simulation_arguments(p, contraction: str = "shape") -> None:
     p.add_argument("--mode", choices=("physical", "constant", "random"), default="physical", help="water-loss law (default: physical)")
     p.add_argument("--contraction", choices=CONTRACTIONS, default=contraction,
                    help=f"shape: one mean of rotated rest-shape targets per step (fast); solve: those targets met by the "
-                        f"whole mesh each step (mesh-independent, ~3x slower); thesis: the thesis's shrink-only mean "
+                        f"whole mesh each step (mesh-independent, 11-18x slower); thesis: the thesis's shrink-only mean "
                         f"(default: {contraction})")
     p.add_argument("--volume-iterations", type=int, default=0, help="volume-projection sweeps after the shape/solve step (default 0)")
     p.add_argument("--dt", type=float, default=3600.0, help="time step, s (default: 3600)")
