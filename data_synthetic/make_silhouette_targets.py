@@ -42,8 +42,8 @@ import wither_jax as wj  # noqa: E402
 from fitting import Observation, camera_from_description, write_manifest, write_mask  # noqa: E402
 
 PEAR_OBJ = HERE / "fruits" / "pear" / "surface.obj"
-PEAR = wj.Fruit(name="pear", water_content=0.84, ks=80.0, density=1000.0, diameter_m=0.0525,
-                source="data_synthetic/fruits/pear/fruit.toml (assumed)")
+FRUITS_TOML = HERE / "fruits" / "fruits.toml"  # the pear for `wither ... --fruits FILE --fruit pear`
+PEAR = wj.load_fruit("pear", FRUITS_TOML)
 # A warm, dry store so that silhouettes change by several pixels in 40 days
 # (V/V0 0.60), without the skin reaching phi_min (min phi 0.24): at the floor the
 # loss becomes limited by the skin tets' thickness, i.e. by the mesh.

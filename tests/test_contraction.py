@@ -82,13 +82,14 @@ def test_solve_meets_uniform_targets_in_one_step(sphere_1k, apple_fruit):
 
 def test_solve_volume_does_not_depend_on_the_mesh(sphere_1k, sphere_5k, apple_fruit):
     """Skin-confined drying where the shape mean lags by a mesh-dependent amount
-    (k = 2e-6/s, dt = 1 h, D = 5e-10, 1500 steps): the solved contraction's
-    volume follows the water on the 1k and on the 5k sphere alike."""
-    kw = dict(rate=2e-6, dt=3600.0, diffusivity=5e-10)
+    (k = 2e-6/s, dt = 2 h, D = 5e-10, 750 steps): the solved contraction's
+    volume follows the water on the 1k and on the 5k sphere alike (measured max
+    deviation: shape 4.8 % / 7.7 %, solve 0.09 % / 0.03 %)."""
+    kw = dict(rate=2e-6, dt=7200.0, diffusivity=5e-10)
     dev = {}
     for name, model in (("1k", sphere_1k), ("5k", sphere_5k)):
         for c in ("shape", "solve"):
-            d, inverted, _ = _run(model, apple_fruit, c, 1500, **kw)
+            d, inverted, _ = _run(model, apple_fruit, c, 750, **kw)
             dev[name, c] = np.max(np.abs(d))
             assert inverted.max() == 0
     assert abs(dev["1k", "shape"] - dev["5k", "shape"]) > 0.01  # the mean's lag depends on the mesh

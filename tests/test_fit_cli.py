@@ -117,3 +117,28 @@ def test_existing_output_refused(tmp_path, capsys):
     rc = main(["fit", "--target", str(TARGET), "--fit", "ks", "--out", str(tmp_path / "out")])
     assert rc == 2
     assert "exists" in _one_line_error(capsys)
+
+
+def test_fit_silhouettes_from_the_command_line(tmp_path, capsys):
+    """``wither fit --silhouettes`` on the stored pear masks (pyrender, 2 views x 4 days),
+    the pear re-sampled coarsely (12 x 16 surface, 12 mm tets, ~0.9k tets): fit.json with
+    Ks near the truth (80), the overlay plot, the fitted curve."""
+    import sys
+
+    sys.path.insert(0, str(ROOT / "data_synthetic"))
+    import make_silhouette_targets as mst
+
+    surface = tmp_path / "pear.obj"
+    mst.pear_surface(12, 16).export(surface)
+    out = tmp_path / "fit"
+    rc = main(["fit", "--silhouettes", str(ROOT / "data_synthetic" / "targets" / "pear_silhouettes" / "manifest.json"),
+               "--mesh", str(surface), "--edge-length", "0.012", "--fruits", str(mst.FRUITS_TOML),
+               "--fruit", "pear", "--temperature", "25", "--rh", "0.4", "--dt", "172800", "--diffusivity", "1e-10",
+               "--fit", "ks", "--out", str(out), "--quiet"])
+    assert rc == 0, capsys.readouterr().err
+    fit = json.loads((out / "fit.json").read_text())
+    assert fit["converged"] is True
+    ks = fit["params"]["ks"]
+    assert abs(ks["value"] / 80.0 - 1) < 0.1 and ks["ci95"][0] < ks["value"] < ks["ci95"][1]
+    assert (out / "silhouette_overlay.png").stat().st_size > 0
+    assert (out / "fitted_curve.csv").read_text().startswith("time_days,")
