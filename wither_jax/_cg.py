@@ -15,7 +15,8 @@ def pcg(matvec, b, x0, diag, rtol, max_iter):
         matvec: the symmetric positive definite operator (a function of an array
             shaped like ``b``).
         b: right-hand side.
-        x0: first iterate.
+        x0: first iterate (None: zero, and no operator application for the
+            first residual).
         diag: the operator's diagonal (the preconditioner), shaped like ``b``.
         rtol: stop at ``||r|| <= rtol ||b||``.
         max_iter: at most this many iterations.
@@ -23,8 +24,10 @@ def pcg(matvec, b, x0, diag, rtol, max_iter):
     Returns:
         The last iterate.
     """
-    x = x0
-    r = b - matvec(x)
+    if x0 is None:
+        x, r = jnp.zeros_like(b), b
+    else:
+        x, r = x0, b - matvec(x0)
     z = r / diag
     p = z
     rz = jnp.vdot(r, z)

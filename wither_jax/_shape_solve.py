@@ -32,8 +32,12 @@ from jaxtyping import Array, Float
 from ._cg import pcg
 from ._topology import Model
 
-CG_RTOL = {jnp.dtype(jnp.float32): 1e-5, jnp.dtype(jnp.float64): 1e-10}
-CG_MAX_ITER = 400
+# The residual of a Laplacian hides smooth errors (small eigenvalues), so the
+# tolerance is tight: on the 3k-tet pear, 20 steps, a relative residual of 1e-5
+# left 1.6 % of the radius of position error in float32, 1e-7 leaves 4e-5
+# (float64: 1e-6 -> 1e-3, 1e-8 -> 4e-11).
+CG_RTOL = {jnp.dtype(jnp.float32): 1e-7, jnp.dtype(jnp.float64): 1e-10}
+CG_MAX_ITER = 500
 
 
 @functools.lru_cache(maxsize=8)
@@ -63,6 +67,26 @@ def _forces(model: Model, h: Float[Array, "tets 3 3"]) -> Float[Array, "nodes 3"
     return jax.ops.segment_sum(per_corner, jnp.asarray(model.tets.reshape(-1)), num_segments=model.n_nodes)
 
 
+def _stiffness_apply(model: Model, u: Float[Array, "nodes 3"]) -> Float[Array, "nodes 3"]:
+    """sum_t V0_t G_t^T G_t u: `_forces` of V0 `deformation_gradients`, on 1-D
+    columns (twelve (T,) gathers and three 1-D scatter-adds: several times
+    faster on CPU than the (T, 4, 3) gather and scatter of the same sums)."""
+    grads, _, _ = _operator_constants(model)
+    dtype = u.dtype
+    g = [[jnp.asarray(grads[:, k, j], dtype) for j in range(3)] for k in range(4)]
+    v0 = jnp.asarray(model.rest_volume, dtype)
+    idx = [jnp.asarray(model.tets[:, k]) for k in range(4)]
+    cols = [u[:, i] for i in range(3)]
+    corner = [[c[t] for t in idx] for c in cols]  # [component][corner] -> (T,)
+    h = [[v0 * sum(corner[i][k] * g[k][j] for k in range(4)) for j in range(3)] for i in range(3)]
+    flat_idx = jnp.asarray(model.tets.T.reshape(-1))  # corner-major, matches the concatenation below
+    out = []
+    for i in range(3):
+        per_corner = jnp.concatenate([sum(h[i][j] * g[k][j] for j in range(3)) for k in range(4)])
+        out.append(jax.ops.segment_sum(per_corner, flat_idx, num_segments=model.n_nodes))
+    return jnp.stack(out, axis=-1)
+
+
 def solve_shape(model: Model, positions: Float[Array, "nodes 3"], targets: Float[Array, "tets 3 3"]) -> Float[Array, "nodes 3"]:
     """Positions whose tet gradients best match ``targets`` (rest-volume weighted).
 
@@ -85,12 +109,12 @@ def solve_shape(model: Model, positions: Float[Array, "nodes 3"], targets: Float
     m_unit = m / jnp.sum(m)
 
     def matvec(u):
-        return _forces(model, v0[:, None, None] * deformation_gradients(model, u)) + c * m[:, None] * (m_unit @ u)[None, :]
+        return _stiffness_apply(model, u) + c * m[:, None] * (m_unit @ u)[None, :]
 
     precond = jnp.broadcast_to(jnp.asarray(diag, dtype)[:, None], positions.shape)
 
     def solve(mv, b):
-        return pcg(mv, b, jnp.zeros_like(b), precond, CG_RTOL[jnp.dtype(dtype)], CG_MAX_ITER)
+        return pcg(mv, b, None, precond, CG_RTOL[jnp.dtype(dtype)], CG_MAX_ITER)
 
     # Solve for the move: its right-hand side is the residual at the start of the
     # step, which sums to zero per coordinate, so the solution keeps the centre.
