@@ -80,13 +80,8 @@ def _residual_fn(z, args):
 def _value_and_jacfwd(objective, x, data, d=None):
     d = jnp.ones_like(x) if d is None else d
     f = lambda z: _scaled_residuals(objective, z, data, d)  # noqa: E731
-    # One primal pass, then the tangent program once per parameter in a loop
-    # (lax.map). jacfwd's vmap over the tangents would batch every gather and
-    # run each batched CG solve to the slowest tangent: 2.4x slower for a
-    # two-parameter silhouette fit.
-    r, lin = jax.linearize(f, x)
-    jac = jax.lax.map(lin, jnp.eye(x.shape[0], dtype=x.dtype))
-    return r, jac.T
+    jac, r = jax.jacfwd(lambda z: (f(z), f(z)), has_aux=True)(x)
+    return r, jac
 
 
 @eqx.filter_custom_jvp
