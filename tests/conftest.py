@@ -36,3 +36,13 @@ def apple_fruit():
     import wither_jax as wj
 
     return wj.load_fruit("apple")
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _release_compiled_programs():
+    """Drop every compiled program after each test module. XLA's CPU backend maps each
+    executable's code separately; a whole run compiles thousands of programs and would
+    pass the kernel's limit of 65,530 memory maps per process (measured: 46k after three
+    test files), at which point LLVM segfaults mid-compilation."""
+    yield
+    jax.clear_caches()
