@@ -8,7 +8,7 @@ inverted-tet counts are identical.
 Two gaps in the written step spec were settled (and the reference follows):
 core tets target their rotated rest shape in the thesis contraction too (spec
 step 6), and an inverted tet proposes no shrink (t = 1, as the thesis's C++ skips
-tets that do not shrink) -- see ``test_thesis_core_tets`` and
+tets that do not shrink) -- see ``test_core_tets`` and
 ``test_thesis_inverted_tets``.
 """
 
@@ -104,17 +104,10 @@ def test_curve_matches_reference_hard_drying(sphere, apple):
 
 
 @pytest.mark.parametrize("D", [0.0, 1e-7], ids=["no-diffusion", "diffusion"])
-def test_shape_core_tets(sphere, apple, D):
+@pytest.mark.parametrize("contraction", ["shape", "solve", "thesis"])
+def test_core_tets(sphere, apple, contraction, D):
     nodes, tets = sphere
-    jx, ref = _run_both(nodes, tets, apple, contraction="shape", k=1e-3, D=D,
-                        material=_core_of(nodes, tets))
-    _assert_agree(jx, ref)
-
-
-@pytest.mark.parametrize("D", [0.0, 1e-7], ids=["no-diffusion", "diffusion"])
-def test_thesis_core_tets(sphere, apple, D):
-    nodes, tets = sphere
-    jx, ref = _run_both(nodes, tets, apple, contraction="thesis", k=1e-3, D=D,
+    jx, ref = _run_both(nodes, tets, apple, contraction=contraction, k=1e-3, D=D,
                         material=_core_of(nodes, tets))
     _assert_agree(jx, ref)
 

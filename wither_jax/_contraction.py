@@ -35,7 +35,7 @@ from jaxtyping import Array, Float
 from ._geometry import tet_volumes_from_corners
 from ._params import Params
 from ._polar import polar_rotation
-from ._shape_solve import deformation_gradients, solve_shape
+from ._shape_solve import solve_shape
 from ._topology import FLESH, Model
 
 
@@ -47,12 +47,15 @@ def target_volumes(model: Model, params: Params, phi: Float[Array, " tets"]) -> 
     return jnp.where(flesh, jnp.maximum(vstar, 1e-3 * v0), v0)
 
 
-def _rotated_rest(model: Model, corners, centroid, scale):
-    dtype = corners.dtype
+def _gradients(model: Model, corners):
+    """Deformation gradients F = [x1-x0, x2-x0, x3-x0] Dm^-1 from (T, 4, 3) corners."""
     ds = jnp.stack([corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0], corners[:, 3] - corners[:, 0]], axis=-1)
-    f = ds @ jnp.asarray(model.rest_edges_inv, dtype)
-    r = polar_rotation(f)
-    offsets = jnp.einsum("tij,tkj->tki", r, jnp.asarray(model.rest_offsets, dtype))
+    return ds @ jnp.asarray(model.rest_edges_inv, corners.dtype)
+
+
+def _rotated_rest(model: Model, corners, centroid, scale):
+    r = polar_rotation(_gradients(model, corners))
+    offsets = jnp.einsum("tij,tkj->tki", r, jnp.asarray(model.rest_offsets, corners.dtype))
     return centroid[:, None, :] + scale[:, None, None] * offsets
 
 
@@ -153,8 +156,8 @@ def contract(model: Model, params: Params, positions: Float[Array, "nodes 3"], p
         v0 = jnp.asarray(model.rest_volume, phi.dtype)
         scale = jnp.cbrt(vstar / v0)
         if params.contraction == "solve":
-            f = deformation_gradients(model, positions)
-            moved = solve_shape(model, positions, scale[:, None, None] * polar_rotation(f))
+            f = _gradients(model, corners)
+            moved = solve_shape(model, positions, f, scale[:, None, None] * polar_rotation(f))
         else:
             targets = _rotated_rest(model, corners, centroid, scale)
             moved = segment_mean(model, targets, model.corner_volume_weight)

@@ -53,22 +53,15 @@ def _operator_constants(model: Model):
     return grads, diag, node_volume
 
 
-def deformation_gradients(model: Model, positions: Float[Array, "nodes 3"]) -> Float[Array, "tets 3 3"]:
-    """F_t = sum_k x_k (grad N_k)^T of every tet (linear in the positions)."""
-    grads, _, _ = _operator_constants(model)
-    corners = positions[jnp.asarray(model.tets)]
-    return jnp.einsum("tki,tkj->tij", corners, jnp.asarray(grads, positions.dtype))
-
-
 def _forces(model: Model, h: Float[Array, "tets 3 3"]) -> Float[Array, "nodes 3"]:
-    """The transpose of `deformation_gradients` applied to per-tet matrices H_t."""
+    """sum_t H_t grad N_k scattered to the nodes: the transpose of x -> F(x), applied to per-tet H_t."""
     grads, _, _ = _operator_constants(model)
     per_corner = jnp.einsum("tij,tkj->tki", h, jnp.asarray(grads, h.dtype)).reshape(-1, 3)
     return jax.ops.segment_sum(per_corner, jnp.asarray(model.tets.reshape(-1)), num_segments=model.n_nodes)
 
 
 def _stiffness_apply(model: Model, u: Float[Array, "nodes 3"]) -> Float[Array, "nodes 3"]:
-    """sum_t V0_t G_t^T G_t u: `_forces` of V0 `deformation_gradients`, on 1-D
+    """sum_t V0_t G_t^T G_t u: `_forces` of V0 F(u), on 1-D
     columns (twelve (T,) gathers and three 1-D scatter-adds: several times
     faster on CPU than the (T, 4, 3) gather and scatter of the same sums)."""
     grads, _, _ = _operator_constants(model)
@@ -87,13 +80,15 @@ def _stiffness_apply(model: Model, u: Float[Array, "nodes 3"]) -> Float[Array, "
     return jnp.stack(out, axis=-1)
 
 
-def solve_shape(model: Model, positions: Float[Array, "nodes 3"], targets: Float[Array, "tets 3 3"]) -> Float[Array, "nodes 3"]:
+def solve_shape(model: Model, positions: Float[Array, "nodes 3"], gradients: Float[Array, "tets 3 3"],
+                targets: Float[Array, "tets 3 3"]) -> Float[Array, "nodes 3"]:
     """Positions whose tet gradients best match ``targets`` (rest-volume weighted).
 
     Arguments:
         model: the `Model`.
         positions: (N, 3) positions at the start of the step (the first iterate,
             and the centre of volume to keep).
+        gradients: (T, 3, 3) deformation gradients F_t at ``positions``.
         targets: (T, 3, 3) target deformation gradients s_t R_t.
 
     Returns:
@@ -118,5 +113,5 @@ def solve_shape(model: Model, positions: Float[Array, "nodes 3"], targets: Float
 
     # Solve for the move: its right-hand side is the residual at the start of the
     # step, which sums to zero per coordinate, so the solution keeps the centre.
-    rhs = _forces(model, v0[:, None, None] * (targets - deformation_gradients(model, positions)))
+    rhs = _forces(model, v0[:, None, None] * (targets - gradients))
     return positions + jax.lax.custom_linear_solve(matvec, rhs, solve, symmetric=True)

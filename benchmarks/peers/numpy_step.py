@@ -47,6 +47,19 @@ def jacobi_pcg(A, inv_diag, b, x0, rtol=CG_RTOL, maxiter=CG_MAXITER):
     return x, it
 
 
+def record_rollout(sim, n_steps):
+    """Step a peer (``step``, ``observe``, ``fields``) ``n_steps`` times, observing every
+    state: the dict the tests compare (volume, water_fraction, inverted, final fields)."""
+    obs = [sim.observe()]
+    for _ in range(n_steps):
+        sim.step()
+        obs.append(sim.observe())
+    vol, wf, inv = (np.array(a) for a in zip(*obs))
+    x, phi = sim.fields()
+    return {"volume": vol, "water_fraction": wf, "inverted": inv.astype(np.int64),
+            "positions_final": x, "phi_final": phi}
+
+
 class NumpyStep:
     def __init__(self, nodes, tets, *, k, D, dt, beta=1.0, phi_min=0.1, contraction="shape",
                  material=None, mult=None, dtype=np.float32):
@@ -107,12 +120,9 @@ class NumpyStep:
         wf = (self.topo.V0[self.flesh] * self.phi[self.flesh]).sum() / self.topo.V0[self.flesh].sum()
         return V.sum(), wf, int(np.count_nonzero(V <= 0))
 
+    def fields(self):
+        """(positions, phi) of the current state, float64 NumPy."""
+        return self.x.astype(np.float64), self.phi.astype(np.float64)
+
     def rollout(self, n_steps):
-        obs = [self.observe()]
-        for _ in range(n_steps):
-            self.step()
-            obs.append(self.observe())
-        vol, wf, inv = (np.array(a) for a in zip(*obs))
-        return {"volume": vol, "water_fraction": wf, "inverted": inv.astype(np.int64),
-                "positions_final": self.x.astype(np.float64),
-                "phi_final": self.phi.astype(np.float64)}
+        return record_rollout(self, n_steps)

@@ -31,7 +31,9 @@ import numpy as np
 import warp as wp
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tests"))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _reference_numpy import build_topology  # noqa: E402  (topology only, NumPy)
+from numpy_step import record_rollout  # noqa: E402
 
 wp.config.log_level = wp.LOG_WARNING  # no init banner / module-load lines
 wp.config.enable_backward = False  # forward kernels only: faster compile
@@ -338,12 +340,9 @@ class WarpStep:
         Vf = self.topo.V0[self.topo.material == 0].sum()
         return v, w / Vf, int(round(n))
 
+    def fields(self):
+        """(positions, phi) of the current state, float64 NumPy."""
+        return self.x.numpy().astype(np.float64), self.phi.numpy().astype(np.float64)
+
     def rollout(self, n_steps):
-        obs = [self.observe()]
-        for _ in range(n_steps):
-            self.step()
-            obs.append(self.observe())
-        vol, wf, inv = (np.array(a) for a in zip(*obs))
-        return {"volume": vol, "water_fraction": wf, "inverted": inv.astype(np.int64),
-                "positions_final": self.x.numpy().astype(np.float64),
-                "phi_final": self.phi.numpy().astype(np.float64)}
+        return record_rollout(self, n_steps)
