@@ -6,7 +6,8 @@ embedded ~5k-tet apple, every comparison in this one process, median of reps
 
 * ``sequential``: one jitted rollout per run, 256 calls one after another;
 * ``vmap-B``: chunks of B runs, each one jitted vmapped rollout (1 device);
-* ``map-B/k``: chunks of B runs, ``lax.map`` over groups of k vmapped runs;
+* ``map-B/k``: chunks of B runs, ``lax.map`` over groups of k vmapped runs
+  (k = 1: a scan over single runs, no vmap -- `run_batch`'s default on CPUs);
 * ``inner-axis``: runs as the trailing axis (``vmap(step, in_axes=-1)`` inside
   the time scan; an experiment, final state only);
 * ``shard2-...``: the same chunks sharded over 2 devices with ``shard_map``
@@ -78,7 +79,7 @@ def main() -> int:
 
         def go():
             for p, s in sub:
-                run_batch(model, p, s, steps, steps, mesh=mesh, inner=inner)
+                run_batch(model, p, s, steps, steps, mesh=mesh, inner=inner)  # inner=None: vmap
 
         return go
 
@@ -105,7 +106,7 @@ def main() -> int:
     for b in (8, 32, 256):
         if b <= n:
             layouts[f"vmap-{b}"] = chunked(b, mesh1)
-    for b, k in ((256, 8), (256, 32)):
+    for b, k in ((256, 1), (256, 8), (256, 32)):
         if b <= n:
             layouts[f"map-{b}/{k}"] = chunked(b, mesh1, k)
     layouts["inner-axis-32"] = inner_axis(min(32, n))
@@ -115,6 +116,9 @@ def main() -> int:
                 layouts[f"shard2-vmap-{b}"] = chunked(b, mesh2)
         if n >= 256:
             layouts["shard2-map-256/16"] = chunked(256, mesh2, 16)
+        for b in (32, 256):
+            if b <= n:
+                layouts[f"shard2-map-{b}/1"] = chunked(b, mesh2, 1)
     if args.layouts:
         keep = args.layouts.split(",")
         layouts = {k: v for k, v in layouts.items() if k in keep or k == "sequential"}

@@ -28,7 +28,7 @@ SHARDED = textwrap.dedent("""
     import jax
     jax.config.update("jax_enable_x64", True)
     import numpy as np
-    from wither_jax.batch import batch_params, local_mesh, parse_sweep, run_batch
+    from wither_jax.batch import batch_params, default_inner, local_mesh, parse_sweep, run_batch
     import wither_jax as wj
     assert len(jax.devices()) == 2, jax.devices()
     sweep = parse_sweep(json.loads(sys.argv[1]))
@@ -37,10 +37,14 @@ SHARDED = textwrap.dedent("""
     p = batch_params(model, sweep, ids)
     one = run_batch(model, p, sweep.run_seed(ids), sweep.n_steps, sweep.save_every, mesh=local_mesh(jax.devices()[:1]))
     two = run_batch(model, p, sweep.run_seed(ids), sweep.n_steps, sweep.save_every, mesh=local_mesh())
-    mapped = run_batch(model, p, sweep.run_seed(ids), sweep.n_steps, sweep.save_every, mesh=local_mesh(), inner=1)
+    # The CPU default scans single runs; vmapped shards and vmapped groups must agree.
+    assert default_inner(local_mesh()) == 1
+    vmapped = run_batch(model, p, sweep.run_seed(ids), sweep.n_steps, sweep.save_every, mesh=local_mesh(), inner=None)
+    grouped = run_batch(model, p, sweep.run_seed(ids), sweep.n_steps, sweep.save_every, mesh=local_mesh(), inner=3)
     for k in one:
         np.testing.assert_allclose(two[k], one[k], rtol=1e-12, err_msg=k)
-        np.testing.assert_allclose(mapped[k], one[k], rtol=1e-12, err_msg=k)
+        np.testing.assert_allclose(vmapped[k], one[k], rtol=1e-12, err_msg=k)
+        np.testing.assert_allclose(grouped[k], one[k], rtol=1e-12, err_msg=k)
     print("OK", one["volume_m3"].shape)
 """)
 

@@ -14,15 +14,37 @@ import os
 from .._errors import WitherInputError
 
 
-def set_cpu_devices(n: int | None) -> None:
+def cpu_cores() -> int:
+    """Cores this process may run on (its affinity mask, else ``os.cpu_count()``)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def set_cpu_devices(n: int | str | None) -> None:
     """Split the host CPU into ``n`` JAX devices (must run before JAX starts its backends).
 
+    One device per core is what makes a sweep fast on a CPU: each device runs
+    its shard of runs on its own thread (2.1x on 2 cores, `benchmarks/bench_batch.py`),
+    while a single run's step leaves the second core mostly idle.
+
     Arguments:
-        n: number of CPU devices; None or 0 leaves JAX's default (one).
+        n: number of CPU devices; None or 0 leaves JAX's default (one);
+            ``"auto"``: one per core, silently skipped once JAX's backends
+            have started (e.g. inside a notebook or a test process).
     """
     import jax
 
     if not n:
+        return
+    if n == "auto":
+        if "xla_force_host_platform_device_count" in os.environ.get("XLA_FLAGS", ""):
+            return
+        try:
+            jax.config.update("jax_num_cpu_devices", cpu_cores())
+        except RuntimeError:
+            pass  # backends already started: keep what they have
         return
     if n < 0:
         raise WitherInputError(f"--cpu-devices must be positive, got {n}")

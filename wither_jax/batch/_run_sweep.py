@@ -121,7 +121,7 @@ def run_sweep(
     chunk: int | None = None,
     resume: bool = False,
     memory_gb: float | None = None,
-    inner: int | None = None,
+    inner: int | str | None = "auto",
     devices=None,
     progress: bool = True,
     source_text: str | None = None,
@@ -139,7 +139,8 @@ def run_sweep(
         chunk: runs per chunk (None: automatic; 0: all runs of a fruit at once).
         resume: continue a folder of the same sweep; finished chunks are skipped.
         memory_gb: memory budget for one chunk (default: see `choose_chunk`).
-        inner: runs per ``lax.map`` group on a device (None: vmap the whole shard).
+        inner: runs per ``lax.map`` group on a device (None: vmap the whole
+            shard; ``"auto"``: `default_inner`, i.e. 1 on CPUs).
         devices: local devices to shard over (default: all local devices).
         progress: show a progress bar (runs/s, ETA).
         source_text: the sweep file's text, kept as ``sweep.toml`` in ``out``.

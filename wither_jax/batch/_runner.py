@@ -2,8 +2,13 @@
 
 A batch of runs of one `Model` is split along its run axis over a 1-D device
 mesh (axis ``"runs"``) with `jax.shard_map`; on each device the runs of its
-shard go through `wither_jax.rollout` under ``jax.vmap`` (``inner=None``) or
-``jax.lax.map`` in groups of ``inner`` runs. Runs never talk to each other, so
+shard go through `wither_jax.rollout` one after another (``inner=1``, the
+default on CPUs), under ``jax.vmap`` (``inner=None``, the default on
+accelerators) or ``jax.lax.map`` over vmapped groups of ``inner`` runs. On a CPU
+a vmapped step is slower than the single-run step (its 1-D gathers become
+batched gathers, XLA's slow path), so there the speed comes from devices: split
+the CPU into one JAX device per core (``jax_num_cpu_devices``, `wither batch
+--cpu-devices`) and each core runs its own shard. Runs never talk to each other, so
 the program has no collectives, and a run that goes NaN or inverts tets is
 only flagged: the others are unaffected.
 """
@@ -95,6 +100,8 @@ def _compiled(model: Model, n_steps: int, save_every: int, mesh: Mesh, inner: in
     def per_device(params, seeds):
         if inner is None:
             return jax.vmap(one)(params, seeds)
+        if inner == 1:  # a plain scan over runs: no size-1 vmap, so the step's gathers stay 1-D
+            return jax.lax.map(lambda a: one(*a), (params, seeds))
         return jax.lax.map(lambda a: one(*a), (params, seeds), batch_size=inner)
 
     spec = PartitionSpec(AXIS)
@@ -102,6 +109,16 @@ def _compiled(model: Model, n_steps: int, save_every: int, mesh: Mesh, inner: in
     # (the CG solve's custom_linear_solve does not carry them).
     sharded = jax.shard_map(per_device, mesh=mesh, in_specs=(spec, spec), out_specs=spec, check_vma=False)
     return eqx.filter_jit(sharded)
+
+
+def default_inner(mesh: Mesh) -> int | None:
+    """The fastest per-device layout measured (`benchmarks/bench_batch.py`).
+
+    Returns:
+        1 (runs one after another) on CPU devices, where vmap made a 5k-tet
+        batch 2x slower than single runs; None (vmap the shard) elsewhere.
+    """
+    return 1 if mesh.devices.flat[0].platform == "cpu" else None
 
 
 def saved_steps(n_steps: int, save_every: int) -> np.ndarray:
@@ -119,7 +136,7 @@ def run_batch(
     save_every: int,
     *,
     mesh: Mesh | None = None,
-    inner: int | None = None,
+    inner: int | str | None = "auto",
 ) -> dict[str, np.ndarray]:
     """Roll out a batch of runs of one model, sharded over a device mesh.
 
@@ -131,8 +148,9 @@ def run_batch(
         save_every: steps between saved rows.
         mesh: device mesh (default `local_mesh()`); B is padded to a multiple
             of its size by repeating the last run (the padding is dropped).
-        inner: runs per group on a device (``lax.map`` batch size); None
-            vmaps all the device's runs at once.
+        inner: runs per group on a device (``lax.map`` batch size): 1 runs
+            them one after another, None vmaps all the device's runs at once,
+            ``"auto"`` (default) is `default_inner` of the mesh's platform.
 
     Returns:
         ``step`` (S,), the observables as (B, S) arrays (``time_s``,
@@ -149,6 +167,8 @@ def run_batch(
         params = jax.tree.map(lambda x: jnp.concatenate([x, jnp.repeat(x[-1:], pad, axis=0)]), params)
         seeds = np.concatenate([seeds, np.repeat(seeds[-1:], pad)])
     per_dev = (b + pad) // n_dev
+    if inner == "auto":
+        inner = default_inner(mesh)
     if inner is not None and (inner < 1 or per_dev % inner):
         inner = math.gcd(per_dev, max(1, inner))
     sharding = NamedSharding(mesh, PartitionSpec(AXIS))

@@ -12,8 +12,10 @@ def register(sub) -> None:
     p.add_argument("--chunk", type=int, default=None, help="runs per chunk (default: automatic; 0: no chunking)")
     p.add_argument("--resume", action="store_true", help="continue an interrupted sweep in --out (finished chunks are kept)")
     p.add_argument("--memory-gb", type=float, default=None, help="memory budget of one chunk (default: half the RAM)")
-    p.add_argument("--inner", type=int, default=None, help="runs per lax.map group on a device (default: vmap the whole shard)")
-    p.add_argument("--cpu-devices", type=int, default=None, help="split the CPU into N JAX devices (shards run in parallel)")
+    p.add_argument("--inner", type=int, default=None,
+                   help="runs per lax.map group on a device; 0 vmaps the whole shard (default: 1 on CPUs, 0 on accelerators)")
+    p.add_argument("--cpu-devices", type=int, default=None,
+                   help="split the CPU into N JAX devices whose shards run in parallel (default: one per core)")
     p.add_argument("--coordinator", default=None, metavar="HOST:PORT", help="multi-host: address of process 0")
     p.add_argument("--num-processes", type=int, default=None, help="multi-host: number of processes")
     p.add_argument("--process-id", type=int, default=None, help="multi-host: this process's id (0 = writes the table)")
@@ -31,16 +33,17 @@ def run(args) -> int:
     sweep = load_sweep(args.sweep)  # every check of the file, before JAX starts
     if args.memory_gb is not None and not args.memory_gb > 0:
         raise WitherInputError(f"--memory-gb must be positive, got {args.memory_gb}")
-    if args.inner is not None and args.inner < 1:
-        raise WitherInputError(f"--inner must be at least 1, got {args.inner}")
+    if args.inner is not None and args.inner < 0:
+        raise WitherInputError(f"--inner must be 0 or more, got {args.inner}")
+    inner = "auto" if args.inner is None else (args.inner or None)
     if sweep.dtype == "float64":
         import jax
 
         jax.config.update("jax_enable_x64", True)
-    _distributed.set_cpu_devices(args.cpu_devices)
+    _distributed.set_cpu_devices("auto" if args.cpu_devices is None else args.cpu_devices)
     pid, nproc = _distributed.initialize(args.coordinator, args.num_processes, args.process_id)
     report = run_sweep(
-        sweep, args.out, chunk=args.chunk, resume=args.resume, memory_gb=args.memory_gb, inner=args.inner,
+        sweep, args.out, chunk=args.chunk, resume=args.resume, memory_gb=args.memory_gb, inner=inner,
         progress=not args.quiet, source_text=Path(args.sweep).read_text(),
     )
     rate = f", {report.runs_computed / report.seconds:.1f} runs/s" if report.runs_computed and report.seconds else ""
