@@ -28,28 +28,31 @@ def pcg(matvec, b, x0, diag, rtol, max_iter):
         x, r = jnp.zeros_like(b), b
     else:
         x, r = x0, b - matvec(x0)
-    z = r / diag
+    inv_diag = 1.0 / diag
+    z = r * inv_diag
     p = z
-    rz = jnp.vdot(r, z)
+    rz, rr = jnp.vdot(r, z), jnp.vdot(r, r)
     bound = (rtol * jnp.linalg.norm(b)) ** 2
 
     def cond(carry):
-        _, r, _, _, it = carry
+        *_, rr, it = carry
         # "not converged" rather than "residual large": a NaN residual keeps
         # iterating, so NaN inputs give a NaN result instead of a silent no-op.
-        return jnp.logical_not(jnp.vdot(r, r) <= bound) & (it < max_iter)
+        return jnp.logical_not(rr <= bound) & (it < max_iter)
 
     def body(carry):
-        x, r, p, rz, it = carry
+        # |r|^2 is carried from the body rather than reduced in the condition:
+        # on CPU each reduction of a 43k-vector is a kernel of its own (~12 us).
+        x, r, p, rz, _, it = carry
         ap = matvec(p)
         pap = jnp.vdot(p, ap)
         alpha = rz / jnp.where(pap > 0, pap, 1.0)
         x = x + alpha * p
         r = r - alpha * ap
-        z = r / diag
+        z = r * inv_diag
         rz_new = jnp.vdot(r, z)
         p = z + (rz_new / jnp.where(rz > 0, rz, 1.0)) * p
-        return x, r, p, rz_new, it + 1
+        return x, r, p, rz_new, jnp.vdot(r, r), it + 1
 
-    x, *_ = jax.lax.while_loop(cond, body, (x, r, p, rz, 0))
+    x, *_ = jax.lax.while_loop(cond, body, (x, r, p, rz, rr, 0))
     return x

@@ -32,7 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from ._geometry import tet_volumes_from_corners
+from ._geometry import cube_root, tet_centroids_from_corners, tet_volumes_from_corners
 from ._params import Params
 from ._polar import polar_rotation
 from ._shape_solve import solve_shape
@@ -136,7 +136,7 @@ def contract(model: Model, params: Params, positions: Float[Array, "nodes 3"], p
         (N, 3) positions.
     """
     corners = positions[jnp.asarray(model.tets)]
-    centroid = corners.mean(axis=1)
+    centroid = tet_centroids_from_corners(corners)
     vstar = target_volumes(model, params, phi)
     flesh = jnp.asarray(model.material == FLESH)
     if params.contraction == "thesis":
@@ -144,7 +144,7 @@ def contract(model: Model, params: Params, positions: Float[Array, "nodes 3"], p
         valid = vol > 0
         # An inverted tet proposes no shrink (the thesis skips tets that do not shrink).
         ratio = jnp.where(valid, vstar / jnp.where(valid, vol, 1.0), 1.0)
-        t = jnp.cbrt(jnp.minimum(1.0, ratio))
+        t = cube_root(jnp.minimum(1.0, ratio))  # ratio > 0: V* >= 1e-3 V0
         shrunk = centroid[:, None, :] + t[:, None, None] * (corners - centroid[:, None, :])
         if (model.material == FLESH).all():
             targets = shrunk
@@ -154,7 +154,7 @@ def contract(model: Model, params: Params, positions: Float[Array, "nodes 3"], p
         weights = model.corner_plain_weight
     else:
         v0 = jnp.asarray(model.rest_volume, phi.dtype)
-        scale = jnp.cbrt(vstar / v0)
+        scale = cube_root(vstar / v0)
         if params.contraction == "solve":
             f = _gradients(model, corners)
             moved = solve_shape(model, positions, f, scale[:, None, None] * polar_rotation(f))
