@@ -4,12 +4,14 @@ Truth: the fine pear (7.2k tets) with one of the fit mesh's 32 k-means skin
 patches (its Voronoi cell on the fine skin) losing ``--mult`` x as much water;
 pyrender masks from ``--views`` cameras at days 0, 10, 20, 40 with 1 px boundary
 jitter. Fit: the coarse pear (3.1k tets), Ks and D known, the 32 log
-multipliers by BFGS (reverse mode) with a weak smoothness prior. Goal: the
-planted patch ranks first and its multiplier is within 20 %. The objective is
-also evaluated at the planted field itself and at no cut, which tells an
-optimiser that stopped short from a field the silhouettes do not single out.
+multipliers by BFGS (reverse mode) with a smoothness prior (one fit per
+``--smoothness`` weight). Goal: the planted patch ranks first and its
+multiplier is within 20 %. The silhouette misfit and the prior are also
+evaluated at the planted field itself and at no cut: that tells an optimiser
+that stopped short from a field the silhouettes do not single out, and a
+prior that outweighs the data.
 
-    python benchmarks/accuracy_planted_cut.py [--diffusivity 2e-11] [--temperature 20 --rh 0.6]
+    python benchmarks/accuracy_planted_cut.py [--smoothness 0.01,1e-3,1e-4] [--same-mesh] [--diffusivity 2e-11]
 """
 
 import argparse
@@ -18,6 +20,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import equinox as eqx
 import jax
 
 jax.config.update("jax_enable_x64", True)
@@ -26,7 +29,6 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import fitting  # noqa: E402
-from fitting._solve import _loss  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "data_synthetic"))
@@ -49,32 +51,50 @@ def main(argv=None):
     ap.add_argument("--diffusivity", type=float, default=2e-11)
     ap.add_argument("--temperature", type=float, default=20.0)
     ap.add_argument("--rh", type=float, default=0.6)
-    ap.add_argument("--smoothness", type=float, default=0.01)
+    ap.add_argument("--smoothness", default="0.01", help="regulariser weight(s), comma-separated: one fit each")
+    ap.add_argument("--max-steps", type=int, default=200)
+    ap.add_argument("--seeds", default="3", help="mask-jitter seeds, comma-separated (targets remade for each)")
+    ap.add_argument("--same-mesh", action="store_true",
+                    help="diagnostic: fit on the truth mesh itself (an inverse crime: what the silhouettes can identify)")
     a = ap.parse_args(argv)
     mst.CLIMATE = dict(temperature=a.temperature, rh=a.rh)
     tmp = Path(tempfile.mkdtemp())
-    truth, model = mst.truth_model(), mst.fit_model(tmp / "pear")
+    truth = mst.truth_model()
+    model = truth if a.same_mesh else mst.fit_model(tmp / "pear")
     patches = fitting.make_patches(model, 32, seed=0)
     patch = side_patch(patches)
     cut = mst.plant_cut(truth, patches, patch, a.mult)
+    n_prior = len(patches.adjacency)
     times = [0.0, 10 * DAY, 20 * DAY, 40 * DAY]
-    man = mst.write_targets(tmp / "t", truth, times, mst.cameras(a.size, a.views), seed=3, loss_multiplier=cut,
-                            diffusivity=a.diffusivity)
-    cams, obs = fitting.load_manifest(man)
-    t0 = time.perf_counter()
-    fit = fitting.fit_silhouettes(model, mst.run_params(model, diffusivity=a.diffusivity), cams, obs, ("loss_field",),
-                                  patches=patches, smoothness=a.smoothness, max_steps=100)
-    v = np.asarray(fit.report.values["loss_field"])
-    top = np.argsort(v)[::-1][:3]
-    x = jnp.asarray(fit.report.x)
-    planted = jnp.zeros_like(x).at[patch].set(np.log(a.mult))
-    loss = {k: float(_loss(z, fit.objective, fit.data)) for k, z in (("fit", x), ("planted", planted), ("no cut", 0 * x))}
+    print(f"fit mesh: {'the truth mesh (diagnostic)' if a.same_mesh else 'the coarse pear'}, {model.n_tets} tets; truth {truth.n_tets} tets")
     print(f"{a.views} views at {a.size}^2, D {a.diffusivity:g}, {a.temperature:g} C / RH {a.rh:g}, x{a.mult:g} on patch "
-          f"{patch} ({100 * patches.area[patch] / patches.area.sum():.1f} % of the skin)")
-    print(f"BFGS: {fit.report.stats['num_steps']} steps, {fit.report.stats['result']}, {time.perf_counter() - t0:.0f} s")
-    print(f"planted patch ranks {int(np.where(np.argsort(v)[::-1] == patch)[0][0]) + 1} of 32; multiplier {v[patch]:.3f} "
-          f"(truth {a.mult:g}, goal within 20 %); top 3 {[(int(i), round(float(v[i]), 3)) for i in top]}; median {np.median(v):.3f}")
-    print("objective at the fit / at the planted field / with no cut:", {k: round(l, 5) for k, l in loss.items()})
+          f"{patch} ({100 * patches.area[patch] / patches.area.sum():.1f} % of the skin)", flush=True)
+    for seed, weight in ((int(s), float(w)) for s in a.seeds.split(",") for w in a.smoothness.split(",")):
+        if not (tmp / f"t{seed}").exists():
+            mst.write_targets(tmp / f"t{seed}", truth, times, mst.cameras(a.size, a.views), seed=seed, loss_multiplier=cut,
+                              diffusivity=a.diffusivity)
+        cams, obs = fitting.load_manifest(tmp / f"t{seed}" / "manifest.json")
+        t0 = time.perf_counter()
+        fit = fitting.fit_silhouettes(model, mst.run_params(model, diffusivity=a.diffusivity), cams, obs, ("loss_field",),
+                                      patches=patches, smoothness=weight, max_steps=a.max_steps)
+        v = np.asarray(fit.report.values["loss_field"])
+        order = np.argsort(v)[::-1]
+        x = jnp.asarray(fit.report.x)
+        planted = jnp.zeros_like(x).at[patch].set(np.log(a.mult))
+        residuals = eqx.filter_jit(fit.objective.residuals)
+
+        def parts(z):
+            r = np.asarray(residuals(z, fit.data))
+            data, prior = (r[:-n_prior], r[-n_prior:]) if weight > 0 else (r, r[:0])
+            return round(float(data @ data), 5), round(float(prior @ prior), 5)
+
+        print(f"jitter seed {seed}, smoothness {weight:g}: BFGS {fit.report.stats['num_steps']} steps, {fit.report.stats['result']}, "
+              f"{time.perf_counter() - t0:.0f} s; planted patch ranks {int(np.where(order == patch)[0][0]) + 1} of 32, "
+              f"multiplier {v[patch]:.3f} (95 % interval {np.round(fit.report.ci95['loss_field'][patch], 2).tolist()}; "
+              f"truth {a.mult:g}, goal within 20 %); top 3 "
+              f"{[(int(i), round(float(v[i]), 3)) for i in order[:3]]}; median {np.median(v):.3f}")
+        print("  sum of squares (silhouettes, prior) at the fit / the planted field / no cut:",
+              {k: parts(z) for k, z in (("fit", x), ("planted", planted), ("no cut", 0 * x))}, flush=True)
 
 
 if __name__ == "__main__":

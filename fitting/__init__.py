@@ -17,4 +17,12 @@ from ._report import FitReport, analyse, fit_json, plot_fit, versions, write_fit
 from ._fit_curve import fit_curve
 
 # Silhouette fitting (masks over time from several cameras).
-from ._silhouette_fit import SilhouetteData, SilhouetteFit, SilhouetteObjective, fit_silhouettes, plot_overlays, silhouette_data
+from ._silhouette_fit import (
+    SILHOUETTE_SMOOTHNESS,
+    SilhouetteData,
+    SilhouetteFit,
+    SilhouetteObjective,
+    fit_silhouettes,
+    plot_overlays,
+    silhouette_data,
+)

@@ -238,6 +238,10 @@ class SilhouetteFit:
     observations: list
 
 
+# The loss-field prior's default weight for silhouette fits (see `fit_silhouettes`).
+SILHOUETTE_SMOOTHNESS = 1e-5
+
+
 def fit_silhouettes(
     model: wj.Model,
     base_params: wj.Params,
@@ -249,7 +253,7 @@ def fit_silhouettes(
     max_steps: int = 50,
     start: dict | None = None,
     patches: SkinPatches | int | None = None,
-    smoothness: float = 1.0,
+    smoothness: float = SILHOUETTE_SMOOTHNESS,
     sigma: float = 1.0,
     contour_weight: float = 0.0,
     multistart: int = 0,
@@ -271,7 +275,12 @@ def fit_silhouettes(
         max_steps: solver step limit.
         start: optional {name: starting value} (CLI units).
         patches: `SkinPatches` or a patch count for ``loss_field`` (default 32).
-        smoothness: loss-field smoothness weight.
+        smoothness: loss-field smoothness weight (default `SILHOUETTE_SMOOTHNESS`).
+            It is in units of the misfit, whose observations are scaled by
+            1/area: as a Gaussian prior of std tau on neighbouring patches' log
+            ratios against per-pixel noise sigma_px^2, it is sigma_px^2 / (A tau^2)
+            for masks of A pixels -- ~1e-5 for 128^2 masks. A weight of 0.01 charged
+            a planted x5 cut 16x what it gained in the silhouettes and shrank it to x1.3.
         sigma: rasteriser sharpness, squared pixels.
         contour_weight: weight of the distance-transform contour term (0: off).
         multistart: extra Latin-hypercube starts.

@@ -43,7 +43,7 @@ def run_silhouette_fit(args) -> int:
 
     import fitting
     from fitting._report import _atomic_write_text
-    from fitting._silhouette_fit import fit_silhouettes, plot_overlays
+    from fitting._silhouette_fit import SILHOUETTE_SMOOTHNESS, fit_silhouettes, plot_overlays
 
     if getattr(args, "silhouettes", None) is None:
         raise WitherInputError("give the silhouettes with --silhouettes MANIFEST.json")
@@ -58,8 +58,11 @@ def run_silhouette_fit(args) -> int:
     if not sigma > 0:
         raise WitherInputError("--sigma must be > 0")
     model, fruit, params = setup_run(args)
+    if args.smoothness is not None and not args.smoothness >= 0:
+        raise WitherInputError("--smoothness must be >= 0")
+    smoothness = SILHOUETTE_SMOOTHNESS if args.smoothness is None else args.smoothness
     fit = fit_silhouettes(model, params, cameras, observations, names, method=args.solver, max_steps=args.max_steps,
-                          patches=args.patches, smoothness=args.smoothness, sigma=sigma,
+                          patches=args.patches, smoothness=smoothness, sigma=sigma,
                           contour_weight=float(getattr(args, "contour_weight", 0.0)), multistart=args.multistart,
                           seed=args.multistart_seed)
     report = fit.report

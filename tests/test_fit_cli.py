@@ -142,3 +142,28 @@ def test_fit_silhouettes_from_the_command_line(tmp_path, capsys):
     assert abs(ks["value"] / 80.0 - 1) < 0.1 and ks["ci95"][0] < ks["value"] < ks["ci95"][1]
     assert (out / "silhouette_overlay.png").stat().st_size > 0
     assert (out / "fitted_curve.csv").read_text().startswith("time_days,")
+
+
+class _Captured(Exception):
+    pass
+
+
+@pytest.mark.parametrize("argv, expected", [([], "default"), (["--smoothness", "0.5"], 0.5)])
+def test_silhouette_fits_default_to_the_silhouette_prior_weight(tmp_path, monkeypatch, argv, expected):
+    """Without --smoothness a silhouette fit gets `fitting.SILHOUETTE_SMOOTHNESS` (a weight on the
+    scale of its 1/area-normalised misfit), not the curve fits' 1; the flag still wins."""
+    import fitting
+    import fitting._silhouette_fit as sf
+
+    seen = {}
+
+    def fake_fit(*args, **kwargs):
+        seen.update(kwargs)
+        raise _Captured
+
+    monkeypatch.setattr(sf, "fit_silhouettes", fake_fit)
+    manifest = ROOT / "data_synthetic" / "targets" / "pear_silhouettes" / "manifest.json"
+    with pytest.raises(_Captured):
+        main(["fit", "--silhouettes", str(manifest), *RUN, "--fit", "loss_field", *argv, "--out", str(tmp_path / "out")])
+    assert seen["smoothness"] == (fitting.SILHOUETTE_SMOOTHNESS if expected == "default" else expected)
+    assert fitting.SILHOUETTE_SMOOTHNESS < 1e-3

@@ -1,4 +1,4 @@
-"""Batch sweeps: thousands of withering runs, jitted, vmapped and sharded over devices and hosts.
+"""Batch sweeps: thousands of withering runs, jitted and sharded over devices and hosts.
 
 Three lines from a sweep file to a table::
 
@@ -8,8 +8,10 @@ Three lines from a sweep file to a table::
     table = batch.read_table("out/")                  # NumPy columns, one row per run
 
 Runs are grouped by mesh (fruit), cut into chunks (bounded memory), and every
-chunk is one jitted ``shard_map`` over the local devices of a vmapped
-`wither_jax.rollout`. With `initialize` (``jax.distributed``) several
+chunk is one jitted ``shard_map`` over the local devices of
+`wither_jax.rollout` (scanned run by run on CPUs, vmapped on accelerators; on a
+CPU, one JAX device per core -- ``jax_num_cpu_devices`` -- is what makes it fast).
+With `initialize` (``jax.distributed``) several
 processes share the chunks. The command line is ``wither batch``.
 """
 

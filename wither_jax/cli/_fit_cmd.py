@@ -28,7 +28,8 @@ def add_fit_arguments(p) -> None:
     p.add_argument("--multistart", type=int, default=0, metavar="N", help="extra starts from a Latin hypercube (default 0)")
     p.add_argument("--multistart-seed", type=int, default=0, help="seed of the hypercube and of the skin patches")
     p.add_argument("--patches", type=int, default=32, help="skin patches of loss_field (default 32)")
-    p.add_argument("--smoothness", type=float, default=1.0, help="loss_field smoothness weight (default 1)")
+    p.add_argument("--smoothness", type=float, default=None,
+                   help="loss_field smoothness weight (default 1 for curves, 1e-5 for silhouettes: see fitting.fit_silhouettes)")
     p.add_argument("--save-every", type=int, default=1, help="rollout steps between interpolated rows (default 1)")
     p.add_argument("--absolute", action="store_true", help="compare absolute values (default: the fruit-to-mesh size ratio is fitted in closed form)")
     p.add_argument("--quiet", action="store_true", help="print only errors")
@@ -62,7 +63,7 @@ def run(args) -> int:
         raise WitherInputError("--max-steps must be at least 1")
     if args.multistart < 0:
         raise WitherInputError("--multistart must be >= 0")
-    if not args.smoothness >= 0:
+    if args.smoothness is not None and not args.smoothness >= 0:
         raise WitherInputError("--smoothness must be >= 0")
     if args.save_every < 1:
         raise WitherInputError("--save-every must be at least 1")
@@ -71,8 +72,8 @@ def run(args) -> int:
         raise WitherInputError(f"{target.source}: {target.n} points cannot determine {n_unknown} unknowns (with the size ratio); give more points")
     model, fruit, params = setup_run(args)
     report = fitting.fit_curve(model, params, target, names, method=args.solver, max_steps=args.max_steps, multistart=args.multistart,
-                               seed=args.multistart_seed, patches=args.patches, smoothness=args.smoothness,
-                               save_every=args.save_every, fit_scale=not args.absolute)
+                               seed=args.multistart_seed, patches=args.patches,
+                               smoothness=1.0 if args.smoothness is None else args.smoothness, save_every=args.save_every, fit_scale=not args.absolute)
     extra = {
         "target": {"path": str(args.target), "quantity": target.quantity, "n_points": target.n, "has_sigma": target.sigma is not None},
         "run": {"fruit": fruit.name, "mesh": str(args.mesh) if args.mesh else "embedded apple", "tets": model.n_tets,
