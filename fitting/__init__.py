@@ -23,6 +23,7 @@ from ._silhouette_fit import (
     SilhouetteFit,
     SilhouetteObjective,
     fit_silhouettes,
+    jacobian_by_columns,
     plot_overlays,
     silhouette_data,
 )

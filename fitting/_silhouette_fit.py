@@ -210,6 +210,32 @@ def _jac(objective, x, data):
 
 
 @eqx.filter_jit
+def _jvp_column(objective, x, data, tangent):
+    return jax.jvp(lambda z: objective.residuals(z, data), (x,), (tangent,))[1]
+
+
+def jacobian_by_columns(objective, x, data):
+    """Residuals and forward-mode Jacobian, one tangent (column) at a time.
+
+    The same matrix as ``jax.jacfwd`` at the memory of one tangent: for the 32
+    patches of a loss field, ``jacfwd`` carries 32 tangents of every pixel's
+    rasteriser state at once.
+
+    Arguments:
+        objective: a `SilhouetteObjective` with ``autodiff="forward"``.
+        x: (p,) solver coordinates.
+        data: its `SilhouetteData`.
+
+    Returns:
+        ``(r, J)``: (m,) residuals and the (m, p) Jacobian, NumPy float64.
+    """
+    r = np.asarray(eqx.filter_jit(objective.residuals)(x, data), np.float64)
+    eye = jnp.eye(x.shape[0], dtype=x.dtype)
+    cols = [np.asarray(_jvp_column(objective, x, data, eye[k]), np.float64) for k in range(x.shape[0])]
+    return r, np.stack(cols, axis=1)
+
+
+@eqx.filter_jit
 def _rows_at(objective, x):
     curve = objective._curve(x)
     return curve.observables.time_s, curve.observables.volume_m3, curve.observables.mass_kg
@@ -340,17 +366,18 @@ def fit_silhouettes(
     p = space.size
     labels = space.labels()
     if "loss_field" in space.names:
-        r = np.asarray(objective.residuals(x, data), np.float64)
-        se = np.full(p, np.nan)
-        corr = np.full((p, p), np.nan)
-        np.fill_diagonal(corr, 1.0)
-        cond, identifiable = float("nan"), True
-        warnings.append("no confidence intervals for the regularised loss field (the smoothness prior dominates poorly seen patches)")
+        # Many columns: one tangent at a time. The prior's rows stay in J, so the
+        # covariance is the regularised (posterior) one, and sigma^2 comes from
+        # the silhouettes' rows alone.
+        r, jac = jacobian_by_columns(fwd, x, data)
+        n_prior = objective.n_extra
+        r_data = r[: len(r) - n_prior]
     else:
         r, jac = (np.asarray(a, np.float64) for a in _jac(fwd, x, data))
-        dof = n_eff - p
-        sigma2 = float(r @ r) / dof if dof > 0 else float("nan")
-        cond, identifiable, se, corr = gauss_newton_uncertainty(jac, sigma2, labels, "the silhouettes", warnings)
+        r_data = r
+    dof = n_eff - p
+    sigma2 = float(r_data @ r_data) / dof if dof > 0 else float("nan")
+    cond, identifiable, se, corr = gauss_newton_uncertainty(jac, sigma2, labels, "the silhouettes", warnings)
     values, ci = parameter_intervals(space, x, result, se, identifiable, warnings)
     t_rows, v_rows, m_rows = (np.asarray(a, np.float64) for a in _rows_at(fwd, x))
     n_obs = len(observations)

@@ -62,3 +62,29 @@ def test_ks_and_d_from_two_view_pear_silhouettes(models):
     lo, hi = ci["diffusivity"]
     assert lo < mst.TRUTH["diffusivity"] < hi, ci
     assert min(fit.iou) > 0.9
+
+
+def test_loss_field_intervals_from_the_regularised_jacobian(models):
+    """A loss-field fit reports per-patch intervals: the Jacobian is taken one tangent at a
+    time (the same matrix as jacfwd), with the prior's rows in it, and every interval is
+    finite and holds its value."""
+    import dataclasses
+
+    from fitting._silhouette_fit import _jac
+
+    _, model = models
+    cams, obs = fitting.load_manifest(ROOT / "data_synthetic" / "targets" / "pear_silhouettes" / "manifest.json")
+    patches = fitting.make_patches(model, 4, seed=0)
+    fit = fitting.fit_silhouettes(model, _params(model), cams, obs, ("loss_field",), patches=patches, max_steps=4)
+    assert fit.objective.smoothness == fitting.SILHOUETTE_SMOOTHNESS
+    v, ci = np.asarray(fit.report.values["loss_field"]), np.asarray(fit.report.ci95["loss_field"])
+    assert ci.shape == (4, 2) and np.all(np.isfinite(ci)), ci
+    assert np.all((ci[:, 0] < v) & (v < ci[:, 1])), (v, ci)
+
+    fwd = dataclasses.replace(fit.objective, autodiff="forward")
+    x = jnp.asarray(fit.report.x)
+    r1, j1 = fitting.jacobian_by_columns(fwd, x, fit.data)
+    r2, j2 = (np.asarray(a) for a in _jac(fwd, x, fit.data))
+    assert j1.shape == (r1.size, 4) and np.abs(j1).max() > 0
+    np.testing.assert_allclose(r1, r2, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(j1, j2, rtol=0, atol=1e-9 * np.abs(j2).max())
