@@ -95,6 +95,11 @@ def main(argv=None):
               f"{[(int(i), round(float(v[i]), 3)) for i in order[:3]]}; median {np.median(v):.3f}")
         print("  sum of squares (silhouettes, prior) at the fit / the planted field / no cut:",
               {k: parts(z) for k, z in (("fit", x), ("planted", planted), ("no cut", 0 * x))}, flush=True)
+        # The objective along the cut's own multiplier, the other patches at the fit: is the
+        # fit at the bottom of that valley (or did BFGS stop short)?
+        grid = sorted({1.0, 2.0, 3.0, 4.0, 5.0, 6.0, round(float(v[patch]), 3)})
+        print("  along the cut's multiplier (others at the fit), silhouettes + prior:",
+              {m: round(sum(parts(x.at[patch].set(np.log(m)))), 5) for m in grid}, flush=True)
 
 
 if __name__ == "__main__":
