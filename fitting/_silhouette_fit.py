@@ -372,6 +372,8 @@ def fit_silhouettes(
         r, jac = jacobian_by_columns(fwd, x, data)
         n_prior = objective.n_extra
         r_data = r[: len(r) - n_prior]
+        warnings.append("loss_field intervals treat outline pixels as independent and leave out mesh error: with a "
+                        "planted cut they were ~2x too narrow across noise draws (benchmarks/RESULTS.md)")
     else:
         r, jac = (np.asarray(a, np.float64) for a in _jac(fwd, x, data))
         r_data = r

@@ -152,3 +152,14 @@ def test_devices_default_to_local(sweep):
     from wither_jax.batch import local_mesh
 
     assert local_mesh().devices.size == len(jax.local_devices())
+
+
+@pytest.mark.parametrize("flag, value", [("--inner", "-1"), ("--cpu-devices", "-2")])
+def test_cli_batch_bad_layout_flags_are_one_line_errors(tmp_path, capsys, flag, value):
+    from wither_jax.cli import main
+
+    (tmp_path / "s.toml").write_text('steps = 2\nsave_every = 1\n[parameters]\nrh = [0.5, 0.7]\n')
+    rc = main(["batch", str(tmp_path / "s.toml"), "--out", str(tmp_path / "o"), flag, value])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and flag in err[0], err
+    assert not (tmp_path / "o").exists()

@@ -26,7 +26,7 @@ def set_cpu_devices(n: int | str | None) -> None:
     """Split the host CPU into ``n`` JAX devices (must run before JAX starts its backends).
 
     One device per core is what makes a sweep fast on a CPU: each device runs
-    its shard of runs on its own thread (2.1x on 2 cores, `benchmarks/bench_batch.py`),
+    its shard of runs on its own thread (2.2x on 2 cores, `benchmarks/bench_batch.py`),
     while a single run's step leaves the second core mostly idle.
 
     Arguments:
