@@ -64,7 +64,6 @@ def main(argv=None):
     patches = fitting.make_patches(model, 32, seed=0)
     patch = side_patch(patches)
     cut = mst.plant_cut(truth, patches, patch, a.mult)
-    n_prior = len(patches.adjacency)
     times = [0.0, 10 * DAY, 20 * DAY, 40 * DAY]
     print(f"fit mesh: {'the truth mesh (diagnostic)' if a.same_mesh else 'the coarse pear'}, {model.n_tets} tets; truth {truth.n_tets} tets")
     print(f"{a.views} views at {a.size}^2, D {a.diffusivity:g}, {a.temperature:g} C / RH {a.rh:g}, x{a.mult:g} on patch "
@@ -82,10 +81,11 @@ def main(argv=None):
         x = jnp.asarray(fit.report.x)
         planted = jnp.zeros_like(x).at[patch].set(np.log(a.mult))
         residuals = eqx.filter_jit(fit.objective.residuals)
+        n_prior = fit.objective.n_extra
 
         def parts(z):
             r = np.asarray(residuals(z, fit.data))
-            data, prior = (r[:-n_prior], r[-n_prior:]) if weight > 0 else (r, r[:0])
+            data, prior = r[: r.size - n_prior], r[r.size - n_prior :]
             return round(float(data @ data), 5), round(float(prior @ prior), 5)
 
         print(f"jitter seed {seed}, smoothness {weight:g}: BFGS {fit.report.stats['num_steps']} steps, {fit.report.stats['result']}, "

@@ -211,7 +211,7 @@ def _jac(objective, x, data):
 
 @eqx.filter_jit
 def _jvp_column(objective, x, data, tangent):
-    return jax.jvp(lambda z: objective.residuals(z, data), (x,), (tangent,))[1]
+    return jax.jvp(lambda z: objective.residuals(z, data), (x,), (tangent,))
 
 
 def jacobian_by_columns(objective, x, data):
@@ -229,10 +229,10 @@ def jacobian_by_columns(objective, x, data):
     Returns:
         ``(r, J)``: (m,) residuals and the (m, p) Jacobian, NumPy float64.
     """
-    r = np.asarray(eqx.filter_jit(objective.residuals)(x, data), np.float64)
     eye = jnp.eye(x.shape[0], dtype=x.dtype)
-    cols = [np.asarray(_jvp_column(objective, x, data, eye[k]), np.float64) for k in range(x.shape[0])]
-    return r, np.stack(cols, axis=1)
+    pairs = [_jvp_column(objective, x, data, eye[k]) for k in range(x.shape[0])]
+    r = np.asarray(pairs[0][0], np.float64)  # every jvp's primal output is the residual vector
+    return r, np.stack([np.asarray(t, np.float64) for _, t in pairs], axis=1)
 
 
 @eqx.filter_jit

@@ -39,32 +39,27 @@ def run_silhouette_fit(args) -> int:
     import numpy as np
     from wither_jax import WitherInputError
     from wither_jax.cli._output import atomic_output_dir, check_output_dir
+    from wither_jax.cli._fit_cmd import check_fit_arguments
     from wither_jax.cli._simulate_cmd import setup_run
 
     import fitting
     from fitting._report import _atomic_write_text
-    from fitting._silhouette_fit import SILHOUETTE_SMOOTHNESS, fit_silhouettes, plot_overlays
+    from fitting._silhouette_fit import fit_silhouettes, plot_overlays
 
     if getattr(args, "silhouettes", None) is None:
         raise WitherInputError("give the silhouettes with --silhouettes MANIFEST.json")
     out = check_output_dir(args.out, args.overwrite)
     names = fitting.parse_parameter_names(args.fit)
     cameras, observations = fitting.load_manifest(args.silhouettes)
-    if args.max_steps < 1:
-        raise WitherInputError("--max-steps must be at least 1")
-    if args.multistart < 0:
-        raise WitherInputError("--multistart must be >= 0")
+    solver_kw = check_fit_arguments(args)
     sigma = float(getattr(args, "sigma", 1.0))
     if not sigma > 0:
         raise WitherInputError("--sigma must be > 0")
     model, fruit, params = setup_run(args)
-    if args.smoothness is not None and not args.smoothness >= 0:
-        raise WitherInputError("--smoothness must be >= 0")
-    smoothness = SILHOUETTE_SMOOTHNESS if args.smoothness is None else args.smoothness
     fit = fit_silhouettes(model, params, cameras, observations, names, method=args.solver, max_steps=args.max_steps,
-                          patches=args.patches, smoothness=smoothness, sigma=sigma,
+                          patches=args.patches, sigma=sigma,
                           contour_weight=float(getattr(args, "contour_weight", 0.0)), multistart=args.multistart,
-                          seed=args.multistart_seed)
+                          seed=args.multistart_seed, **solver_kw)
     report = fit.report
     extra = {
         "silhouettes": {"manifest": str(args.silhouettes), "cameras": list(cameras), "n_observations": len(observations),

@@ -152,10 +152,13 @@ class _Captured(Exception):
 def test_silhouette_fits_default_to_the_silhouette_prior_weight(tmp_path, monkeypatch, argv, expected):
     """Without --smoothness a silhouette fit gets `fitting.SILHOUETTE_SMOOTHNESS` (a weight on the
     scale of its 1/area-normalised misfit), not the curve fits' 1; the flag still wins."""
+    import inspect
+
     import fitting
     import fitting._silhouette_fit as sf
 
-    seen = {}
+    # What the fit receives: the flag when given, else fit_silhouettes's own default.
+    seen = dict(smoothness=inspect.signature(sf.fit_silhouettes).parameters["smoothness"].default)
 
     def fake_fit(*args, **kwargs):
         seen.update(kwargs)

@@ -38,22 +38,16 @@ def set_cpu_devices(n: int | str | None) -> None:
 
     if not n:
         return
-    if n == "auto":
-        if "xla_force_host_platform_device_count" in os.environ.get("XLA_FLAGS", ""):
-            return
-        try:
-            jax.config.update("jax_num_cpu_devices", cpu_cores())
-        except RuntimeError:
-            pass  # backends already started: keep what they have
-        return
-    if n < 0:
+    auto = n == "auto"
+    if not auto and n < 0:
         raise WitherInputError(f"--cpu-devices must be positive, got {n}")
     if "xla_force_host_platform_device_count" in os.environ.get("XLA_FLAGS", ""):
         return  # the user chose already
     try:
-        jax.config.update("jax_num_cpu_devices", int(n))
+        jax.config.update("jax_num_cpu_devices", cpu_cores() if auto else int(n))
     except RuntimeError as e:  # backends already started (e.g. inside a notebook)
-        raise WitherInputError(f"cannot set the number of CPU devices now: {e}") from None
+        if not auto:
+            raise WitherInputError(f"cannot set the number of CPU devices now: {e}") from None
 
 
 def initialize(coordinator: str | None, num_processes: int | None, process_id: int | None) -> tuple[int, int]:

@@ -44,6 +44,24 @@ def register(sub) -> None:
     p.set_defaults(run=run)
 
 
+def check_fit_arguments(args) -> dict:
+    """The checks both kinds of fit share, before any compute.
+
+    Returns:
+        The solver keywords the flags set (``smoothness`` only when given, so
+        that each fit keeps its own default: 1 for curves, 1e-5 for silhouettes).
+    """
+    if args.max_steps < 1:
+        raise WitherInputError("--max-steps must be at least 1")
+    if args.multistart < 0:
+        raise WitherInputError("--multistart must be >= 0")
+    if args.smoothness is None:
+        return {}
+    if not args.smoothness >= 0:
+        raise WitherInputError("--smoothness must be >= 0")
+    return {"smoothness": args.smoothness}
+
+
 def run(args) -> int:
     """Run a fit from parsed arguments; returns the exit status."""
     if getattr(args, "silhouettes", None) is not None:
@@ -59,12 +77,7 @@ def run(args) -> int:
     out = check_output_dir(args.out, args.overwrite)
     names = fitting.parse_parameter_names(args.fit)
     target = fitting.load_curve(args.target)
-    if args.max_steps < 1:
-        raise WitherInputError("--max-steps must be at least 1")
-    if args.multistart < 0:
-        raise WitherInputError("--multistart must be >= 0")
-    if args.smoothness is not None and not args.smoothness >= 0:
-        raise WitherInputError("--smoothness must be >= 0")
+    solver_kw = check_fit_arguments(args)
     if args.save_every < 1:
         raise WitherInputError("--save-every must be at least 1")
     n_unknown = (args.patches if "loss_field" in names else 0) + len([n for n in names if n != "loss_field"]) + (0 if args.absolute else 1)
@@ -72,8 +85,8 @@ def run(args) -> int:
         raise WitherInputError(f"{target.source}: {target.n} points cannot determine {n_unknown} unknowns (with the size ratio); give more points")
     model, fruit, params = setup_run(args)
     report = fitting.fit_curve(model, params, target, names, method=args.solver, max_steps=args.max_steps, multistart=args.multistart,
-                               seed=args.multistart_seed, patches=args.patches,
-                               smoothness=1.0 if args.smoothness is None else args.smoothness, save_every=args.save_every, fit_scale=not args.absolute)
+                               seed=args.multistart_seed, patches=args.patches, save_every=args.save_every,
+                               fit_scale=not args.absolute, **solver_kw)
     extra = {
         "target": {"path": str(args.target), "quantity": target.quantity, "n_points": target.n, "has_sigma": target.sigma is not None},
         "run": {"fruit": fruit.name, "mesh": str(args.mesh) if args.mesh else "embedded apple", "tets": model.n_tets,
