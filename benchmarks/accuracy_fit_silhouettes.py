@@ -53,10 +53,12 @@ def main(argv=None):
         v, ci = fit.report.values, fit.report.ci95
         print(f"seed {seed}: {fit.report.stats['num_steps']} steps, {fit.report.stats['result']}, "
               f"{time.perf_counter() - t0:.0f} s, mean IoU {np.mean(fit.iou):.3f}")
-        for name in ("ks", "diffusivity"):
+        st = fit.report.stats
+        for j, name in enumerate(("ks", "diffusivity")):
             err = 100 * (v[name] / mst.TRUTH[name] - 1)
-            print(f"  {name}: {v[name]:.4g} (truth {mst.TRUTH[name]:.4g}) error {err:+.1f} %, 95 % CI "
-                  f"[{ci[name][0]:.4g}, {ci[name][1]:.4g}] (goal: within 5 %)")
+            print(f"  {name}: {v[name]:.4g} (truth {mst.TRUTH[name]:.4g}) error {err:+.1f} %, 95 % CI ({st['intervals']}) "
+                  f"[{ci[name][0]:.4g}, {ci[name][1]:.4g}] (goal: within 5 %); x/ Gauss-Newton "
+                  f"{np.exp(1.96 * st['stderr_gauss_newton'][j]):.3f}, cluster-robust {np.exp(1.96 * st['stderr_cluster_robust'][j]):.3f}")
 
 
 if __name__ == "__main__":

@@ -93,6 +93,9 @@ def main(argv=None):
               f"multiplier {v[patch]:.3f} (95 % interval {np.round(fit.report.ci95['loss_field'][patch], 2).tolist()}; "
               f"truth {a.mult:g}, goal within 20 %); top 3 "
               f"{[(int(i), round(float(v[i]), 3)) for i in order[:3]]}; median {np.median(v):.3f}")
+        st = fit.report.stats
+        print(f"  the cut's 95 % interval, {st['intervals']}: Gauss-Newton x/: {np.exp(1.96 * st['stderr_gauss_newton'][patch]):.3f}, "
+              f"cluster-robust ({st['n_clusters']} {st['cluster_px']}-px tiles) x/: {np.exp(1.96 * st['stderr_cluster_robust'][patch]):.3f}")
         print("  sum of squares (silhouettes, prior) at the fit / the planted field / no cut:",
               {k: parts(z) for k, z in (("fit", x), ("planted", planted), ("no cut", 0 * x))}, flush=True)
         # The objective along the cut's own multiplier, the other patches at the fit: is the

@@ -8,7 +8,8 @@ target has no uncertainties; with uncertainties the residuals are already
 whitened and ``sigma^2 = 1`` (the reduced chi-square is reported beside it).
 Intervals are ``x +- 1.96 se`` mapped to values: multiplicative for log
 parameters, additive otherwise. ``J^T J`` with a condition number above
-`CONDITION_LIMIT` (or a zero column) triggers an identifiability warning.
+`CONDITION_LIMIT` (or a zero column) triggers an identifiability warning
+(`fitting._uncertainty`, which also holds the silhouettes' cluster-robust form).
 """
 
 from __future__ import annotations
@@ -24,9 +25,8 @@ import numpy as np
 
 from ._parameters import PARAMETERS
 from ._targets import TIME_UNITS
+from ._uncertainty import Z95, gauss_newton_uncertainty
 
-CONDITION_LIMIT = 1e10
-Z95 = 1.959963984540054
 
 
 @dataclasses.dataclass
@@ -67,44 +67,6 @@ class FitReport:
     fitted_values: np.ndarray
     residuals: np.ndarray
     predicted: np.ndarray
-
-
-def gauss_newton_uncertainty(jac, sigma2: float, labels: list[str], what: str, warnings: list[str]):
-    """Gauss-Newton covariance (J^T J)^-1 sigma^2 and what it can say.
-
-    Arguments:
-        jac: (n, p) Jacobian of the residuals at the fit, in the solver's coordinates.
-        sigma2: residual variance (1 when residuals are already divided by their sigma).
-        labels: parameter labels, for the warnings.
-        what: what was fitted ("the curve", "the silhouettes"), for the warnings.
-        warnings: list the identifiability warning is appended to.
-
-    Returns:
-        ``(condition_number, identifiable, stderr (p,), correlation (p, p))``; the
-        standard error is inf along directions J^T J does not determine.
-    """
-    p = jac.shape[1]
-    jtj = jac.T @ jac
-    finite = bool(np.all(np.isfinite(jtj)))
-    eig = np.linalg.eigvalsh(jtj) if finite else np.array([np.nan])
-    cond = float(eig.max() / eig.min()) if np.all(np.isfinite(eig)) and eig.min() > 0 else float("inf")
-    zero_cols = [labels[j] for j in range(p) if not np.any(jac[:, j])]
-    identifiable = cond < CONDITION_LIMIT and not zero_cols
-    if not identifiable:
-        worst = np.linalg.eigh(jtj)[1][:, 0] if finite else np.zeros(p)
-        combo = " and ".join(lab for lab, w in zip(labels, worst) if abs(w) > 0.3) or "some parameters"
-        msg = f"identifiability: J^T J is near singular (condition number {cond:.3g}); {what} does not determine {combo}"
-        if zero_cols:
-            msg += f" ({', '.join(zero_cols)} has no effect on {what})"
-        warnings.append(msg + "; its interval is not meaningful")
-    cov = np.linalg.pinv(jtj) * sigma2 if finite else np.full((p, p), np.nan)
-    se = np.sqrt(np.clip(np.diag(cov), 0, None))
-    if not identifiable:
-        se = np.where(np.diag(jtj) <= (eig.max() if np.all(np.isfinite(eig)) else 0) / CONDITION_LIMIT, np.inf, se)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        corr = cov / np.outer(se, se)
-    np.fill_diagonal(corr, 1.0)
-    return cond, identifiable, se, corr
 
 
 def parameter_intervals(space, x, result, se, identifiable: bool, warnings: list[str]):

@@ -52,7 +52,8 @@ from ._camera import Camera
 from ._parameters import ParameterSpace
 from ._patches import SkinPatches, make_patches, smoothness_residuals
 from ._raster import edge_adjacency, soft_silhouette, tile_pairs
-from ._report import FitReport, agg_subplots, gauss_newton_uncertainty, parameter_intervals, solver_stats
+from ._report import FitReport, agg_subplots, parameter_intervals, solver_stats
+from ._uncertainty import cluster_meat, gauss_newton_uncertainty
 from ._silhouette_loss import boundary_distance_map
 
 
@@ -138,6 +139,18 @@ class SilhouetteObjective(eqx.Module):
             sl = self.space.slices()["loss_field"]
             parts.append(smoothness_residuals(self.space.patches, x[sl], self.smoothness))
         return jnp.concatenate(parts)
+
+    def row_clusters(self, data: SilhouetteData, tile: int) -> np.ndarray:
+        """Cluster id of every residual row: its camera and ``tile`` x ``tile`` pixel
+        tile, pooled over times (the same stretch of outline seen again); the prior's
+        rows get -1. For `fitting._uncertainty.cluster_meat`."""
+        per_obs = []
+        for i, c in enumerate(self.cam_index):
+            h, w = data.masks[i].shape
+            ty, tx = np.arange(h)[:, None] // tile, np.arange(w)[None, :] // tile
+            per_obs.append((c * 1_000_000 + ty * (-(-w // tile)) + tx).reshape(-1))
+        parts = per_obs * (2 if self.contour_weight > 0 else 1)
+        return np.concatenate(parts + [np.full(self.n_extra, -1)])
 
     # --- what `fitting.evaluate` expects (a volume curve, for reports and column scaling)
     def predict(self, x, times_s):
@@ -287,6 +300,8 @@ def fit_silhouettes(
     rtol: float | None = None,
     atol: float | None = None,
     cull_backfaces: bool = True,
+    intervals: str = "cluster",
+    cluster_px: int = 16,
 ) -> SilhouetteFit:
     """Fit parameters of a withering run to silhouettes over time.
 
@@ -313,6 +328,12 @@ def fit_silhouettes(
         seed: seed of the hypercube and of the patches.
         rtol, atol: solver tolerances (default by dtype).
         cull_backfaces: rasterise only front faces (exact for a closed, outward-wound skin; half the work).
+        intervals: ``"cluster"`` (default): 95 % intervals from the cluster-robust
+            covariance, residuals free to correlate within each camera's
+            ``cluster_px``-square pixel tiles over all times (`fitting._uncertainty`);
+            ``"gauss-newton"``: every informative pixel independent (narrower).
+            Both standard errors are in ``report.stats``.
+        cluster_px: tile size of the clusters, pixels.
 
     Returns:
         The `SilhouetteFit` (check ``report.converged`` and ``report.warnings``).
@@ -334,6 +355,10 @@ def fit_silhouettes(
             raise WitherInputError(f"observation {i}: unknown camera {o.camera!r} (known: {', '.join(cameras)})")
         if not (math.isfinite(o.time_s) and o.time_s >= 0):
             raise WitherInputError(f"observation {i}: time_s must be finite and >= 0, got {o.time_s}")
+    if intervals not in ("cluster", "gauss-newton"):
+        raise WitherInputError(f"intervals must be 'cluster' or 'gauss-newton', got {intervals!r}")
+    if not (isinstance(cluster_px, int) and cluster_px >= 1):
+        raise WitherInputError(f"cluster_px must be a positive integer, got {cluster_px!r}")
     names = tuple(n.strip() for n in fit.split(",")) if isinstance(fit, str) else tuple(fit)
     if "loss_field" in names and not isinstance(patches, SkinPatches):
         patches = make_patches(model, 32 if patches is None else int(patches), seed=seed)
@@ -372,15 +397,26 @@ def fit_silhouettes(
         r, jac = jacobian_by_columns(fwd, x, data)
         n_prior = objective.n_extra
         r_data = r[: len(r) - n_prior]
-        warnings.append("loss_field intervals treat outline pixels as independent and leave out mesh error: with a "
-                        "planted cut they were ~2x too narrow across noise draws (benchmarks/RESULTS.md)")
     else:
         r, jac = (np.asarray(a, np.float64) for a in _jac(fwd, x, data))
         r_data = r
     dof = n_eff - p
     sigma2 = float(r_data @ r_data) / dof if dof > 0 else float("nan")
-    cond, identifiable, se, corr = gauss_newton_uncertainty(jac, sigma2, labels, "the silhouettes", warnings)
+    # Both covariances; the report's intervals use the one asked for.
+    meat, n_clusters = cluster_meat(jac, r, objective.row_clusters(data, cluster_px))
+    robust = intervals == "cluster" and n_clusters >= 2 * p
+    if intervals == "cluster" and not robust:
+        warnings.append(f"only {n_clusters} informative {cluster_px}-px tiles for {p} parameters: Gauss-Newton intervals "
+                        "(outline pixels counted as independent; likely too narrow)")
+    gn_warnings, robust_warnings = [], []
+    gn = gauss_newton_uncertainty(jac, sigma2, labels, "the silhouettes", gn_warnings)
+    clustered = gauss_newton_uncertainty(jac, sigma2, labels, "the silhouettes", robust_warnings, meat=meat)
+    cond, identifiable, se, corr = clustered if robust else gn
+    warnings += robust_warnings if robust else gn_warnings
     values, ci = parameter_intervals(space, x, result, se, identifiable, warnings)
+    if "loss_field" in space.names:
+        warnings.append("loss_field intervals leave out the fit mesh's own error: across meshes a planted cut's "
+                        "multiplier fell outside them (benchmarks/RESULTS.md)")
     t_rows, v_rows, m_rows = (np.asarray(a, np.float64) for a in _rows_at(fwd, x))
     n_obs = len(observations)
     stats = {
@@ -389,6 +425,11 @@ def fit_silhouettes(
         "n_observations": n_obs,
         "n_pixels": int(sum(int(np.asarray(m).size) for m in data.masks)),
         "n_informative_pixels": n_eff,
+        "intervals": "cluster" if robust else "gauss-newton",
+        "cluster_px": cluster_px,
+        "n_clusters": n_clusters,
+        "stderr_gauss_newton": gn[2].tolist(),
+        "stderr_cluster_robust": clustered[2].tolist(),
         "n_params": p,
         "ssr": float(r @ r),
         "loss_1_minus_iou": [1.0 - v for v in iou],

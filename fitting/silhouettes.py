@@ -22,19 +22,17 @@ import sys
 
 def add_silhouette_arguments(p) -> None:
     """The flags of a silhouette fit: ``wither fit``'s plus ``--silhouettes`` and the rasteriser's."""
-    from wither_jax.cli._fit_cmd import add_fit_arguments
+    from wither_jax.cli._fit_cmd import add_fit_arguments, add_silhouette_flags
 
     add_fit_arguments(p)
-    p.add_argument("--silhouettes", default=None, metavar="MANIFEST.json", help="silhouette manifest (cameras, timed masks)")
-    p.add_argument("--sigma", type=float, default=1.0, help="soft-rasteriser blur, px^2 (default 1)")
-    p.add_argument("--contour-weight", type=float, default=0.0, help="weight of the distance-transform contour term (default 0)")
+    add_silhouette_flags(p)
 
 
 def run_silhouette_fit(args) -> int:
     """Run a silhouette fit from parsed ``wither fit``-style arguments; returns the exit status.
 
     Needs ``args.silhouettes``; reads ``--sigma`` / ``--contour-weight`` when
-    present (defaults 0.05 and 0). Raises `WitherInputError` on bad input.
+    present (defaults 1 and 0; ``--intervals`` cluster). Raises `WitherInputError` on bad input.
     """
     import numpy as np
     from wither_jax import WitherInputError
@@ -59,7 +57,7 @@ def run_silhouette_fit(args) -> int:
     fit = fit_silhouettes(model, params, cameras, observations, names, method=args.solver, max_steps=args.max_steps,
                           patches=args.patches, sigma=sigma,
                           contour_weight=float(getattr(args, "contour_weight", 0.0)), multistart=args.multistart,
-                          seed=args.multistart_seed, **solver_kw)
+                          seed=args.multistart_seed, intervals=getattr(args, "intervals", "cluster"), **solver_kw)
     report = fit.report
     extra = {
         "silhouettes": {"manifest": str(args.silhouettes), "cameras": list(cameras), "n_observations": len(observations),

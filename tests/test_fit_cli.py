@@ -148,16 +148,13 @@ class _Captured(Exception):
     pass
 
 
-@pytest.mark.parametrize("argv, expected", [([], "default"), (["--smoothness", "0.5"], 0.5)])
-def test_silhouette_fits_default_to_the_silhouette_prior_weight(tmp_path, monkeypatch, argv, expected):
-    """Without --smoothness a silhouette fit gets `fitting.SILHOUETTE_SMOOTHNESS` (a weight on the
-    scale of its 1/area-normalised misfit), not the curve fits' 1; the flag still wins."""
+def _silhouette_fit_kwargs(tmp_path, monkeypatch, argv):
+    """The keywords `wither fit --silhouettes ... ARGV` hands `fit_silhouettes` (the fit itself is
+    replaced), with fit_silhouettes's own default smoothness where the CLI passes none."""
     import inspect
 
-    import fitting
     import fitting._silhouette_fit as sf
 
-    # What the fit receives: the flag when given, else fit_silhouettes's own default.
     seen = dict(smoothness=inspect.signature(sf.fit_silhouettes).parameters["smoothness"].default)
 
     def fake_fit(*args, **kwargs):
@@ -167,6 +164,22 @@ def test_silhouette_fits_default_to_the_silhouette_prior_weight(tmp_path, monkey
     monkeypatch.setattr(sf, "fit_silhouettes", fake_fit)
     manifest = ROOT / "data_synthetic" / "targets" / "pear_silhouettes" / "manifest.json"
     with pytest.raises(_Captured):
-        main(["fit", "--silhouettes", str(manifest), *RUN, "--fit", "loss_field", *argv, "--out", str(tmp_path / "out")])
+        main(["fit", "--silhouettes", str(manifest), *RUN, *argv, "--out", str(tmp_path / "out")])
+    return seen
+
+
+@pytest.mark.parametrize("argv, expected", [([], "default"), (["--smoothness", "0.5"], 0.5)])
+def test_silhouette_fits_default_to_the_silhouette_prior_weight(tmp_path, monkeypatch, argv, expected):
+    """Without --smoothness a silhouette fit gets `fitting.SILHOUETTE_SMOOTHNESS` (a weight on the
+    scale of its 1/area-normalised misfit), not the curve fits' 1; the flag still wins."""
+    import fitting
+
+    seen = _silhouette_fit_kwargs(tmp_path, monkeypatch, ["--fit", "loss_field", *argv])
     assert seen["smoothness"] == (fitting.SILHOUETTE_SMOOTHNESS if expected == "default" else expected)
     assert fitting.SILHOUETTE_SMOOTHNESS < 1e-3
+    assert seen["intervals"] == "cluster"
+
+
+def test_silhouette_fit_intervals_flag(tmp_path, monkeypatch):
+    seen = _silhouette_fit_kwargs(tmp_path, monkeypatch, ["--fit", "ks", "--intervals", "gauss-newton"])
+    assert seen["intervals"] == "gauss-newton"

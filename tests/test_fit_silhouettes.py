@@ -11,6 +11,7 @@ import pytest
 
 import fitting
 import wither_jax as wj
+from fitting._uncertainty import Z95
 from wither_jax import WitherInputError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -38,6 +39,14 @@ def test_bad_mask_size(models, tmp_path):
         fitting.fit_silhouettes(model, _params(model), {c.name: c for c in cams}, obs, "ks")
 
 
+@pytest.mark.parametrize("kw", [dict(intervals="bootstrap"), dict(cluster_px=0)])
+def test_bad_interval_options(models, kw):
+    _, model = models
+    cams, obs = fitting.load_manifest(ROOT / "data_synthetic" / "targets" / "pear_silhouettes" / "manifest.json")
+    with pytest.raises(WitherInputError, match="intervals|cluster_px"):
+        fitting.fit_silhouettes(model, _params(model), cams, obs, ("ks",), **kw)
+
+
 def test_malformed_manifest_is_one_line(tmp_path):
     bad = tmp_path / "manifest.json"
     bad.write_text(json.dumps({"cameras": [], "observations": [{"time_s": 0}]}))
@@ -62,6 +71,12 @@ def test_ks_and_d_from_two_view_pear_silhouettes(models):
     lo, hi = ci["diffusivity"]
     assert lo < mst.TRUTH["diffusivity"] < hi, ci
     assert min(fit.iou) > 0.9
+    # The intervals are the cluster-robust ones (16-px tiles per camera), reported beside Gauss-Newton's.
+    st = fit.report.stats
+    assert st["intervals"] == "cluster" and st["n_clusters"] >= 4, st["n_clusters"]
+    se = np.asarray(st["stderr_cluster_robust"])
+    np.testing.assert_allclose(ci["diffusivity"], v["diffusivity"] * np.exp([-Z95 * se[1], Z95 * se[1]]), rtol=1e-9)
+    assert np.all(np.isfinite(st["stderr_gauss_newton"])) and np.all(se > 0)
 
 
 def test_loss_field_intervals_from_the_regularised_jacobian(models):

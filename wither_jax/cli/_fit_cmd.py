@@ -37,11 +37,18 @@ def add_fit_arguments(p) -> None:
 
 def register(sub) -> None:
     p = sub.add_parser("fit", help="fit parameters to a mass/volume curve (and silhouettes)")
+    add_silhouette_flags(p)
+    add_fit_arguments(p)
+    p.set_defaults(run=run)
+
+
+def add_silhouette_flags(p) -> None:
+    """The flags only a silhouette fit reads (``wither fit`` and ``python -m fitting.silhouettes``)."""
     p.add_argument("--silhouettes", default=None, metavar="MANIFEST.json", help="silhouette manifest: cameras and timed masks (fits silhouettes instead of a curve)")
     p.add_argument("--sigma", type=float, default=1.0, help="soft-rasteriser blur for --silhouettes, px^2 (default 1)")
     p.add_argument("--contour-weight", type=float, default=0.0, help="weight of the distance-transform contour term for --silhouettes (default 0)")
-    add_fit_arguments(p)
-    p.set_defaults(run=run)
+    p.add_argument("--intervals", default="cluster", choices=("cluster", "gauss-newton"),
+                   help="--silhouettes 95 %% intervals: cluster-robust over 16-px tiles (default) or Gauss-Newton (pixels independent)")
 
 
 def check_fit_arguments(args) -> dict:
