@@ -4,7 +4,7 @@ from ._camera import Camera, camera_from_description, look_at, orbit_cameras, pr
 from ._manifest import Observation, load_manifest, read_mask, write_manifest, write_mask
 from ._masks import masks_from_photos, photo_to_mask
 from ._raster import edge_adjacency, hard_silhouette, soft_silhouette, tile_occupancy, tile_pairs
-from ._silhouette_loss import boundary_distance_map, contour_loss, soft_iou_loss
+from ._silhouette_loss import boundary_distance_map, contour_loss, soft_iou_loss, soft_target
 
 # Curve fitting (targets, parameters, skin patches, solvers, reports).
 from ._targets import CurveTarget, curve_target, load_curve, write_curve, TIME_UNITS, VALUE_UNITS

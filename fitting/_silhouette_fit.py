@@ -54,14 +54,15 @@ from ._patches import SkinPatches, make_patches, smoothness_residuals
 from ._raster import edge_adjacency, soft_silhouette, tile_pairs
 from ._report import FitReport, agg_subplots, parameter_intervals, solver_stats
 from ._uncertainty import cluster_meat, gauss_newton_uncertainty
-from ._silhouette_loss import boundary_distance_map
+from ._silhouette_loss import boundary_distance_map, soft_target
 
 
 class SilhouetteData(eqx.Module):
     """Observed masks as arrays (one entry per observation; sizes may differ per camera).
 
     Attributes:
-        masks: per observation, (H, W) float mask in {0, 1}.
+        masks: per observation, (H, W) target in [0, 1] (the mask, or its `soft_target`;
+            above 1/2 exactly on the mask either way).
         dist: per observation, (H, W) distance to the mask / image diagonal.
         weights: (n_obs,) ``1 / sqrt(mask area)``.
         times_s: (n_obs,) observation times.
@@ -193,8 +194,19 @@ class SilhouetteObjective(eqx.Module):
                    cull_backfaces=bool(cull_backfaces), autodiff=autodiff, aggregate=aggregate)
 
 
-def silhouette_data(cameras: dict, observations, dtype) -> SilhouetteData:
-    """The `SilhouetteData` of observations (checks each mask's size against its camera)."""
+def silhouette_data(cameras: dict, observations, dtype, *, sigma: float | None = None) -> SilhouetteData:
+    """The `SilhouetteData` of observations (checks each mask's size against its camera).
+
+    Arguments:
+        cameras: `Camera`s by name.
+        observations: the `Observation`s.
+        dtype: floating dtype of the arrays.
+        sigma: if given, the targets are the masks drawn with the contour
+            rasteriser's profile at this sigma (`soft_target`); else the binary masks.
+
+    Returns:
+        The `SilhouetteData`.
+    """
     masks, dist, w = [], [], []
     for i, o in enumerate(observations):
         cam = cameras[o.camera]
@@ -204,7 +216,7 @@ def silhouette_data(cameras: dict, observations, dtype) -> SilhouetteData:
                                    f"{m.shape[1]}x{m.shape[0]} but the camera is {cam.width}x{cam.height}")
         if not m.any():
             raise WitherInputError(f"observation {i} (camera {o.camera!r}, t = {o.time_s:g} s): the mask is empty")
-        masks.append(jnp.asarray(m, dtype))
+        masks.append(jnp.asarray(m if sigma is None else soft_target(m, sigma), dtype))
         dist.append(jnp.asarray(boundary_distance_map(m), dtype))
         w.append(1.0 / math.sqrt(m.sum()))
     return SilhouetteData(masks=tuple(masks), dist=tuple(dist), weights=jnp.asarray(w, dtype),
@@ -302,6 +314,7 @@ def fit_silhouettes(
     cull_backfaces: bool = True,
     intervals: str = "cluster",
     cluster_px: int = 16,
+    target: str = "soft",
 ) -> SilhouetteFit:
     """Fit parameters of a withering run to silhouettes over time.
 
@@ -334,6 +347,10 @@ def fit_silhouettes(
             ``"gauss-newton"``: every informative pixel independent (narrower).
             Both standard errors are in ``report.stats``.
         cluster_px: tile size of the clusters, pixels.
+        target: ``"soft"`` (default): each mask drawn with the rasteriser's own
+            blur profile (`fitting.soft_target`), so the truth's silhouette fits it
+            and the blur adds no curvature-dependent bias; ``"binary"``: the masks as
+            they are (on a pear the blur alone moved D by -8 % and Ks by +1 %).
 
     Returns:
         The `SilhouetteFit` (check ``report.converged`` and ``report.warnings``).
@@ -357,6 +374,8 @@ def fit_silhouettes(
             raise WitherInputError(f"observation {i}: time_s must be finite and >= 0, got {o.time_s}")
     if intervals not in ("cluster", "gauss-newton"):
         raise WitherInputError(f"intervals must be 'cluster' or 'gauss-newton', got {intervals!r}")
+    if target not in ("soft", "binary"):
+        raise WitherInputError(f"target must be 'soft' or 'binary', got {target!r}")
     if not (isinstance(cluster_px, int) and cluster_px >= 1):
         raise WitherInputError(f"cluster_px must be a positive integer, got {cluster_px!r}")
     names = tuple(n.strip() for n in fit.split(",")) if isinstance(fit, str) else tuple(fit)
@@ -366,7 +385,7 @@ def fit_silhouettes(
     method = pick_method(method, space)
     autodiff = "reverse" if method == "bfgs" else "forward"
     dtype = base_params.dt.dtype
-    data = silhouette_data(cameras, observations, dtype)
+    data = silhouette_data(cameras, observations, dtype, sigma=sigma if target == "soft" else None)
     objective = SilhouetteObjective.create(model, base_params, space, cameras, observations, sigma=sigma,
                                            contour_weight=contour_weight, smoothness=smoothness,
                                            cull_backfaces=cull_backfaces, autodiff=autodiff)
@@ -425,6 +444,7 @@ def fit_silhouettes(
         "n_observations": n_obs,
         "n_pixels": int(sum(int(np.asarray(m).size) for m in data.masks)),
         "n_informative_pixels": n_eff,
+        "target": target,
         "intervals": "cluster" if robust else "gauss-newton",
         "cluster_px": cluster_px,
         "n_clusters": n_clusters,
@@ -462,7 +482,7 @@ def plot_overlays(out_dir, fit: SilhouetteFit, filename: str = "silhouette_overl
         ax.axis("off")
     for i, o in enumerate(obs):
         ax = axes[cams.index(o.camera), times.index(o.time_s)]
-        ax.imshow(np.asarray(fit.data.masks[i]), cmap="gray_r", vmin=0, vmax=2.5, interpolation="nearest")
+        ax.imshow(np.asarray(fit.data.masks[i]) > 0.5, cmap="gray_r", vmin=0, vmax=2.5, interpolation="nearest")
         ax.contour(fit.silhouettes[i], levels=[0.5], colors="red", linewidths=0.8)
         ax.set_title(f"{o.camera}, {o.time_s / 86400:.3g} d\nIoU {fit.iou[i]:.3f}", fontsize=7)
     fig.tight_layout()

@@ -10,6 +10,33 @@ from scipy import ndimage
 from wither_jax._errors import WitherInputError
 
 
+def soft_target(mask: Bool[ArrayLike, "H W"], sigma: float) -> Float[np.ndarray, "H W"]:
+    """The observed mask drawn as the contour rasteriser draws a silhouette (NumPy, outside jit).
+
+    The rasteriser gives a pixel ``sigmoid(+-d^2 / sigma)``, ``d`` its distance to
+    the outline. Against the binary mask that blur is a misfit of its own, and
+    not a neutral one: a convex outline has more pixels just outside than just
+    inside, so the least-squares optimum sits inside the truth, by an amount that
+    follows the outline's curvature -- on a pear's silhouettes it moved D by -8 %
+    on the truth mesh itself. Here the mask gets the same profile, ``d`` taken as
+    the distance of each pixel centre to the nearest pixel centre across the mask's
+    edge less half a pixel (the edge lies between them), so that the truth's
+    silhouette matches it up to the mask's pixel quantisation.
+
+    Arguments:
+        mask: observed boolean mask.
+        sigma: the rasteriser's sigma, squared pixels.
+
+    Returns:
+        (H, W) float array in [0, 1]: above 1/2 exactly on the mask.
+    """
+    m = np.asarray(mask).astype(bool)
+    inside = ndimage.distance_transform_edt(m) - 0.5
+    outside = ndimage.distance_transform_edt(~m) - 0.5
+    z = np.where(m, inside, -outside) * np.where(m, inside, outside) / float(sigma)
+    return 0.5 * (1.0 + np.tanh(0.5 * z))  # sigmoid(z), without overflow
+
+
 def soft_iou_loss(pred: Float[ArrayLike, "H W"], target: Float[ArrayLike, "H W"]) -> Float[Array, ""]:
     """`1 - sum(p t) / sum(p + t - p t)`: 0 for a perfect match, 1 for disjoint.
 

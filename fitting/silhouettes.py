@@ -57,7 +57,8 @@ def run_silhouette_fit(args) -> int:
     fit = fit_silhouettes(model, params, cameras, observations, names, method=args.solver, max_steps=args.max_steps,
                           patches=args.patches, sigma=sigma,
                           contour_weight=float(getattr(args, "contour_weight", 0.0)), multistart=args.multistart,
-                          seed=args.multistart_seed, intervals=getattr(args, "intervals", "cluster"), **solver_kw)
+                          seed=args.multistart_seed, intervals=getattr(args, "intervals", "cluster"),
+                          target=getattr(args, "mask_target", "soft"), **solver_kw)
     report = fit.report
     extra = {
         "silhouettes": {"manifest": str(args.silhouettes), "cameras": list(cameras), "n_observations": len(observations),

@@ -177,9 +177,9 @@ def test_silhouette_fits_default_to_the_silhouette_prior_weight(tmp_path, monkey
     seen = _silhouette_fit_kwargs(tmp_path, monkeypatch, ["--fit", "loss_field", *argv])
     assert seen["smoothness"] == (fitting.SILHOUETTE_SMOOTHNESS if expected == "default" else expected)
     assert fitting.SILHOUETTE_SMOOTHNESS < 1e-3
-    assert seen["intervals"] == "cluster"
+    assert seen["intervals"] == "cluster" and seen["target"] == "soft"
 
 
 def test_silhouette_fit_intervals_flag(tmp_path, monkeypatch):
-    seen = _silhouette_fit_kwargs(tmp_path, monkeypatch, ["--fit", "ks", "--intervals", "gauss-newton"])
-    assert seen["intervals"] == "gauss-newton"
+    seen = _silhouette_fit_kwargs(tmp_path, monkeypatch, ["--fit", "ks", "--intervals", "gauss-newton", "--mask-target", "binary"])
+    assert seen["intervals"] == "gauss-newton" and seen["target"] == "binary"

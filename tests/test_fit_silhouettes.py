@@ -39,11 +39,11 @@ def test_bad_mask_size(models, tmp_path):
         fitting.fit_silhouettes(model, _params(model), {c.name: c for c in cams}, obs, "ks")
 
 
-@pytest.mark.parametrize("kw", [dict(intervals="bootstrap"), dict(cluster_px=0)])
+@pytest.mark.parametrize("kw", [dict(intervals="bootstrap"), dict(cluster_px=0), dict(target="grey")])
 def test_bad_interval_options(models, kw):
     _, model = models
     cams, obs = fitting.load_manifest(ROOT / "data_synthetic" / "targets" / "pear_silhouettes" / "manifest.json")
-    with pytest.raises(WitherInputError, match="intervals|cluster_px"):
+    with pytest.raises(WitherInputError, match="intervals|cluster_px|target"):
         fitting.fit_silhouettes(model, _params(model), cams, obs, ("ks",), **kw)
 
 
@@ -58,9 +58,10 @@ def test_malformed_manifest_is_one_line(tmp_path):
 
 def test_ks_and_d_from_two_view_pear_silhouettes(models):
     """The stored targets (pyrender masks of the 7.2k-tet truth, 2 views x 4 times at
-    96^2, 1 px boundary jitter) fitted on the 3.1k-tet pear from Ks x 1.5, D x 0.5:
-    Ks within 5 % (measured -0.1 %). D is weakly seen at this size (measured -14 %,
-    its 95 % interval +-20 %): the interval must cover the truth."""
+    96^2, 1 px boundary jitter) fitted on the ~3k-tet pear from Ks x 1.5, D x 0.5, against
+    the masks' soft targets: Ks within 5 % (measured +1.0 %). D is weakly seen at this size
+    (measured +12 %, 95 % interval x/ 1.19; with binary targets -9.5 %, x/ 1.37): the
+    interval must cover the truth."""
     _, model = models
     cams, obs = fitting.load_manifest(ROOT / "data_synthetic" / "targets" / "pear_silhouettes" / "manifest.json")
     start = _params(model, ks=1.5 * mst.TRUTH["ks"], diffusivity=0.5 * mst.TRUTH["diffusivity"])

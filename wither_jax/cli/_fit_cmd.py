@@ -49,6 +49,8 @@ def add_silhouette_flags(p) -> None:
     p.add_argument("--contour-weight", type=float, default=0.0, help="weight of the distance-transform contour term for --silhouettes (default 0)")
     p.add_argument("--intervals", default="cluster", choices=("cluster", "gauss-newton"),
                    help="--silhouettes 95 %% intervals: cluster-robust over 16-px tiles (default) or Gauss-Newton (pixels independent)")
+    p.add_argument("--mask-target", default="soft", choices=("soft", "binary"),
+                   help="--silhouettes: compare with each mask drawn in the rasteriser's blur (default; unbiased) or with the binary mask")
 
 
 def check_fit_arguments(args) -> dict:

@@ -1,0 +1,57 @@
+"""`fitting.soft_target`: the observed mask drawn with the contour rasteriser's blur profile.
+
+Checked against the analytic soft disc ``sigmoid(+-(|p - c| - R)^2 / sigma)``, the
+profile the rasteriser gives a circle's silhouette: a least-squares fit of the
+radius to the binary mask lands inside the circle (the blur's own misfit has
+more pixels outside a convex outline than inside), to the soft target it does not.
+"""
+
+import numpy as np
+import pytest
+from scipy.optimize import minimize_scalar
+
+from fitting import soft_target
+
+H = 128
+YY, XX = np.mgrid[0:H, 0:H] + 0.5
+RR = np.hypot(XX - 64.2, YY - 63.7)  # an off-grid centre
+
+
+def _soft_disc(r, sigma=1.0):
+    d = RR - r
+    z = -np.sign(d) * d * d / sigma
+    return 0.5 * (1 + np.tanh(0.5 * z))
+
+
+def _fitted_radius(target, radius):
+    res = minimize_scalar(lambda r: np.sum((_soft_disc(r) - target) ** 2), bounds=(radius - 2, radius + 2),
+                          method="bounded", options={"xatol": 1e-6})
+    return res.x
+
+
+@pytest.mark.parametrize("radius", [6.0, 12.0, 30.0])
+def test_radius_fit_is_unbiased_against_the_soft_target(radius):
+    mask = RR < radius
+    binary = _fitted_radius(mask.astype(float), radius) - radius
+    soft = _fitted_radius(soft_target(mask, 1.0), radius) - radius
+    assert binary < -0.15, binary  # measured -0.37, -0.26, -0.18 px
+    assert abs(soft) < 0.02, soft  # measured < 0.01 px
+
+
+def test_profile_matches_the_exact_one_on_average_and_keeps_the_mask():
+    mask = RR < 30.0
+    t = soft_target(mask, 1.0)
+    np.testing.assert_array_equal(t > 0.5, mask)
+    band = np.abs(RR - 30.0) < 2
+    diff = (t - _soft_disc(30.0))[band]
+    assert abs(diff.mean()) < 0.005 and np.abs(diff).mean() < 0.08, (diff.mean(), np.abs(diff).mean())
+    assert np.all((t >= 0) & (t <= 1))
+
+
+def test_straight_edge_between_pixel_rows_is_exact():
+    # edge at y = 40 (between rows 39 and 40): pixel centres sit at 0.5, 1.5, ... from it
+    mask = np.zeros((64, 32), bool)
+    mask[:40] = True
+    d = (YY[:64, :32] - 40.0)
+    exact = 0.5 * (1 + np.tanh(0.5 * (-np.sign(d) * d * d / 2.0)))
+    np.testing.assert_allclose(soft_target(mask, 2.0), exact, rtol=0, atol=1e-12)
