@@ -48,7 +48,7 @@ def main(argv=None):
     n_lat, n_lon = (int(v) for v in a.fit_surface.split("x"))
     model = truth if a.same_mesh else mst.fit_model(tmp / "pear", n_lat, n_lon, edge_length=a.fit_edge)
     times = [float(d) * DAY for d in a.days.split(",")]
-    print(f"truth {truth.n_tets} tets, fit {model.n_tets} tets; {a.views} views x {len(times)} times at {a.size}^2")
+    print(f"truth {truth.n_tets} tets ({truth.n_faces} skin faces), fit {model.n_tets} tets ({model.n_faces} skin faces); {a.views} views x {len(times)} times at {a.size}^2")
     for seed in (int(s) for s in a.seeds.split(",")):
         man = mst.write_targets(tmp / f"t{seed}", truth, times, mst.cameras(a.size, a.views), seed=seed, jitter=a.jitter)
         cams, obs = fitting.load_manifest(man)
