@@ -58,10 +58,13 @@ def test_malformed_manifest_is_one_line(tmp_path):
 
 def test_ks_and_d_from_two_view_pear_silhouettes(models):
     """The stored targets (pyrender masks of the 7.2k-tet truth, 2 views x 4 times at
-    96^2, 1 px boundary jitter) fitted on the ~3k-tet pear from Ks x 1.5, D x 0.5, against
-    the masks' soft targets: Ks within 5 % (measured +1.0 %). D is weakly seen at this size
-    (measured +12 %, 95 % interval x/ 1.19; with binary targets -9.5 %, x/ 1.37): the
-    interval must cover the truth."""
+    96^2, 1 px boundary jitter) fitted on a fresh ~3k-tet fTetWild pear from Ks x 1.5,
+    D x 0.5, against the masks' soft targets: Ks within 5 % (measured -1 ... +1 %).
+    D is weakly seen at this size: over 10 jitter draws and over fTetWild's
+    (non-deterministic) meshes it landed -26 ... +21 % with intervals of about x/ 1.2, so
+    whether one draw's interval covers it is a coin weighted ~9:1 -- coverage is measured
+    over draws in benchmarks/accuracy_intervals.py, not asserted on one here. What one
+    fit must do: move D from -50 % to within 40 % (1.5x the largest error measured)."""
     _, model = models
     cams, obs = fitting.load_manifest(ROOT / "data_synthetic" / "targets" / "pear_silhouettes" / "manifest.json")
     start = _params(model, ks=1.5 * mst.TRUTH["ks"], diffusivity=0.5 * mst.TRUTH["diffusivity"])
@@ -69,8 +72,7 @@ def test_ks_and_d_from_two_view_pear_silhouettes(models):
     assert fit.report.converged, fit.report.stats["result"]
     v, ci = fit.report.values, fit.report.ci95
     assert abs(v["ks"] / mst.TRUTH["ks"] - 1) < 0.05, v
-    lo, hi = ci["diffusivity"]
-    assert lo < mst.TRUTH["diffusivity"] < hi, ci
+    assert abs(v["diffusivity"] / mst.TRUTH["diffusivity"] - 1) < 0.4, (v, ci)
     assert min(fit.iou) > 0.9
     # The intervals are the cluster-robust ones (16-px tiles per camera), reported beside Gauss-Newton's.
     st = fit.report.stats
