@@ -31,7 +31,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import fitting  # noqa: E402
-from fitting._uncertainty import Z95, cluster_meat, gauss_newton_uncertainty  # noqa: E402
+from fitting._uncertainty import Z95, cluster_meat, covariance  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "data_synthetic"))
@@ -48,11 +48,11 @@ def standard_errors(fit, tiles):
     x = jnp.asarray(fit.report.x)
     r, jac = fitting.jacobian_by_columns(obj, x, fit.data)
     n, p = fit.report.stats["n_informative_pixels"], jac.shape[1]
-    out = {"gauss-newton": gauss_newton_uncertainty(jac, float(r @ r) / (n - p), list(NAMES), "", [])[2]}
+    se = lambda cov: np.sqrt(np.diag(cov))  # noqa: E731
+    out = {"gauss-newton": se(covariance(jac, float(r @ r) / (n - p)))}
     for t in tiles:
         meat, g = cluster_meat(jac, r, obj.row_clusters(fit.data, t))
-        out[f"tile {t}"] = gauss_newton_uncertainty(jac, 1.0, list(NAMES), "", [], meat=meat)[2]
-        out[f"tile {t}"] = np.where(g >= 2 * p, out[f"tile {t}"], np.nan)
+        out[f"tile {t}"] = se(covariance(jac, 1.0, meat)) if g >= 2 * p else np.full(p, np.nan)
     return out
 
 

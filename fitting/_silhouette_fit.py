@@ -53,7 +53,7 @@ from ._parameters import ParameterSpace
 from ._patches import SkinPatches, make_patches, smoothness_residuals
 from ._raster import edge_adjacency, soft_silhouette, tile_pairs
 from ._report import FitReport, agg_subplots, parameter_intervals, solver_stats
-from ._uncertainty import cluster_meat, gauss_newton_uncertainty
+from ._uncertainty import cluster_meat, covariance, gauss_newton_uncertainty
 from ._silhouette_loss import boundary_distance_map, soft_target
 
 
@@ -145,11 +145,13 @@ class SilhouetteObjective(eqx.Module):
         """Cluster id of every residual row: its camera and ``tile`` x ``tile`` pixel
         tile, pooled over times (the same stretch of outline seen again); the prior's
         rows get -1. For `fitting._uncertainty.cluster_meat`."""
+        n_tiles = [-(-cam.height // tile) * -(-cam.width // tile) for cam in self.cameras]
+        first = np.concatenate([[0], np.cumsum(n_tiles)])  # each camera's own range of ids
         per_obs = []
-        for i, c in enumerate(self.cam_index):
-            h, w = data.masks[i].shape
+        for c in self.cam_index:
+            h, w = self.cameras[c].height, self.cameras[c].width
             ty, tx = np.arange(h)[:, None] // tile, np.arange(w)[None, :] // tile
-            per_obs.append((c * 1_000_000 + ty * (-(-w // tile)) + tx).reshape(-1))
+            per_obs.append((first[c] + ty * -(-w // tile) + tx).reshape(-1))
         parts = per_obs * (2 if self.contour_weight > 0 else 1)
         return np.concatenate(parts + [np.full(self.n_extra, -1)])
 
@@ -427,11 +429,9 @@ def fit_silhouettes(
     if intervals == "cluster" and not robust:
         warnings.append(f"only {n_clusters} informative {cluster_px}-px tiles for {p} parameters: Gauss-Newton intervals "
                         "(outline pixels counted as independent; likely too narrow)")
-    gn_warnings, robust_warnings = [], []
-    gn = gauss_newton_uncertainty(jac, sigma2, labels, "the silhouettes", gn_warnings)
-    clustered = gauss_newton_uncertainty(jac, sigma2, labels, "the silhouettes", robust_warnings, meat=meat)
-    cond, identifiable, se, corr = clustered if robust else gn
-    warnings += robust_warnings if robust else gn_warnings
+    cond, identifiable, se, corr = gauss_newton_uncertainty(jac, sigma2, labels, "the silhouettes", warnings,
+                                                            meat=meat if robust else None)
+    se_gn, se_cluster = (np.sqrt(np.clip(np.diag(covariance(jac, sigma2, m)), 0, None)) for m in (None, meat))
     values, ci = parameter_intervals(space, x, result, se, identifiable, warnings)
     if "loss_field" in space.names:
         warnings.append("loss_field intervals leave out the fit mesh's own error: across meshes a planted cut's "
@@ -448,8 +448,8 @@ def fit_silhouettes(
         "intervals": "cluster" if robust else "gauss-newton",
         "cluster_px": cluster_px,
         "n_clusters": n_clusters,
-        "stderr_gauss_newton": gn[2].tolist(),
-        "stderr_cluster_robust": clustered[2].tolist(),
+        "stderr_gauss_newton": se_gn.tolist(),
+        "stderr_cluster_robust": se_cluster.tolist(),
         "n_params": p,
         "ssr": float(r @ r),
         "loss_1_minus_iou": [1.0 - v for v in iou],

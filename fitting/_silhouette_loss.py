@@ -30,11 +30,11 @@ def soft_target(mask: Bool[ArrayLike, "H W"], sigma: float) -> Float[np.ndarray,
     Returns:
         (H, W) float array in [0, 1]: above 1/2 exactly on the mask.
     """
+    from ._raster import _contour_value  # the rasteriser's own profile, cutoff included
+
     m = np.asarray(mask).astype(bool)
-    inside = ndimage.distance_transform_edt(m) - 0.5
-    outside = ndimage.distance_transform_edt(~m) - 0.5
-    z = np.where(m, inside, -outside) * np.where(m, inside, outside) / float(sigma)
-    return 0.5 * (1.0 + np.tanh(0.5 * z))  # sigmoid(z), without overflow
+    d = np.where(m, ndimage.distance_transform_edt(m), ndimage.distance_transform_edt(~m)) - 0.5
+    return np.asarray(_contour_value(jnp.asarray(m), jnp.asarray(d * d), float(sigma)), np.float64)
 
 
 def soft_iou_loss(pred: Float[ArrayLike, "H W"], target: Float[ArrayLike, "H W"]) -> Float[Array, ""]:

@@ -35,7 +35,7 @@ def cluster_meat(jac, r, clusters):
         (zero score) carry nothing and are not counted.
     """
     jac, r, clusters = np.asarray(jac, np.float64), np.asarray(r, np.float64), np.asarray(clusters)
-    keep = clusters >= 0
+    keep = (clusters >= 0) & (r != 0)  # a row with no residual adds nothing to its cluster's score
     _, inv = np.unique(clusters[keep], return_inverse=True)
     scores = np.zeros((int(inv.max()) + 1 if inv.size else 0, jac.shape[1]))
     np.add.at(scores, inv, jac[keep] * r[keep, None])
@@ -45,6 +45,15 @@ def cluster_meat(jac, r, clusters):
         return np.full((jac.shape[1],) * 2, np.nan), g
     centred = scores - scores.mean(axis=0)
     return centred.T @ centred * (g / (g - 1)), g
+
+
+def covariance(jac, sigma2: float, meat=None):
+    """``(J^T J)^+ sigma2``, or with ``meat`` the sandwich ``(J^T J)^+ meat (J^T J)^+`` (NaN if J is not finite)."""
+    jtj = jac.T @ jac
+    if not np.all(np.isfinite(jtj)):
+        return np.full(jtj.shape, np.nan)
+    inv = np.linalg.pinv(jtj)
+    return inv * sigma2 if meat is None else inv @ meat @ inv
 
 
 def gauss_newton_uncertainty(jac, sigma2: float, labels: list[str], what: str, warnings: list[str], *, meat=None):
@@ -77,11 +86,7 @@ def gauss_newton_uncertainty(jac, sigma2: float, labels: list[str], what: str, w
         if zero_cols:
             msg += f" ({', '.join(zero_cols)} has no effect on {what})"
         warnings.append(msg + "; its interval is not meaningful")
-    if not finite:
-        cov = np.full((p, p), np.nan)
-    else:
-        inv = np.linalg.pinv(jtj)
-        cov = inv * sigma2 if meat is None else inv @ meat @ inv
+    cov = covariance(jac, sigma2, meat)
     se = np.sqrt(np.clip(np.diag(cov), 0, None))
     if not identifiable:
         se = np.where(np.diag(jtj) <= (eig.max() if np.all(np.isfinite(eig)) else 0) / CONDITION_LIMIT, np.inf, se)

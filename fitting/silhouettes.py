@@ -31,8 +31,8 @@ def add_silhouette_arguments(p) -> None:
 def run_silhouette_fit(args) -> int:
     """Run a silhouette fit from parsed ``wither fit``-style arguments; returns the exit status.
 
-    Needs ``args.silhouettes``; reads ``--sigma`` / ``--contour-weight`` when
-    present (defaults 1 and 0; ``--intervals`` cluster). Raises `WitherInputError` on bad input.
+    Needs ``args.silhouettes`` and the other flags of `add_silhouette_flags`.
+    Raises `WitherInputError` on bad input.
     """
     import numpy as np
     from wither_jax import WitherInputError
@@ -44,21 +44,21 @@ def run_silhouette_fit(args) -> int:
     from fitting._report import _atomic_write_text
     from fitting._silhouette_fit import fit_silhouettes, plot_overlays
 
-    if getattr(args, "silhouettes", None) is None:
+    if args.silhouettes is None:
         raise WitherInputError("give the silhouettes with --silhouettes MANIFEST.json")
     out = check_output_dir(args.out, args.overwrite)
     names = fitting.parse_parameter_names(args.fit)
     cameras, observations = fitting.load_manifest(args.silhouettes)
     solver_kw = check_fit_arguments(args)
-    sigma = float(getattr(args, "sigma", 1.0))
+    sigma = float(args.sigma)
     if not sigma > 0:
         raise WitherInputError("--sigma must be > 0")
     model, fruit, params = setup_run(args)
     fit = fit_silhouettes(model, params, cameras, observations, names, method=args.solver, max_steps=args.max_steps,
                           patches=args.patches, sigma=sigma,
-                          contour_weight=float(getattr(args, "contour_weight", 0.0)), multistart=args.multistart,
-                          seed=args.multistart_seed, intervals=getattr(args, "intervals", "cluster"),
-                          target=getattr(args, "mask_target", "soft"), **solver_kw)
+                          contour_weight=float(args.contour_weight), multistart=args.multistart,
+                          seed=args.multistart_seed, intervals=args.intervals,
+                          target=args.mask_target, **solver_kw)
     report = fit.report
     extra = {
         "silhouettes": {"manifest": str(args.silhouettes), "cameras": list(cameras), "n_observations": len(observations),
@@ -76,7 +76,7 @@ def run_silhouette_fit(args) -> int:
     for w in report.warnings:
         if not w.startswith("not converged"):
             print(f"warning: {w}", file=sys.stderr)
-    if not getattr(args, "quiet", False):
+    if not args.quiet:
         for n in report.names:
             if n == "loss_field":
                 v = np.asarray(report.values[n])

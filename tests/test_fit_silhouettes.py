@@ -99,6 +99,11 @@ def test_loss_field_intervals_from_the_regularised_jacobian(models):
     assert ci.shape == (4, 2) and np.all(np.isfinite(ci)), ci
     assert np.all((ci[:, 0] < v) & (v < ci[:, 1])), (v, ci)
 
+    # Cluster ids: one per camera pixel at 1-px tiles (shared over times, never across cameras), -1 for the prior.
+    ids = fit.objective.row_clusters(fit.data, 1)
+    assert np.sum(ids == -1) == fit.objective.n_extra
+    assert len(np.unique(ids[ids >= 0])) == sum(c.width * c.height for c in fit.objective.cameras)
+
     fwd = dataclasses.replace(fit.objective, autodiff="forward")
     x = jnp.asarray(fit.report.x)
     r1, j1 = fitting.jacobian_by_columns(fwd, x, fit.data)

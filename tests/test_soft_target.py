@@ -49,9 +49,13 @@ def test_profile_matches_the_exact_one_on_average_and_keeps_the_mask():
 
 
 def test_straight_edge_between_pixel_rows_is_exact():
-    # edge at y = 40 (between rows 39 and 40): pixel centres sit at 0.5, 1.5, ... from it
+    # edge at y = 40 (between rows 39 and 40): pixel centres sit at 0.5, 1.5, ... from it;
+    # like the rasteriser, exactly 0 / 1 beyond sqrt(CUTOFF * sigma)
+    from fitting._raster import CUTOFF
+
     mask = np.zeros((64, 32), bool)
     mask[:40] = True
     d = (YY[:64, :32] - 40.0)
     exact = 0.5 * (1 + np.tanh(0.5 * (-np.sign(d) * d * d / 2.0)))
+    exact = np.where(d * d > CUTOFF * 2.0, mask, exact)
     np.testing.assert_allclose(soft_target(mask, 2.0), exact, rtol=0, atol=1e-12)
