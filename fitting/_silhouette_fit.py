@@ -436,6 +436,10 @@ def fit_silhouettes(
     if "loss_field" in space.names:
         warnings.append("loss_field intervals leave out the fit mesh's own error: across meshes a planted cut's "
                         "multiplier fell outside them (benchmarks/RESULTS.md)")
+    if "diffusivity" in space.names:
+        warnings.append("the diffusivity interval leaves out the fit mesh's own error: D moves the outline so little "
+                        "(+12 % D: 0.2-0.3 % of its area over 40 days) that a fit mesh sampling the skin more coarsely "
+                        "than the fruit read it ~12 % low (benchmarks/RESULTS.md)")
     t_rows, v_rows, m_rows = (np.asarray(a, np.float64) for a in _rows_at(fwd, x))
     n_obs = len(observations)
     stats = {

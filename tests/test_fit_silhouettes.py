@@ -80,6 +80,8 @@ def test_ks_and_d_from_two_view_pear_silhouettes(models):
     se = np.asarray(st["stderr_cluster_robust"])
     np.testing.assert_allclose(ci["diffusivity"], v["diffusivity"] * np.exp([-Z95 * se[1], Z95 * se[1]]), rtol=1e-9)
     assert np.all(np.isfinite(st["stderr_gauss_newton"])) and np.all(se > 0)
+    # ... and the report says what they leave out.
+    assert [w for w in fit.report.warnings if w.startswith("the diffusivity interval leaves out")], fit.report.warnings
 
 
 def test_loss_field_intervals_from_the_regularised_jacobian(models):
@@ -98,6 +100,8 @@ def test_loss_field_intervals_from_the_regularised_jacobian(models):
     v, ci = np.asarray(fit.report.values["loss_field"]), np.asarray(fit.report.ci95["loss_field"])
     assert ci.shape == (4, 2) and np.all(np.isfinite(ci)), ci
     assert np.all((ci[:, 0] < v) & (v < ci[:, 1])), (v, ci)
+    notes = [w.split(":")[0] for w in fit.report.warnings if "leave" in w]
+    assert notes == ["loss_field intervals leave out the fit mesh's own error"], fit.report.warnings
 
     # Cluster ids: one per camera pixel at 1-px tiles (shared over times, never across cameras), -1 for the prior.
     ids = fit.objective.row_clusters(fit.data, 1)
