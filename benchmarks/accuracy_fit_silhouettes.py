@@ -7,6 +7,10 @@ contraction, contour-aggregated soft silhouettes, Levenberg-Marquardt from
 Ks x 1.5, D x 0.5. Goal: both within 5 %. Run (minutes on 2 cores):
 
     python benchmarks/accuracy_fit_silhouettes.py [--size 256] [--days 0,5,...,40] [--seeds 1,2]
+
+The default fit mesh also re-samples the surface (24 x 32 against the truth's 32 x 44);
+``--fit-surface 32x44`` keeps the truth's surface and only meshes it anew, coarser (the
+issue's protocol). RESULTS.md has both.
 """
 
 import argparse

@@ -12,6 +12,9 @@ that stopped short from a field the silhouettes do not single out, and a
 prior that outweighs the data.
 
     python benchmarks/accuracy_planted_cut.py [--smoothness 0.01,1e-3,1e-4] [--same-mesh] [--diffusivity 2e-11]
+
+``--fit-surface 32x44`` fits on the truth's own surface meshed anew (coarser tets) instead of
+the re-sampled 24 x 32 one; RESULTS.md has both.
 """
 
 import argparse
