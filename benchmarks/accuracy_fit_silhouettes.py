@@ -42,15 +42,12 @@ def main(argv=None):
     ap.add_argument("--seeds", default="1")
     ap.add_argument("--sigma", type=float, default=1.0)
     ap.add_argument("--truth-edge", type=float, default=0.006, help="tet edge length of the truth mesh, m")
-    ap.add_argument("--fit-edge", type=float, default=0.010, help="tet edge length of the fitted mesh, m")
-    ap.add_argument("--fit-surface", default="24x32", help="latitude x longitude samples of the fitted mesh's surface")
     ap.add_argument("--jitter", type=float, default=0.3, help="boundary-pixel flip probability of the masks (0: clean)")
-    ap.add_argument("--same-mesh", action="store_true", help="diagnostic: fit on the truth mesh itself")
+    mst.add_fit_mesh_arguments(ap)
     a = ap.parse_args(argv)
     tmp = Path(tempfile.mkdtemp())
     truth = mst.truth_model(a.truth_edge)
-    n_lat, n_lon = (int(v) for v in a.fit_surface.split("x"))
-    model = truth if a.same_mesh else mst.fit_model(tmp / "pear", n_lat, n_lon, edge_length=a.fit_edge)
+    model = mst.fit_model_from_arguments(a, tmp / "pear", truth)
     times = [float(d) * DAY for d in a.days.split(",")]
     print(f"truth {truth.n_tets} tets ({truth.n_faces} skin faces), fit {model.n_tets} tets ({model.n_faces} skin faces); {a.views} views x {len(times)} times at {a.size}^2")
     for seed in (int(s) for s in a.seeds.split(",")):

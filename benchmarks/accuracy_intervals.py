@@ -31,7 +31,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import fitting  # noqa: E402
-from fitting._uncertainty import Z95, cluster_meat, covariance  # noqa: E402
+from fitting._uncertainty import Z95, cluster_meat, covariance, standard_errors  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "data_synthetic"))
@@ -42,17 +42,17 @@ SEEDS = "11,12,13,14,15,16,17,18,19,20"  # fixed before the first fit
 NAMES = ("ks", "diffusivity")
 
 
-def standard_errors(fit, tiles):
+def errors_by_covariance(fit, tiles):
     """{"gauss-newton": se, "tile N": se, ...} in log coordinates, at the fit."""
     obj = dataclasses.replace(fit.objective, autodiff="forward")
     x = jnp.asarray(fit.report.x)
     r, jac = fitting.jacobian_by_columns(obj, x, fit.data)
     n, p = fit.report.stats["n_informative_pixels"], jac.shape[1]
-    se = lambda cov: np.sqrt(np.diag(cov))  # noqa: E731
-    out = {"gauss-newton": se(covariance(jac, float(r @ r) / (n - p)))}
+    jtj = jac.T @ jac
+    out = {"gauss-newton": standard_errors(covariance(jtj, float(r @ r) / (n - p)))}
     for t in tiles:
         meat, g = cluster_meat(jac, r, obj.row_clusters(fit.data, t))
-        out[f"tile {t}"] = se(covariance(jac, 1.0, meat)) if g >= 2 * p else np.full(p, np.nan)
+        out[f"tile {t}"] = standard_errors(covariance(jtj, 1.0, meat)) if g >= 2 * p else np.full(p, np.nan)
     return out
 
 
@@ -81,7 +81,7 @@ def main(argv=None):
         start = mst.run_params(model, ks=mst.TRUTH["ks"] * 1.5, diffusivity=mst.TRUTH["diffusivity"] * 0.5)
         fit = fitting.fit_silhouettes(model, start, c, obs, NAMES, max_steps=60)
         est = np.log([fit.report.values[k] for k in NAMES])
-        se = standard_errors(fit, tiles)
+        se = errors_by_covariance(fit, tiles)
         rows.append({"seed": seed, "log_error": (est - np.log([mst.TRUTH[k] for k in NAMES])).tolist(),
                      "converged": fit.report.converged, "se": {k: v.tolist() for k, v in se.items()}})
         print(f"seed {seed}: {fit.report.stats['num_steps']} steps, {time.perf_counter() - t0:.0f} s; errors "

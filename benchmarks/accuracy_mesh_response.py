@@ -41,10 +41,11 @@ def areas(model, positions, cams):
                      for c in cams])
 
 
-def rollout_change(model, cams, **overrides):
+def final_areas(model, cams, **overrides):
+    """Silhouette areas at the end of the 40-day run (20 steps of 2 days)."""
     p = mst.run_params(model, **overrides)
     _, curve = wj.rollout(model, p, wj.init_state(model, p), 20, 1, save_fields=True)
-    return areas(model, np.asarray(curve.positions[-1]), cams) - areas(model, model.rest_nodes, cams)
+    return areas(model, np.asarray(curve.positions[-1]), cams)
 
 
 def prescribed_phi(model, tree, layer, centroid):
@@ -64,19 +65,20 @@ def main(argv=None):
     a = ap.parse_args(argv)
     cams = mst.cameras(a.size, 2)
     surface = trimesh.load(mst.PEAR_OBJ, process=False)
-    tree = cKDTree(trimesh.sample.sample_surface_even(surface, 200000)[0])
+    tree = cKDTree(trimesh.sample.sample_surface_even(surface, 200000, seed=0)[0])
     edges = [float(e) / 1000 for e in a.edges.split(",")]
     signal_at = {edges[1], edges[-2]} if len(edges) > 2 else {edges[0]}
     print(f"outline change (px at {a.size}^2, views 0 and 1), one surface, fTetWild at {a.edges} mm")
     for e in edges:
         model = mst.truth_model(e)
-        full = rollout_change(model, cams)
-        line = f"{e * 1000:4.0f} mm, {model.n_tets:6d} tets: full run {full}"
+        rest = areas(model, model.rest_nodes, cams)
+        full = final_areas(model, cams)
+        line = f"{e * 1000:4.0f} mm, {model.n_tets:6d} tets: full run {full - rest}"
         if e in signal_at:
-            line += f" (+12 % D: {rollout_change(model, cams, diffusivity=1.12 * mst.TRUTH['diffusivity']) - full})"
+            line += f" (+12 % D: {final_areas(model, cams, diffusivity=1.12 * mst.TRUTH['diffusivity']) - full})"
         phi = jnp.asarray(prescribed_phi(model, tree, a.layer, a.centroid))
         moved = np.asarray(contract(model, mst.run_params(model), jnp.asarray(model.rest_nodes), phi))
-        line += f"; prescribed field {areas(model, moved, cams) - areas(model, model.rest_nodes, cams)}"
+        line += f"; prescribed field {areas(model, moved, cams) - rest}"
         print(line, flush=True)
 
 

@@ -83,6 +83,23 @@ def fit_model(cache_dir: str | os.PathLike, n_lat: int = 24, n_lon: int = 32, ed
     return wj.load_model(path, edge_length=edge_length)
 
 
+def add_fit_mesh_arguments(ap) -> None:
+    """The benchmarks' flags for the fitted mesh: ``--fit-surface``, ``--fit-edge``, ``--same-mesh``."""
+    ap.add_argument("--fit-surface", default="24x32",
+                    help="latitude x longitude samples of the fitted mesh's surface (32x44: the truth's own surface)")
+    ap.add_argument("--fit-edge", type=float, default=0.010, help="tet edge length of the fitted mesh, m")
+    ap.add_argument("--same-mesh", action="store_true",
+                    help="diagnostic: fit on the truth mesh itself (an inverse crime: what the silhouettes can identify)")
+
+
+def fit_model_from_arguments(args, cache_dir: str | os.PathLike, truth: wj.Model) -> wj.Model:
+    """The fitted model that `add_fit_mesh_arguments`' flags ask for."""
+    if args.same_mesh:
+        return truth
+    n_lat, n_lon = (int(v) for v in args.fit_surface.split("x"))
+    return fit_model(cache_dir, n_lat, n_lon, edge_length=args.fit_edge)
+
+
 def truth_model(edge_length: float = 0.006) -> wj.Model:
     """The fine ground-truth model: the committed pear surface, fTetWild at ``edge_length``."""
     return wj.load_model(PEAR_OBJ, edge_length=edge_length)

@@ -53,7 +53,7 @@ from ._parameters import ParameterSpace
 from ._patches import SkinPatches, make_patches, smoothness_residuals
 from ._raster import edge_adjacency, soft_silhouette, tile_pairs
 from ._report import FitReport, agg_subplots, parameter_intervals, solver_stats
-from ._uncertainty import cluster_meat, covariance, gauss_newton_uncertainty
+from ._uncertainty import cluster_meat, covariance, gauss_newton_uncertainty, standard_errors
 from ._silhouette_loss import boundary_distance_map, soft_target
 
 
@@ -429,17 +429,18 @@ def fit_silhouettes(
     if intervals == "cluster" and not robust:
         warnings.append(f"only {n_clusters} informative {cluster_px}-px tiles for {p} parameters: Gauss-Newton intervals "
                         "(outline pixels counted as independent; likely too narrow)")
+    jtj = jac.T @ jac
     cond, identifiable, se, corr = gauss_newton_uncertainty(jac, sigma2, labels, "the silhouettes", warnings,
-                                                            meat=meat if robust else None)
-    se_gn, se_cluster = (np.sqrt(np.clip(np.diag(covariance(jac, sigma2, m)), 0, None)) for m in (None, meat))
+                                                            meat=meat if robust else None, jtj=jtj)
+    se_gn, se_cluster = (standard_errors(covariance(jtj, sigma2, m)) for m in (None, meat))
     values, ci = parameter_intervals(space, x, result, se, identifiable, warnings)
     if "loss_field" in space.names:
         warnings.append("loss_field intervals leave out the fit mesh's own error: across meshes a planted cut's "
                         "multiplier fell outside them (benchmarks/RESULTS.md)")
     if "diffusivity" in space.names:
-        warnings.append("the diffusivity interval leaves out the fit mesh's own error: D moves the outline so little "
-                        "(+12 % D: 0.2-0.3 % of its area over 40 days) that a fit mesh sampling the skin more coarsely "
-                        "than the fruit read it ~12 % low (benchmarks/RESULTS.md)")
+        warnings.append("the diffusivity interval leaves out the fit mesh's own error: on the benchmark pear D moved "
+                        "the outline so little (+12 % D: 0.2-0.3 % of its area over 40 days) that a fit mesh sampling "
+                        "the skin more coarsely than the masks' source read it ~12 % low (benchmarks/RESULTS.md)")
     t_rows, v_rows, m_rows = (np.asarray(a, np.float64) for a in _rows_at(fwd, x))
     n_obs = len(observations)
     stats = {

@@ -47,16 +47,24 @@ def cluster_meat(jac, r, clusters):
     return centred.T @ centred * (g / (g - 1)), g
 
 
-def covariance(jac, sigma2: float, meat=None):
-    """``(J^T J)^+ sigma2``, or with ``meat`` the sandwich ``(J^T J)^+ meat (J^T J)^+`` (NaN if J is not finite)."""
-    jtj = jac.T @ jac
+def covariance(jtj, sigma2: float, meat=None):
+    """``(J^T J)^+ sigma2``, or with ``meat`` the sandwich ``(J^T J)^+ meat (J^T J)^+`` (NaN if not finite).
+
+    Takes the (p, p) ``J^T J`` rather than J, so that callers needing both covariances
+    form the (n, p) product once."""
     if not np.all(np.isfinite(jtj)):
         return np.full(jtj.shape, np.nan)
     inv = np.linalg.pinv(jtj)
     return inv * sigma2 if meat is None else inv @ meat @ inv
 
 
-def gauss_newton_uncertainty(jac, sigma2: float, labels: list[str], what: str, warnings: list[str], *, meat=None):
+def standard_errors(cov):
+    """Square roots of a covariance's diagonal (rounding's tiny negatives read as 0)."""
+    return np.sqrt(np.clip(np.diag(cov), 0, None))
+
+
+def gauss_newton_uncertainty(jac, sigma2: float, labels: list[str], what: str, warnings: list[str], *, meat=None,
+                             jtj=None):
     """Covariance of the fitted vector, and what it can say.
 
     Arguments:
@@ -67,13 +75,14 @@ def gauss_newton_uncertainty(jac, sigma2: float, labels: list[str], what: str, w
         warnings: list the identifiability warning is appended to.
         meat: optional (p, p) `cluster_meat`: gives the cluster-robust
             ``(J^T J)^-1 meat (J^T J)^-1`` instead of ``(J^T J)^-1 sigma2``.
+        jtj: ``jac.T @ jac`` if the caller already has it.
 
     Returns:
         ``(condition_number, identifiable, stderr (p,), correlation (p, p))``; the
         standard error is inf along directions J^T J does not determine.
     """
     p = jac.shape[1]
-    jtj = jac.T @ jac
+    jtj = jac.T @ jac if jtj is None else jtj
     finite = bool(np.all(np.isfinite(jtj)))
     eig = np.linalg.eigvalsh(jtj) if finite else np.array([np.nan])
     cond = float(eig.max() / eig.min()) if np.all(np.isfinite(eig)) and eig.min() > 0 else float("inf")
@@ -86,8 +95,8 @@ def gauss_newton_uncertainty(jac, sigma2: float, labels: list[str], what: str, w
         if zero_cols:
             msg += f" ({', '.join(zero_cols)} has no effect on {what})"
         warnings.append(msg + "; its interval is not meaningful")
-    cov = covariance(jac, sigma2, meat)
-    se = np.sqrt(np.clip(np.diag(cov), 0, None))
+    cov = covariance(jtj, sigma2, meat)
+    se = standard_errors(cov)
     if not identifiable:
         se = np.where(np.diag(jtj) <= (eig.max() if np.all(np.isfinite(eig)) else 0) / CONDITION_LIMIT, np.inf, se)
     with np.errstate(invalid="ignore", divide="ignore"):
