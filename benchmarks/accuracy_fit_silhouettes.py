@@ -10,7 +10,8 @@ Ks x 1.5, D x 0.5. Goal: both within 5 %. Run (minutes on 2 cores):
 
 The default fit mesh also re-samples the surface (24 x 32 against the truth's 32 x 44);
 ``--fit-surface 32x44`` keeps the truth's surface and only meshes it anew, coarser (the
-issue's protocol). RESULTS.md has both.
+issue's protocol). RESULTS.md has both, at 256² and (``--size 512``, ~2 min a fit) 512²,
+where the masks' noise no longer hides each fit mesh's own offset.
 """
 
 import argparse

@@ -54,7 +54,8 @@ def main(argv=None):
     ap.add_argument("--diffusivity", type=float, default=2e-11)
     ap.add_argument("--temperature", type=float, default=20.0)
     ap.add_argument("--rh", type=float, default=0.6)
-    ap.add_argument("--smoothness", default="0.01", help="regulariser weight(s), comma-separated: one fit each")
+    ap.add_argument("--smoothness", default="auto",
+                    help="regulariser weight(s), comma-separated: one fit each ('auto': fitting.silhouette_smoothness)")
     ap.add_argument("--max-steps", type=int, default=200)
     ap.add_argument("--seeds", default="3", help="mask-jitter seeds, comma-separated (targets remade for each)")
     mst.add_fit_mesh_arguments(ap)
@@ -70,7 +71,8 @@ def main(argv=None):
     print(f"fit mesh: {'the truth mesh (diagnostic)' if a.same_mesh else 'the coarse pear'}, {model.n_tets} tets; truth {truth.n_tets} tets")
     print(f"{a.views} views at {a.size}^2, D {a.diffusivity:g}, {a.temperature:g} C / RH {a.rh:g}, x{a.mult:g} on patch "
           f"{patch} ({100 * patches.area[patch] / patches.area.sum():.1f} % of the skin)", flush=True)
-    for seed, weight in ((int(s), float(w)) for s in a.seeds.split(",") for w in a.smoothness.split(",")):
+    weights = [None if w == "auto" else float(w) for w in a.smoothness.split(",")]
+    for seed, weight in ((int(s), w) for s in a.seeds.split(",") for w in weights):
         if not (tmp / f"t{seed}").exists():
             mst.write_targets(tmp / f"t{seed}", truth, times, mst.cameras(a.size, a.views), seed=seed, loss_multiplier=cut,
                               diffusivity=a.diffusivity)
@@ -90,7 +92,7 @@ def main(argv=None):
             data, prior = r[: r.size - n_prior], r[r.size - n_prior :]
             return round(float(data @ data), 5), round(float(prior @ prior), 5)
 
-        print(f"jitter seed {seed}, smoothness {weight:g}: BFGS {fit.report.stats['num_steps']} steps, {fit.report.stats['result']}, "
+        print(f"jitter seed {seed}, smoothness {fit.objective.smoothness:g}: BFGS {fit.report.stats['num_steps']} steps, {fit.report.stats['result']}, "
               f"{time.perf_counter() - t0:.0f} s; planted patch ranks {int(np.where(order == patch)[0][0]) + 1} of 32, "
               f"multiplier {v[patch]:.3f} (95 % interval {np.round(fit.report.ci95['loss_field'][patch], 2).tolist()}; "
               f"truth {a.mult:g}, goal within 20 %); top 3 "

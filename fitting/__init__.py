@@ -26,4 +26,5 @@ from ._silhouette_fit import (
     jacobian_by_columns,
     plot_overlays,
     silhouette_data,
+    silhouette_smoothness,
 )

@@ -291,8 +291,30 @@ class SilhouetteFit:
     observations: list
 
 
-# The loss-field prior's default weight for silhouette fits (see `fit_silhouettes`).
+# The loss-field prior's default weight for silhouette fits of 128^2-pixel masks; other
+# sizes scale it by 128^2 / pixels (`silhouette_smoothness`, `fit_silhouettes`).
 SILHOUETTE_SMOOTHNESS = 1e-5
+_SMOOTHNESS_PIXELS = 128 * 128
+
+
+def silhouette_smoothness(cameras, observations) -> float:
+    """The default loss-field smoothness weight of a silhouette fit.
+
+    The misfit scales each observation by 1/area, so a Gaussian prior of a fixed
+    std on neighbouring patches' log ratios weighs sigma_px^2 / (A tau^2): it falls
+    with the masks' pixel count A. `SILHOUETTE_SMOOTHNESS` is the weight for 128^2
+    masks; this scales it by 128^2 over the observations' mean pixel count, so that
+    sharper photos do not make the same prior stronger against them.
+
+    Arguments:
+        cameras: `Camera`s by name (a dict).
+        observations: the fit's `fitting.Observation`s.
+
+    Returns:
+        The weight, ``SILHOUETTE_SMOOTHNESS * 128^2 / mean(width * height)``.
+    """
+    pixels = np.mean([cameras[o.camera].width * cameras[o.camera].height for o in observations])
+    return SILHOUETTE_SMOOTHNESS * _SMOOTHNESS_PIXELS / float(pixels)
 
 
 def fit_silhouettes(
@@ -306,7 +328,7 @@ def fit_silhouettes(
     max_steps: int = 50,
     start: dict | None = None,
     patches: SkinPatches | int | None = None,
-    smoothness: float = SILHOUETTE_SMOOTHNESS,
+    smoothness: float | None = None,
     sigma: float = 1.0,
     contour_weight: float = 0.0,
     multistart: int = 0,
@@ -331,12 +353,13 @@ def fit_silhouettes(
         max_steps: solver step limit.
         start: optional {name: starting value} (CLI units).
         patches: `SkinPatches` or a patch count for ``loss_field`` (default 32).
-        smoothness: loss-field smoothness weight (default `SILHOUETTE_SMOOTHNESS`).
+        smoothness: loss-field smoothness weight (default None: `silhouette_smoothness`,
+            `SILHOUETTE_SMOOTHNESS` = 1e-5 for 128^2 masks, scaled by 128^2 / pixels).
             It is in units of the misfit, whose observations are scaled by
             1/area: as a Gaussian prior of std tau on neighbouring patches' log
             ratios against per-pixel noise sigma_px^2, it is sigma_px^2 / (A tau^2)
-            for masks of A pixels -- ~1e-5 for 128^2 masks. A weight of 0.01 charged
-            a planted x5 cut 16x what it gained in the silhouettes and shrank it to x1.3.
+            for masks of A pixels. A weight of 0.01 at 128^2 charged a planted x5
+            cut 16x what it gained in the silhouettes and shrank it to x1.3.
         sigma: rasteriser sharpness, squared pixels.
         contour_weight: weight of the distance-transform contour term (0: off).
         multistart: extra Latin-hypercube starts.
@@ -380,6 +403,8 @@ def fit_silhouettes(
         raise WitherInputError(f"target must be 'soft' or 'binary', got {target!r}")
     if not (isinstance(cluster_px, int) and cluster_px >= 1):
         raise WitherInputError(f"cluster_px must be a positive integer, got {cluster_px!r}")
+    if smoothness is None:
+        smoothness = silhouette_smoothness(cameras, observations)
     names = tuple(n.strip() for n in fit.split(",")) if isinstance(fit, str) else tuple(fit)
     if "loss_field" in names and not isinstance(patches, SkinPatches):
         patches = make_patches(model, 32 if patches is None else int(patches), seed=seed)
@@ -439,8 +464,9 @@ def fit_silhouettes(
                         "multiplier fell outside them (benchmarks/RESULTS.md)")
     if "diffusivity" in space.names:
         warnings.append("the diffusivity interval leaves out the fit mesh's own error: on the benchmark pear D moved "
-                        "the outline so little (+12 % D: 0.2-0.3 % of its area over 40 days) that a fit mesh sampling "
-                        "the skin more coarsely than the masks' source read it ~12 % low (benchmarks/RESULTS.md)")
+                        "the outline so little (+12 % D: 0.2-0.3 % of its area over 40 days) that re-meshing the "
+                        "masks' own surface moved it by up to ~5 % and a fit mesh sampling the skin more coarsely "
+                        "read it ~12 % low (benchmarks/RESULTS.md)")
     t_rows, v_rows, m_rows = (np.asarray(a, np.float64) for a in _rows_at(fwd, x))
     n_obs = len(observations)
     stats = {

@@ -170,12 +170,13 @@ def _silhouette_fit_kwargs(tmp_path, monkeypatch, argv):
 
 @pytest.mark.parametrize("argv, expected", [([], "default"), (["--smoothness", "0.5"], 0.5)])
 def test_silhouette_fits_default_to_the_silhouette_prior_weight(tmp_path, monkeypatch, argv, expected):
-    """Without --smoothness a silhouette fit gets `fitting.SILHOUETTE_SMOOTHNESS` (a weight on the
-    scale of its 1/area-normalised misfit), not the curve fits' 1; the flag still wins."""
+    """Without --smoothness a silhouette fit gets fit_silhouettes's own default (None: the
+    mask-size-scaled `fitting.silhouette_smoothness`, on the scale of its 1/area-normalised
+    misfit), not the curve fits' 1; the flag still wins."""
     import fitting
 
     seen = _silhouette_fit_kwargs(tmp_path, monkeypatch, ["--fit", "loss_field", *argv])
-    assert seen["smoothness"] == (fitting.SILHOUETTE_SMOOTHNESS if expected == "default" else expected)
+    assert seen["smoothness"] == (None if expected == "default" else expected)
     assert fitting.SILHOUETTE_SMOOTHNESS < 1e-3
     assert seen["intervals"] == "cluster" and seen["target"] == "soft"
 

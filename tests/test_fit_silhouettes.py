@@ -1,5 +1,6 @@
 """Silhouette fits against pyrender-made, jittered targets from a finer, differently meshed pear."""
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -45,6 +46,17 @@ def test_bad_interval_options(models, kw):
     cams, obs = fitting.load_manifest(ROOT / "data_synthetic" / "targets" / "pear_silhouettes" / "manifest.json")
     with pytest.raises(WitherInputError, match="intervals|cluster_px|target"):
         fitting.fit_silhouettes(model, _params(model), cams, obs, ("ks",), **kw)
+
+
+def test_default_smoothness_scales_with_the_masks_pixels():
+    """The prior's default weight is `SILHOUETTE_SMOOTHNESS` at 128^2 and falls as 1/pixels (the
+    misfit is normalised by mask area), averaged over the observations' cameras."""
+    cams = {c.name: c for c in mst.cameras(128, 1) + [dataclasses.replace(c, name="big") for c in mst.cameras(256, 1)]}
+    obs = lambda *names: [fitting.Observation(0.0, n, np.zeros((cams[n].height, cams[n].width), bool), "") for n in names]
+    assert fitting.silhouette_smoothness(cams, obs("view0")) == fitting.SILHOUETTE_SMOOTHNESS
+    assert fitting.silhouette_smoothness(cams, obs("big", "big")) == pytest.approx(fitting.SILHOUETTE_SMOOTHNESS / 4, rel=1e-12)
+    # one 128^2 and one 256^2 mask: 128^2 / mean(128^2, 256^2) = 2/5
+    assert fitting.silhouette_smoothness(cams, obs("view0", "big")) == pytest.approx(fitting.SILHOUETTE_SMOOTHNESS * 0.4, rel=1e-12)
 
 
 def test_malformed_manifest_is_one_line(tmp_path):
@@ -96,7 +108,8 @@ def test_loss_field_intervals_from_the_regularised_jacobian(models):
     cams, obs = fitting.load_manifest(ROOT / "data_synthetic" / "targets" / "pear_silhouettes" / "manifest.json")
     patches = fitting.make_patches(model, 4, seed=0)
     fit = fitting.fit_silhouettes(model, _params(model), cams, obs, ("loss_field",), patches=patches, max_steps=4)
-    assert fit.objective.smoothness == fitting.SILHOUETTE_SMOOTHNESS
+    # 96^2 masks: the 128^2 default weight scaled by (128/96)^2.
+    assert fit.objective.smoothness == pytest.approx(fitting.SILHOUETTE_SMOOTHNESS * (128 / 96) ** 2, rel=1e-12)
     v, ci = np.asarray(fit.report.values["loss_field"]), np.asarray(fit.report.ci95["loss_field"])
     assert ci.shape == (4, 2) and np.all(np.isfinite(ci)), ci
     assert np.all((ci[:, 0] < v) & (v < ci[:, 1])), (v, ci)

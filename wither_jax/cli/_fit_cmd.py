@@ -29,7 +29,7 @@ def add_fit_arguments(p) -> None:
     p.add_argument("--multistart-seed", type=int, default=0, help="seed of the hypercube and of the skin patches")
     p.add_argument("--patches", type=int, default=32, help="skin patches of loss_field (default 32)")
     p.add_argument("--smoothness", type=float, default=None,
-                   help="loss_field smoothness weight (default 1 for curves, 1e-5 for silhouettes: see fitting.fit_silhouettes)")
+                   help="loss_field smoothness weight (default 1 for curves; for silhouettes 1e-5 at 128^2, scaled by 128^2/pixels: fitting.silhouette_smoothness)")
     p.add_argument("--save-every", type=int, default=1, help="rollout steps between interpolated rows (default 1)")
     p.add_argument("--absolute", action="store_true", help="compare absolute values (default: the fruit-to-mesh size ratio is fitted in closed form)")
     p.add_argument("--quiet", action="store_true", help="print only errors")
