@@ -40,12 +40,6 @@ import make_silhouette_targets as mst  # noqa: E402
 DAY = 86400.0
 
 
-def side_patch(patches) -> int:
-    """The patch on the pear's body facing +x (seen edge-on by several cameras)."""
-    c = np.asarray(patches.centroids)
-    return int(np.argmax(c[:, 0] / np.linalg.norm(c, axis=1) - np.abs(c[:, 2]) / 0.045))
-
-
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--size", type=int, default=128)
@@ -65,7 +59,7 @@ def main(argv=None):
     truth = mst.truth_model()
     model = mst.fit_model_from_arguments(a, tmp / "pear", truth)
     patches = fitting.make_patches(model, 32, seed=0)
-    patch = side_patch(patches)
+    patch = mst.side_patch(patches)
     cut = mst.plant_cut(truth, patches, patch, a.mult)
     times = [0.0, 10 * DAY, 20 * DAY, 40 * DAY]
     print(f"fit mesh: {'the truth mesh (diagnostic)' if a.same_mesh else 'the coarse pear'}, {model.n_tets} tets; truth {truth.n_tets} tets")

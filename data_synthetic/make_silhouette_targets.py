@@ -181,6 +181,12 @@ def write_targets(out: str | os.PathLike, model, times_s, cams, *, seed: int = 0
     return out / "manifest.json"
 
 
+def side_patch(patches) -> int:
+    """The patch on the pear's body facing +x (seen edge-on by several cameras): where to plant a cut."""
+    c = np.asarray(patches.centroids)
+    return int(np.argmax(c[:, 0] / np.linalg.norm(c, axis=1) - np.abs(c[:, 2]) / 0.045))
+
+
 def plant_cut(truth: wj.Model, patches, patch: int, multiplier: float = 5.0) -> np.ndarray:
     """Per-face multipliers of the fine mesh: ``multiplier`` on the faces nearest the fit mesh's ``patch``
     centroid (Voronoi cells of the fit mesh's patch centroids), 1 elsewhere."""

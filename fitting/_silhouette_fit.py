@@ -464,9 +464,9 @@ def fit_silhouettes(
                         "multiplier fell outside them (benchmarks/RESULTS.md)")
     if "diffusivity" in space.names:
         warnings.append("the diffusivity interval leaves out the fit mesh's own error: on the benchmark pear D moved "
-                        "the outline so little (+12 % D: 0.2-0.3 % of its area over 40 days) that re-meshing the "
-                        "masks' own surface moved it by up to ~5 % and a fit mesh sampling the skin more coarsely "
-                        "read it ~12 % low (benchmarks/RESULTS.md)")
+                        "the outline so little (+12 % D: 0.2-0.3 % of its area over 40 days) that fit meshes of the "
+                        "masks' own surface with coarser tets read it 0-8 % low and one sampling the skin more "
+                        "coarsely ~12 % low (benchmarks/RESULTS.md)")
     t_rows, v_rows, m_rows = (np.asarray(a, np.float64) for a in _rows_at(fwd, x))
     n_obs = len(observations)
     stats = {

@@ -128,3 +128,26 @@ def test_loss_field_intervals_from_the_regularised_jacobian(models):
     assert j1.shape == (r1.size, 4) and np.abs(j1).max() > 0
     np.testing.assert_allclose(r1, r2, rtol=0, atol=1e-12)
     np.testing.assert_allclose(j1, j2, rtol=0, atol=1e-9 * np.abs(j2).max())
+
+
+def test_planted_cut_ranks_first_among_32_patches(models, tmp_path):
+    """Issue 3's cut, small: x5 loss on one of the fit mesh's 32 k-means skin patches (its
+    Voronoi cell on the 7.2k-tet truth's skin, ~3 % of it), pyrender masks from 6 views at days
+    0, 10, 20, 40 at 96^2 with 1 px jitter (seed 3, as the benchmark's first); BFGS on the 32
+    log multipliers of a fresh ~3k-tet pear with the default prior. The patch must come out
+    first, and above every other patch by more than any of them departs from 1 (the no-cut
+    value). The multiplier's accuracy (within 20 %) needs more pixels: the benchmark's, 12
+    views at 256^2 (benchmarks/RESULTS.md)."""
+    truth, model = models
+    climate = dict(temperature=20.0, rh=0.6, diffusivity=1e-10)
+    patches = fitting.make_patches(model, 32, seed=0)
+    patch = mst.side_patch(patches)
+    cut = mst.plant_cut(truth, patches, patch, 5.0)
+    man = mst.write_targets(tmp_path / "cut", truth, TIMES, mst.cameras(96, 6), seed=3, loss_multiplier=cut, **climate)
+    cams, obs = fitting.load_manifest(man)
+    fit = fitting.fit_silhouettes(model, _params(model, **climate), cams, obs, ("loss_field",), patches=patches,
+                                  max_steps=150)
+    v = np.asarray(fit.report.values["loss_field"])
+    others = np.delete(v, patch)
+    assert np.argmax(v) == patch, (patch, np.round(v, 2))
+    assert v[patch] - 1 > np.max(np.abs(others - 1)), (v[patch], np.round(others, 2))
