@@ -54,7 +54,7 @@ def main(argv=None):
     ap.add_argument("--seeds", default="3", help="mask-jitter seeds, comma-separated (targets remade for each)")
     mst.add_fit_mesh_arguments(ap)
     a = ap.parse_args(argv)
-    mst.CLIMATE = dict(temperature=a.temperature, rh=a.rh)
+    sim = dict(temperature=a.temperature, rh=a.rh, diffusivity=a.diffusivity)
     tmp = Path(tempfile.mkdtemp())
     truth = mst.truth_model()
     model = mst.fit_model_from_arguments(a, tmp / "pear", truth)
@@ -68,11 +68,10 @@ def main(argv=None):
     weights = [None if w == "auto" else float(w) for w in a.smoothness.split(",")]
     for seed, weight in ((int(s), w) for s in a.seeds.split(",") for w in weights):
         if not (tmp / f"t{seed}").exists():
-            mst.write_targets(tmp / f"t{seed}", truth, times, mst.cameras(a.size, a.views), seed=seed, loss_multiplier=cut,
-                              diffusivity=a.diffusivity)
+            mst.write_targets(tmp / f"t{seed}", truth, times, mst.cameras(a.size, a.views), seed=seed, loss_multiplier=cut, **sim)
         cams, obs = fitting.load_manifest(tmp / f"t{seed}" / "manifest.json")
         t0 = time.perf_counter()
-        fit = fitting.fit_silhouettes(model, mst.run_params(model, diffusivity=a.diffusivity), cams, obs, ("loss_field",),
+        fit = fitting.fit_silhouettes(model, mst.run_params(model, **sim), cams, obs, ("loss_field",),
                                       patches=patches, smoothness=weight, max_steps=a.max_steps)
         v = np.asarray(fit.report.values["loss_field"])
         order = np.argsort(v)[::-1]

@@ -28,7 +28,7 @@ from _stepbench import DT, D, machine, median_ms, sphere, time_call
 
 import wither_jax as wj
 from wither_jax._cg import pcg
-from wither_jax._diffusion import CG_MAX_ITER, CG_RTOL
+from wither_jax._diffusion import CG_MAX_ITER, CG_RTOL, backward_euler_system
 
 
 def chebyshev(matvec, b, x0, diag, rho, n):
@@ -53,20 +53,14 @@ def main(argv=None):
     a = ap.parse_args(argv)
     model = wj.Model.from_arrays(*sphere("43k"))
     f32 = jnp.float32
-    v0 = jnp.asarray(model.rest_volume, f32)
-    nbs = [jnp.asarray(model.neighbors[:, k]) for k in range(4)]
-    cs = [jnp.asarray(DT * D * model.neighbor_geometry[:, k], f32) for k in range(4)]
-    diag = v0 + sum(cs)
-
-    def matvec(x):
-        return v0 * x - sum(c * (x[n] - x) for n, c in zip(nbs, cs))
-
+    v0, diag, matvec = backward_euler_system(model, D, DT, f32)
     phi = jnp.asarray(0.8 + 0.1 * np.random.default_rng(0).random(model.n_tets), f32)
     b = v0 * phi
     relres = jax.jit(lambda x: jnp.linalg.norm(b - matvec(x)) / jnp.linalg.norm(b))
 
-    cg = jax.jit(lambda b: pcg(matvec, b, b / v0, diag, CG_RTOL[jnp.dtype(f32)], CG_MAX_ITER))
+    cg = jax.jit(lambda b, n=CG_MAX_ITER: pcg(matvec, b, b / v0, diag, CG_RTOL[jnp.dtype(f32)], n), static_argnums=1)
     goal = float(relres(cg(b)))
+    cg_iters = next(n for n in range(1, CG_MAX_ITER + 1) if float(relres(cg(b, n))) <= goal)
 
     c64 = np.asarray(DT * D * model.neighbor_geometry, np.float64)
     d64 = np.asarray(diag, np.float64)
@@ -83,7 +77,7 @@ def main(argv=None):
 
     print(f"# {model.n_tets} tets, float32, D={D:g}, dt={DT:g} s; CG stops at relative residual {goal:.2e}")
     print(f"# machine: {machine()}")
-    rows = [("Jacobi-PCG", "-", "adaptive", run(lambda: cg(b)))]
+    rows = [("Jacobi-PCG (stops by its residual)", "-", str(cg_iters), run(lambda: cg(b)))]
     for name, rho in (("Gershgorin (safe)", rho_gersh), ("power iteration x1.01 (estimate)", 1.01 * rho_power)):
         cheb = jax.jit(lambda b, n, rho=rho: chebyshev(matvec, b, b / v0, diag, rho, n), static_argnums=1)
         n = next(n for n in range(5, 200) if float(relres(cheb(b, n))) <= goal)

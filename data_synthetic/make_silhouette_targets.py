@@ -172,7 +172,8 @@ def write_targets(out: str | os.PathLike, model, times_s, cams, *, seed: int = 0
     write_manifest(out / "manifest.json", cams, obs)
     doc = {"fruit": "pear", "truth_mesh": {"surface": str(PEAR_OBJ.relative_to(ROOT)), "tets": model.n_tets,
                                            "skin_faces": int(len(faces))},
-           "climate": CLIMATE, "settings": {**MODE, **SETTINGS}, "params": {**TRUTH, **{k: v for k, v in sim.items() if k != "loss_multiplier"}},
+           "climate": {k: sim.get(k, v) for k, v in CLIMATE.items()}, "settings": {**MODE, **SETTINGS},
+           "params": {**TRUTH, **{k: v for k, v in sim.items() if k != "loss_multiplier" and k not in CLIMATE}},
            "times_s": [float(t) for t in times_s], "jitter": jitter, "seed": seed,
            "volume_m3": [float(v) for v in np.asarray(curve.observables.volume_m3)]}
     if truth:

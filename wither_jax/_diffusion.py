@@ -28,6 +28,29 @@ def _exchange(phi, neighbors, conductance):
     return sum(c * (phi[n] - phi) for n, c in zip(neighbors, conductance))
 
 
+def backward_euler_system(model: Model, diffusivity, dt, dtype):
+    """The backward-Euler diffusion operator ``diag(V0) + dt D L`` of ``model``'s tets.
+
+    Arguments:
+        model: the static `Model` (neighbour table and rest geometry).
+        diffusivity: D, m^2/s (may be traced).
+        dt: time step, s.
+        dtype: floating dtype of the arrays.
+
+    Returns:
+        ``(v0, diag, matvec)``: (T,) rest volumes, the operator's (T,) diagonal (the
+        Jacobi preconditioner) and the operator as a function of a (T,) array.
+    """
+    v0 = jnp.asarray(model.rest_volume, dtype)
+    neighbors = [jnp.asarray(model.neighbors[:, k]) for k in range(4)]
+    conductance = [dt * diffusivity * jnp.asarray(model.neighbor_geometry[:, k], dtype) for k in range(4)]
+
+    def matvec(x):
+        return v0 * x - _exchange(x, neighbors, conductance)
+
+    return v0, v0 + sum(conductance), matvec
+
+
 def diffuse(model: Model, phi: Float[Array, " tets"], diffusivity, dt) -> Float[Array, " tets"]:
     """One backward-Euler diffusion step of the water fraction.
 
@@ -41,13 +64,7 @@ def diffuse(model: Model, phi: Float[Array, " tets"], diffusivity, dt) -> Float[
         (T,) water fractions after diffusion; sum(V0 * phi) is unchanged.
     """
     dtype = phi.dtype
-    v0 = jnp.asarray(model.rest_volume, dtype)
-    neighbors = [jnp.asarray(model.neighbors[:, k]) for k in range(4)]
-    conductance = [dt * diffusivity * jnp.asarray(model.neighbor_geometry[:, k], dtype) for k in range(4)]
-    diag = v0 + sum(conductance)
-
-    def matvec(x):
-        return v0 * x - _exchange(x, neighbors, conductance)
+    v0, diag, matvec = backward_euler_system(model, diffusivity, dt, dtype)
 
     def solve(mv, b):
         # Start from b / V0: that is phi itself for the forward solve.
