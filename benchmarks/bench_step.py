@@ -214,8 +214,8 @@ def main(argv=None):
           f"in the same loop = {solve_ms / shape_ms:.2f}x", flush=True)
 
     print()
-    print(f"| contraction | tets | JAX ms/step | Warp ms/step | NumPy ms/step | JAX/Warp | NumPy/JAX |")
-    print(f"|---|---|---|---|---|---|---|")
+    print("| contraction | tets | JAX ms/step | Warp ms/step | NumPy ms/step | JAX/Warp | NumPy/JAX |")
+    print("|---|---|---|---|---|---|---|")
     for contraction, ms, _, _, _ in rows:
         w = ms.get("Warp", float("nan"))
         print(f"| {contraction} | {len(tets)} | {ms['JAX']:.2f} | {w:.2f} | {ms['NumPy']:.2f} | "

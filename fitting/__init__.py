@@ -30,6 +30,7 @@ from ._silhouette_fit import (
     silhouette_data,
     silhouette_smoothness,
 )
+from ._registration import POSE_COMPONENTS, Registration, apply_pose, initial_registration, triangulate_centroid
 
 # Camera calibration from photos of a printed ChArUco board.
 from ._board import BOARD_DPI, BoardSpec, board_image, board_points, read_board, write_board
@@ -38,3 +39,36 @@ from ._calibration import MIN_CORNERS, MIN_PHOTOS, Calibration, Intrinsics, Phot
 # A rest mesh from photos: segmentation on the board, visual hull.
 from ._segment import segment_photo, write_overlay
 from ._visual_hull import MIN_VIEWS, visual_hull
+
+# The public API: what these imports are for (and what `from fitting import *` gives). A new export goes
+# here too (ruff's F401 says so).
+__all__ = [
+    "Camera", "camera_from_description", "look_at", "orbit_cameras", "project", "world_to_camera",
+    "camera_from_opencv", "camera_to_opencv", "opencv_to_pixels", "opengl_to_pixels", "pixels_to_opencv", "pixels_to_opengl",
+    "Observation", "load_manifest", "read_mask", "write_manifest", "write_mask",
+    "masks_from_photos", "photo_to_mask",
+    "edge_adjacency", "hard_silhouette", "soft_silhouette", "tile_occupancy", "tile_pairs",
+    "boundary_distance_map", "contour_loss", "soft_iou_loss", "soft_target",
+    "CurveTarget", "curve_target", "load_curve", "write_curve", "TIME_UNITS", "VALUE_UNITS",
+    "PARAMETERS", "ParameterSpace", "ParameterSpec", "parse_parameter_names",
+    "SkinPatches", "make_patches", "patch_to_faces", "smoothness_residuals",
+    "CurveSimulator", "simulate_curve", "steps_for",
+    "CurveData", "CurveObjective", "curve_data",
+    "METHODS", "SolveResult", "column_scales", "evaluate", "jacobian", "latin_hypercube_starts", "pick_method", "solve",
+    "FitReport", "analyse", "fit_json", "plot_fit", "versions", "write_fit_json", "write_fitted_curve", "write_residuals",
+    "write_silhouette_curve",
+    "fit_curve",
+    "SILHOUETTE_SMOOTHNESS", "FitSpace", "SilhouetteData", "SilhouetteFit", "SilhouetteObjective", "fit_silhouettes",
+    "jacobian_by_columns", "plot_overlays", "silhouette_data", "silhouette_smoothness",
+    "POSE_COMPONENTS", "Registration", "apply_pose", "initial_registration", "triangulate_centroid",
+    "BOARD_DPI", "BoardSpec", "board_image", "board_points", "read_board", "write_board",
+    "MIN_CORNERS", "MIN_PHOTOS", "Calibration", "Intrinsics", "PhotoPose", "calibrate", "detect_board", "read_cameras",
+    "read_photo", "undistort", "write_cameras",
+    "segment_photo", "write_overlay",
+    "MIN_VIEWS", "visual_hull",
+    "PHOTO_COLUMNS", "PhotoTable", "check_mass_units", "fit_view", "photo_names", "photo_observations", "plot_mass_fit",
+    "read_photo_table", "write_fit_overlays",
+]
+
+# From a person's photos to a fit: the photo table, cropped views, overlays, scale checks.
+from ._photos import PHOTO_COLUMNS, PhotoTable, check_mass_units, fit_view, photo_names, photo_observations, plot_mass_fit, read_photo_table, write_fit_overlays

@@ -39,6 +39,7 @@ takes ``cx, cy`` in it); ``opencv`` is the one OpenCV's calibration
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import equinox as eqx
 import jax
@@ -136,7 +137,7 @@ class Camera(eqx.Module):
         )
 
 
-def world_to_camera(camera: Camera, points: Float[ArrayLike, "*batch 3"]) -> Float[Array, "*batch 3"]:
+def world_to_camera(camera: Camera, points: Float[ArrayLike, "*batch 3"] | Sequence) -> Float[Array, "*batch 3"]:
     """Express world points in the camera frame (OpenGL axes).
 
     Arguments:
@@ -152,7 +153,7 @@ def world_to_camera(camera: Camera, points: Float[ArrayLike, "*batch 3"]) -> Flo
 
 
 def project(
-    camera: Camera, points: Float[ArrayLike, "*batch 3"]
+    camera: Camera, points: Float[ArrayLike, "*batch 3"] | Sequence
 ) -> tuple[Float[Array, "*batch 2"], Float[Array, "*batch"]]:
     """Project world points to pixel coordinates, as pyrender rasterises them.
 
@@ -180,9 +181,9 @@ def project(
 
 
 def look_at(
-    eye: Float[ArrayLike, "3"],
-    target: Float[ArrayLike, "3"] = (0.0, 0.0, 0.0),
-    up: Float[ArrayLike, "3"] = (0.0, 1.0, 0.0),
+    eye: Float[ArrayLike, "3"] | Sequence[float],
+    target: Float[ArrayLike, "3"] | Sequence[float] = (0.0, 0.0, 0.0),
+    up: Float[ArrayLike, "3"] | Sequence[float] = (0.0, 1.0, 0.0),
 ) -> Float[Array, "4 4"]:
     """Camera-to-world pose of a camera at `eye` looking at `target`.
 
@@ -235,10 +236,10 @@ def camera_from_description(
     yfov: float,
     width: int,
     height: int,
-    target: Float[ArrayLike, "3"] = (0.0, 0.0, 0.0),
+    target: Float[ArrayLike, "3"] | Sequence[float] = (0.0, 0.0, 0.0),
     *,
     name: str = "camera",
-    up: Float[ArrayLike, "3"] = (0.0, 1.0, 0.0),
+    up: Float[ArrayLike, "3"] | Sequence[float] = (0.0, 1.0, 0.0),
     znear: float | None = None,
     zfar: float | None = None,
 ) -> Camera:
@@ -279,10 +280,10 @@ def orbit_cameras(
     yfov: float,
     width: int,
     height: int,
-    target: Float[ArrayLike, "3"] = (0.0, 0.0, 0.0),
+    target: Float[ArrayLike, "3"] | Sequence[float] = (0.0, 0.0, 0.0),
     *,
     azimuth0_deg: float = 0.0,
-    up: Float[ArrayLike, "3"] = (0.0, 1.0, 0.0),
+    up: Float[ArrayLike, "3"] | Sequence[float] = (0.0, 1.0, 0.0),
     znear: float | None = None,
     zfar: float | None = None,
     prefix: str = "view",
@@ -321,7 +322,7 @@ def _points(points, what: str) -> Array:
     return p
 
 
-def opencv_to_pixels(points: Float[ArrayLike, "*batch 2"]) -> Float[Array, "*batch 2"]:
+def opencv_to_pixels(points: Float[ArrayLike, "*batch 2"] | Sequence) -> Float[Array, "*batch 2"]:
     """OpenCV image coordinates (pixel centres at integers, y down) to ``pixels``
     (top-left corner at 0, centres at +0.5, y down): ``+ 0.5`` on both axes.
 
@@ -334,7 +335,7 @@ def opencv_to_pixels(points: Float[ArrayLike, "*batch 2"]) -> Float[Array, "*bat
     return _points(points, "opencv_to_pixels") + 0.5
 
 
-def pixels_to_opencv(points: Float[ArrayLike, "*batch 2"]) -> Float[Array, "*batch 2"]:
+def pixels_to_opencv(points: Float[ArrayLike, "*batch 2"] | Sequence) -> Float[Array, "*batch 2"]:
     """Inverse of `opencv_to_pixels`: ``- 0.5`` on both axes.
 
     Arguments:
@@ -346,7 +347,7 @@ def pixels_to_opencv(points: Float[ArrayLike, "*batch 2"]) -> Float[Array, "*bat
     return _points(points, "pixels_to_opencv") - 0.5
 
 
-def opengl_to_pixels(points: Float[ArrayLike, "*batch 2"], height: int) -> Float[Array, "*batch 2"]:
+def opengl_to_pixels(points: Float[ArrayLike, "*batch 2"] | Sequence, height: int) -> Float[Array, "*batch 2"]:
     """OpenGL window coordinates (bottom-left corner at 0, y up, centres at +0.5)
     to ``pixels``: ``(x, height - y)``.
 
@@ -361,7 +362,7 @@ def opengl_to_pixels(points: Float[ArrayLike, "*batch 2"], height: int) -> Float
     return jnp.stack([p[..., 0], float(_positive_int(height, "height")) - p[..., 1]], axis=-1)
 
 
-def pixels_to_opengl(points: Float[ArrayLike, "*batch 2"], height: int) -> Float[Array, "*batch 2"]:
+def pixels_to_opengl(points: Float[ArrayLike, "*batch 2"] | Sequence, height: int) -> Float[Array, "*batch 2"]:
     """Inverse of `opengl_to_pixels` (the same flip): ``(x, height - y)``.
 
     Arguments:
@@ -390,7 +391,7 @@ def camera_from_opencv(
     width: int,
     height: int,
     R: Float[ArrayLike, "3 3"] | None = None,
-    t: Float[ArrayLike, "3"] | None = None,
+    t: Float[ArrayLike, "3"] | Sequence[float] | None = None,
     *,
     name: str = "camera",
     znear: float = 0.05,

@@ -82,7 +82,7 @@ def parse_parameter_names(text: str | list[str] | tuple[str, ...]) -> tuple[str,
     """
     names = [n.strip() for n in (text.split(",") if isinstance(text, str) else text) if n.strip()]
     if not names:
-        raise WitherInputError("--fit needs at least one parameter name")
+        raise WitherInputError("parse_parameter_names needs at least one parameter name")
     for n in names:
         if n not in PARAMETERS:
             raise WitherInputError(f"unknown parameter {n!r}; fittable: {', '.join(PARAMETERS)}")

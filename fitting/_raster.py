@@ -428,7 +428,7 @@ def soft_silhouette(
     faces: Int[ArrayLike, "F 3"],
     camera: Camera,
     *,
-    sigma: float = 0.5,
+    sigma: float | Float[Array, ""] = 0.5,
     max_faces_per_tile: int = 64,
     tile_size: int = 8,
     cull_backfaces: bool = False,

@@ -178,7 +178,7 @@ def versions() -> dict:
     from importlib.metadata import PackageNotFoundError, version
 
     out = {"python": platform.python_version()}
-    for pkg in ("wither-jax", "jax", "jaxlib", "equinox", "optimistix", "lineax", "numpy", "scipy"):
+    for pkg in ("wither-jax", "jax", "jaxlib", "equinox", "optimistix", "numpy", "scipy"):
         try:
             out[pkg] = version(pkg)
         except PackageNotFoundError:

@@ -40,14 +40,19 @@ hand-written VJP) for the loss-multiplier field. Positive parameters are
 fitted in log space (`fitting.ParameterSpace`). ``throw=False``; the result
 code is reported as optimistix gives it.
 
-Forward-mode Jacobian with offsets: the columns of camera ``c``'s offset are
-zero outside camera ``c``'s rows, and the rollout does not depend on any
-offset, so instead of ``p + 2 n_cameras`` tangents through everything
+Poses (``registration``, a `fitting.Registration`): the fruit at each listed
+time is the simulated one turned about the vertical and moved (`fitting._registration`),
+4 nuisances a time, for photos of a fruit put back on the board each day.
+
+Forward-mode Jacobian with nuisances: an observation depends on its camera's
+offset and its time's pose alone (its *local* nuisances), and the rollout on
+none, so instead of ``p + n_nuisance`` tangents through everything
 (``jax.jacfwd``), the residuals carry a custom JVP: ``p`` tangents through the
-rollout, ``p + 2`` through each observation's rasterisation (the physics' and
-its own camera's offsets; the same matrix, checked against ``jacfwd`` and
-finite differences in ``tests/test_image_offset.py``). Each camera's
-observations are rasterised in one `jax.lax.map` (compiled once per camera).
+rollout, ``p + n_local`` through each observation's rasterisation (the same
+matrix, checked against ``jacfwd`` and finite differences in
+``tests/test_image_offset.py`` and ``tests/test_registration.py``). The
+observations of cameras of one image size are rasterised in one `jax.lax.map`
+(compiled once per size, the cameras among its inputs).
 
 Uncertainty (scalar fits): Gauss-Newton ``(J^T J)^-1 sigma^2`` with
 ``sigma^2 = |r|^2 / (n_eff - p)`` (``p`` counting the image offsets) and ``n_eff`` the number of *informative*
@@ -76,13 +81,15 @@ from ._camera import Camera
 from ._parameters import ParameterSpace
 from ._patches import SkinPatches, make_patches, smoothness_residuals
 from ._raster import edge_adjacency, soft_silhouette, tile_pairs
+from ._registration import POSE_COMPONENTS, Registration, apply_pose
 from ._report import FitReport, agg_subplots, parameter_intervals, solver_stats
 from ._uncertainty import Z95, cluster_meat, covariance, gauss_newton_uncertainty, standard_errors
 from ._silhouette_loss import boundary_distance_map, soft_target
 
 
 class SilhouetteData(eqx.Module):
-    """Observed masks as arrays (one entry per observation; sizes may differ per camera).
+    """Observed masks as arrays (one entry per observation; sizes may differ per camera), and
+    optionally scale readings fitted with them.
 
     Attributes:
         masks: per observation, (H, W) target in [0, 1] (the mask, or its `soft_target`;
@@ -90,16 +97,26 @@ class SilhouetteData(eqx.Module):
         dist: per observation, (H, W) distance to the mask / image diagonal.
         weights: (n_obs,) ``1 / sqrt(mask area)``.
         times_s: (n_obs,) observation times.
+        mass_times_s: (k,) times of the scale readings, or None (no mass rows).
+        mass_kg: (k,) the readings, kg.
+        mass_weights: (k,) each reading's row weight (its noise relative to the silhouettes').
     """
 
     masks: tuple
     dist: tuple
     weights: Float[Array, " n"]
     times_s: Float[Array, " n"]
+    mass_times_s: Float[Array, " k"] | None = None
+    mass_kg: Float[Array, " k"] | None = None
+    mass_weights: Float[Array, " k"] | None = None
+
+    @property
+    def n_mass(self) -> int:
+        return 0 if self.mass_times_s is None else int(self.mass_times_s.shape[0])
 
 
 class FitSpace(eqx.Module):
-    """The solver's vector of a silhouette fit: the physics, then the image offsets.
+    """The solver's vector of a silhouette fit: the physics, then the image offsets, then the poses.
 
     Behaves like a `ParameterSpace` for `fitting.solve` (``size``, ``start``,
     ``start_box``, ``names``, ``apply``, ...) over the whole vector; the
@@ -107,16 +124,20 @@ class FitSpace(eqx.Module):
 
     Attributes:
         physics: the `ParameterSpace` of the physical parameters (first ``physics.size`` components).
-        offset_cameras: names of the cameras with an offset, in order: components
-            ``physics.size + 2 k`` (dx) and ``+ 1`` (dy) are camera ``k``'s, in pixels.
+        offset_cameras: names of the offsets, in order: components ``physics.size + 2 k`` (dx)
+            and ``+ 1`` (dy) are offset ``k``'s, in pixels (a camera's name, or ``"shared"``
+            for one offset of every camera).
+        registration: the `fitting.Registration` whose poses follow the offsets
+            (`POSE_COMPONENTS` per time), or None.
     """
 
     physics: ParameterSpace
     offset_cameras: tuple = eqx.field(static=True, default=())
+    registration: Registration | None = eqx.field(static=True, default=None)
 
     @property
     def names(self) -> tuple:
-        """The physical parameter names (the offsets are nuisances, not named parameters)."""
+        """The physical parameter names (the offsets and poses are nuisances, not named parameters)."""
         return self.physics.names
 
     @property
@@ -129,18 +150,32 @@ class FitSpace(eqx.Module):
 
     @property
     def n_offset(self) -> int:
-        """Number of offset components (2 per camera in ``offset_cameras``)."""
+        """Number of offset components (2 per entry of ``offset_cameras``)."""
         return 2 * len(self.offset_cameras)
+
+    @property
+    def n_pose(self) -> int:
+        """Number of pose components (4 per registered time)."""
+        return 0 if self.registration is None else len(POSE_COMPONENTS) * len(self.registration.times_s)
+
+    @property
+    def n_nuisance(self) -> int:
+        return self.n_offset + self.n_pose
 
     @property
     def size(self) -> int:
         """Length of the solver's vector."""
-        return self.physics.size + self.n_offset
+        return self.physics.size + self.n_nuisance
+
+    def nuisance_start(self) -> np.ndarray:
+        """(n_nuisance,) the offsets' start (0 px), then the poses' (the registration's start)."""
+        poses = [] if self.registration is None else [v for s in self.registration.start for v in s]
+        return np.concatenate([np.zeros(self.n_offset), np.asarray(poses, float)])
 
     @property
     def start(self):
-        """(size,) the physics' start (CLI units), then 0 px per offset (for its dtype and length)."""
-        return jnp.concatenate([self.physics.start, jnp.zeros(self.n_offset, self.physics.start.dtype)])
+        """(size,) the physics' start (CLI units), then `nuisance_start`."""
+        return jnp.concatenate([self.physics.start, jnp.asarray(self.nuisance_start(), self.physics.start.dtype)])
 
     def slices(self) -> dict:
         """The physics' components by name (as `ParameterSpace.slices`)."""
@@ -151,17 +186,17 @@ class FitSpace(eqx.Module):
         return [f"image_offset[{c}].{a}" for c in self.offset_cameras for a in "xy"]
 
     def labels(self) -> list[str]:
-        """One label per component: the physics' labels, then `offset_labels`."""
-        return self.physics.labels() + self.offset_labels()
+        """One label per component: the physics' labels, then `offset_labels`, then the poses'."""
+        return self.physics.labels() + self.offset_labels() + ([] if self.registration is None else self.registration.labels())
 
     def apply(self, params, x):
         """``params`` with the physics set from ``x``'s first components (`ParameterSpace.apply`)."""
         return self.physics.apply(params, x[: self.physics.size])
 
     def start_box(self, decades: float = 1.0):
-        """The physics' multi-start box; every start has the offsets at 0."""
+        """The physics' multi-start box; every start has the nuisances at their start."""
         lo, hi = self.physics.start_box(decades)
-        z = np.zeros(self.n_offset)
+        z = self.nuisance_start()
         return np.concatenate([lo, z]), np.concatenate([hi, z])
 
 
@@ -171,7 +206,11 @@ class SilhouetteObjective(eqx.Module):
     Build with `SilhouetteObjective.create`. Also offers ``predict``,
     ``scale`` and ``fitted_rows`` (the volume at the observation times) so
     that `fitting.solve` / `fitting.evaluate` can scale its columns. ``space``
-    is a `FitSpace`: the physics, then the image offsets (if any).
+    is a `FitSpace`: the physics, then the image offsets and poses (if any).
+
+    Each observation rasterises with its own *local* nuisances: its camera's image offset (2
+    components, when offsets are fitted) and its time's pose (4, when a registration is fitted;
+    0 for the reference time). `local_index` says where in ``x`` they are.
     """
 
     space: FitSpace
@@ -192,6 +231,9 @@ class SilhouetteObjective(eqx.Module):
     autodiff: str = eqx.field(static=True)
     aggregate: str = eqx.field(static=True, default="contour")
     offset_slots: tuple = eqx.field(static=True, default=())  # per camera: its offset's index in space.offset_cameras, or -1
+    pose_slots: tuple = eqx.field(static=True, default=())  # per observation: its time's index in the registration, or -1
+    pose_frame: Array | None = None  # (4, 3) Registration.frame
+    fit_mass_scale: bool = eqx.field(static=True, default=True)
 
     @property
     def n_extra(self) -> int:
@@ -201,8 +243,30 @@ class SilhouetteObjective(eqx.Module):
 
     @property
     def n_nuisance(self) -> int:
-        """Number of nuisance components of ``x`` (the image offsets)."""
-        return self.space.n_offset
+        """Number of nuisance components of ``x`` (the image offsets and poses)."""
+        return self.space.n_nuisance
+
+    @property
+    def n_local(self) -> int:
+        """Length of every observation's local nuisance vector (`local_index`)."""
+        return (2 if self.space.n_offset else 0) + (len(POSE_COMPONENTS) if self.space.n_pose else 0)
+
+    def local_index(self, i: int) -> np.ndarray:
+        """(n_local,) where observation ``i``'s local nuisances are in ``x`` (-1: held at 0)."""
+        p, idx = self.space.n_physics, []
+        if self.space.n_offset:
+            k = self.offset_slots[self.cam_index[i]]
+            idx += [p + 2 * k, p + 2 * k + 1] if k >= 0 else [-1, -1]
+        if self.space.n_pose:
+            k = self.pose_slots[i]
+            j0 = p + self.space.n_offset + len(POSE_COMPONENTS) * k
+            idx += list(range(j0, j0 + len(POSE_COMPONENTS))) if k >= 0 else [-1] * len(POSE_COMPONENTS)
+        return np.asarray(idx, np.int64)
+
+    def local_values(self, v, i: int):
+        """Observation ``i``'s local nuisances taken from ``v`` (``x``, or a tangent of it)."""
+        idx = self.local_index(i)
+        return jnp.where(jnp.asarray(idx >= 0), v[np.maximum(idx, 0)], jnp.zeros((), v.dtype))
 
     def _curve(self, x):
         params = self.space.apply(self.params, x)
@@ -213,48 +277,51 @@ class SilhouetteObjective(eqx.Module):
         lo, hi, w = self.rows[i]
         return curve.positions[lo] if w == 0.0 else (1.0 - w) * curve.positions[lo] + w * curve.positions[hi]
 
-    def offset_of(self, x, c: int):
-        """Camera ``c``'s fitted image offset (2,) in ``x``, or None when it has none."""
-        k = self.offset_slots[c] if self.offset_slots else -1
-        if k < 0:
-            return None
-        j = self.space.n_physics + 2 * k
-        return x[j:j + 2]
-
-    def camera_at(self, c: int, offset=None) -> Camera:
-        """Camera ``c`` with ``offset`` (2,) px added to its principal offset (itself for None)."""
-        cam = self.cameras[c]
-        if offset is None:
-            return cam
-        return eqx.tree_at(lambda k: k.principal_offset, cam, cam.principal_offset + offset.astype(cam.principal_offset.dtype))
-
-    def _soft(self, positions, c: int, offset, autodiff: str):
-        return soft_silhouette(positions, self.faces, self.camera_at(c, offset), sigma=self.sigma,
-                               max_pairs=self.max_pairs[c], cull_backfaces=self.cull_backfaces,
-                               autodiff=autodiff, aggregate=self.aggregate, adjacency=self.adjacency)
+    def _soft(self, positions, camera: Camera, local, autodiff: str, max_pairs: int):
+        """The soft silhouette of ``positions`` in ``camera``, moved by the ``local`` nuisances."""
+        if self.space.n_offset:
+            camera = eqx.tree_at(lambda k: k.principal_offset, camera, camera.principal_offset + local[:2].astype(camera.principal_offset.dtype))
+        if self.space.n_pose:
+            positions = apply_pose(positions, local[-len(POSE_COMPONENTS):].astype(positions.dtype), self.pose_frame)
+        return soft_silhouette(positions, self.faces, camera, sigma=self.sigma, max_pairs=max_pairs,
+                               cull_backfaces=self.cull_backfaces, autodiff=autodiff, aggregate=self.aggregate,
+                               adjacency=self.adjacency)
 
     def map_by_camera(self, make_fn, per_obs):
-        """``make_fn(c)(per_obs[i])`` for every observation ``i`` (camera ``c``), traced once per
-        camera: a `jax.lax.map` over that camera's observations (one compiled rasterisation per
-        camera instead of one per observation; a loop, not a vmap, so the rasteriser's
-        overflow `cond` stays a branch). Returns the per-observation results in order."""
+        """``make_fn(max_pairs)(per_obs[i], camera_i)`` for every observation ``i``, traced once per
+        image size: a `jax.lax.map` over the observations whose cameras have that size, the
+        cameras among its inputs (so 48 photos of one phone compile one rasterisation, not 48;
+        a loop, not a vmap, so the rasteriser's overflow `cond` stays a branch). ``max_pairs``
+        is the largest of those cameras' pair capacities. Returns the results in order."""
         out = [None] * len(self.cam_index)
-        for c in dict.fromkeys(self.cam_index):
-            idx = [i for i, ci in enumerate(self.cam_index) if ci == c]
-            fn = make_fn(c)
+        groups: dict = {}
+        for i, c in enumerate(self.cam_index):
+            groups.setdefault((self.cameras[c].width, self.cameras[c].height), []).append(i)
+        for (w, h), idx in groups.items():
+            fn = make_fn(max(self.max_pairs[self.cam_index[i]] for i in idx))
+            cams = [self._plain_camera(self.cam_index[i]) for i in idx]
             if len(idx) == 1:
-                out[idx[0]] = fn(per_obs[idx[0]])
+                out[idx[0]] = fn(per_obs[idx[0]], cams[0])
                 continue
-            res = jax.lax.map(fn, jax.tree.map(lambda *a: jnp.stack(a), *[per_obs[i] for i in idx]))
+            stacked = jax.tree.map(lambda *a: jnp.stack(a), *[(per_obs[i], cam) for i, cam in zip(idx, cams)])
+            res = jax.lax.map(lambda a: fn(*a), stacked)
             for j, i in enumerate(idx):
                 out[i] = jax.tree.map(lambda a, j=j: a[j], res)
         return out
 
+    def _plain_camera(self, c: int) -> Camera:
+        """Camera ``c`` under a common name, so that cameras of one size stack as one pytree."""
+        cam = self.cameras[c]
+        return Camera("observation", cam.width, cam.height, cam.yfov, cam.pose, cam.znear, cam.zfar, cam.principal_offset)
+
+    def _per_obs(self, curve, x):
+        return [(self.positions_at(curve, i), self.local_values(x, i)) for i in range(len(self.cam_index))]
+
     def silhouettes(self, x) -> list:
-        """Soft silhouettes at ``x``, one per observation (each camera shifted by its offset in ``x``)."""
+        """Soft silhouettes at ``x``, one per observation (each moved by its local nuisances in ``x``)."""
         curve = self._curve(x)
-        make = lambda c: (lambda q: self._soft(q, c, self.offset_of(x, c), self.autodiff))  # noqa: E731
-        return self.map_by_camera(make, [self.positions_at(curve, i) for i in range(len(self.cam_index))])
+        make = lambda mp: (lambda a, cam: self._soft(a[0], cam, a[1], self.autodiff, mp))  # noqa: E731
+        return self.map_by_camera(make, self._per_obs(curve, x))
 
     def _rows(self, i: int, s, data: SilhouetteData):
         """Observation ``i``'s data rows and (contour_weight > 0) contour rows of silhouette ``s``."""
@@ -262,9 +329,28 @@ class SilhouetteObjective(eqx.Module):
         contour_rows = math.sqrt(self.contour_weight) * (s * data.dist[i]).reshape(-1) if self.contour_weight > 0 else None
         return data_rows, contour_rows
 
-    def _assemble(self, per_obs, prior):
+    def mass_predicted(self, curve, data: SilhouetteData):
+        """The simulated mass (kg, the mesh's) at the scale readings' times; (0,) without readings."""
+        if not data.n_mass:
+            return jnp.zeros((0,), curve.observables.mass_kg.dtype)
+        return jnp.interp(data.mass_times_s, curve.observables.time_s, curve.observables.mass_kg)
+
+    def mass_scale(self, pred, data: SilhouetteData):
+        """The mesh-to-fruit mass ratio ``a`` (variable projection, as `CurveObjective.scale`; 1 if not fitted)."""
+        if not self.fit_mass_scale:
+            return jnp.ones((), pred.dtype)
+        w2 = data.mass_weights ** 2
+        return jnp.sum(w2 * data.mass_kg * pred) / jnp.sum(w2 * pred * pred)
+
+    def mass_rows(self, pred, data: SilhouetteData):
+        """``w_i (a m_i - y_i)`` of the scale readings, or None without readings."""
+        if not data.n_mass:
+            return None
+        return data.mass_weights * (self.mass_scale(pred, data) * pred - data.mass_kg)
+
+    def _assemble(self, per_obs, prior, mass=None):
         parts = [d for d, _ in per_obs] + [c for _, c in per_obs if c is not None]
-        return jnp.concatenate(parts + ([prior] if prior is not None else []))
+        return jnp.concatenate(parts + ([mass] if mass is not None else []) + ([prior] if prior is not None else []))
 
     def _prior(self, x):
         if not self.n_extra:
@@ -273,54 +359,50 @@ class SilhouetteObjective(eqx.Module):
 
     def plain_residuals(self, x: Float[Array, " p"], data: SilhouetteData) -> Float[Array, " m"]:
         """`residuals` without the structured forward-mode rule (plain JAX through everything)."""
-        sil = self.silhouettes(x)
-        return self._assemble([self._rows(i, s, data) for i, s in enumerate(sil)], self._prior(x))
+        curve = self._curve(x)
+        make = lambda mp: (lambda a, cam: self._soft(a[0], cam, a[1], self.autodiff, mp))  # noqa: E731
+        sil = self.map_by_camera(make, self._per_obs(curve, x))
+        return self._assemble([self._rows(i, s, data) for i, s in enumerate(sil)], self._prior(x),
+                              self.mass_rows(self.mass_predicted(curve, data), data))
 
     def residuals(self, x: Float[Array, " p"], data: SilhouetteData) -> Float[Array, " m"]:
-        """Per-pixel residuals of every observation (then contour and regulariser rows).
+        """Per-pixel residuals of every observation (then contour, scale-reading and regulariser rows).
 
         Arguments:
-            x: (space.size,) the solver's vector: physics, then image offsets (px).
+            x: (space.size,) the solver's vector: physics, then image offsets (px), then poses.
             data: the `SilhouetteData`.
 
         Returns:
-            (m,) residuals. With ``autodiff="forward"`` and offsets, its JVP is the
+            (m,) residuals. With ``autodiff="forward"`` and nuisances, its JVP is the
             structured one of the module docstring (the same values as plain JAX).
         """
-        if self.autodiff == "forward" and self.space.n_offset:
+        if self.autodiff == "forward" and self.n_local:
             return _structured_residuals(x, objective=self, data=data)
         return self.plain_residuals(x, data)
 
-    def offset_jacobian(self, x, data: SilhouetteData) -> Float[Array, "m k"]:
-        """(m, space.n_offset) derivative of the residuals w.r.t. the offsets (dense; for reports)."""
-        blocks = self._offset_blocks(x, data)
-        n = self.space.n_offset
-        per_obs = []
-        for i, c in enumerate(self.cam_index):
-            k = self.offset_slots[c]
-            d, cr = blocks[i]
-            pad = lambda b: jnp.zeros((b.shape[0], n), b.dtype).at[:, 2 * k:2 * k + 2].set(b)  # noqa: E731
-            per_obs.append((pad(d), None if cr is None else pad(cr)))
-        prior = None if not self.n_extra else jnp.zeros((self.n_extra, n), x.dtype)
-        return self._assemble(per_obs, prior)
-
-    def _offset_blocks(self, x, data):
-        """Per observation: (data rows, contour rows) x 2 of d residual / d (its camera's offset)."""
+    def nuisance_jacobian(self, x, data: SilhouetteData) -> Float[Array, "m k"]:
+        """(m, space.n_nuisance) derivative of the residuals w.r.t. the offsets and poses (dense; for reports)."""
         curve = self._curve(x)
-        make = lambda c: (lambda q: jax.jacfwd(lambda o: self._soft(q, c, o, "forward"))(self.offset_of(x, c)))  # noqa: E731
-        jacs = self.map_by_camera(make, [self.positions_at(curve, i) for i in range(len(self.cam_index))])
-        out = []
-        for i, c in enumerate(self.cam_index):
-            js = jacs[i].reshape(-1, 2)  # (pixels, 2)
-            d = data.weights[i] * js
-            cr = math.sqrt(self.contour_weight) * data.dist[i].reshape(-1, 1) * js if self.contour_weight > 0 else None
-            out.append((d, cr))
-        return out
+        make = lambda mp: (lambda a, cam: jax.jacfwd(lambda loc: self._soft(a[0], cam, loc, "forward", mp))(a[1]))  # noqa: E731
+        jacs = self.map_by_camera(make, self._per_obs(curve, x))
+        n, p = self.space.n_nuisance, self.space.n_physics
+        per_obs = []
+        for i in range(len(self.cam_index)):
+            idx = self.local_index(i)
+            js = jacs[i].reshape(-1, self.n_local)  # (pixels, n_local)
+            keep = np.flatnonzero(idx >= 0)
+            full = jnp.zeros((js.shape[0], n), js.dtype).at[:, idx[keep] - p].set(js[:, keep])
+            d = data.weights[i] * full
+            cr = math.sqrt(self.contour_weight) * data.dist[i].reshape(-1, 1) * full if self.contour_weight > 0 else None
+            per_obs.append((d, cr))
+        mass = None if not data.n_mass else jnp.zeros((data.n_mass, n), x.dtype)
+        prior = None if not self.n_extra else jnp.zeros((self.n_extra, n), x.dtype)
+        return self._assemble(per_obs, prior, mass)
 
     def row_clusters(self, data: SilhouetteData, tile: int) -> np.ndarray:
         """Cluster id of every residual row: its camera and ``tile`` x ``tile`` pixel
-        tile, pooled over times (the same stretch of outline seen again); the prior's
-        rows get -1. For `fitting._uncertainty.cluster_meat`."""
+        tile, pooled over times (the same stretch of outline seen again); every scale
+        reading its own; the prior's rows get -1. For `fitting._uncertainty.cluster_meat`."""
         n_tiles = [-(-cam.height // tile) * -(-cam.width // tile) for cam in self.cameras]
         first = np.concatenate([[0], np.cumsum(n_tiles)])  # each camera's own range of ids
         per_obs = []
@@ -329,7 +411,8 @@ class SilhouetteObjective(eqx.Module):
             ty, tx = np.arange(h)[:, None] // tile, np.arange(w)[None, :] // tile
             per_obs.append((first[c] + ty * -(-w // tile) + tx).reshape(-1))
         parts = per_obs * (2 if self.contour_weight > 0 else 1)
-        return np.concatenate(parts + [np.full(self.n_extra, -1)])
+        mass = [first[-1] + np.arange(data.n_mass)]
+        return np.concatenate(parts + mass + [np.full(self.n_extra, -1)])
 
     # --- what `fitting.evaluate` expects (a volume curve, for reports and column scaling)
     def predict(self, x, times_s):
@@ -346,7 +429,7 @@ class SilhouetteObjective(eqx.Module):
     @classmethod
     def create(cls, model, params, space, cameras: dict, observations, *, sigma=1.0, contour_weight=0.0,
                smoothness=1.0, cull_backfaces=True, autodiff="forward", pair_margin=1.5, aggregate="contour",
-               image_offset: bool = True):
+               image_offset: bool | str = True, registration: Registration | None = None, fit_mass_scale: bool = True):
         """The objective of fitting ``space`` to ``observations`` seen by ``cameras``.
 
         Arguments:
@@ -356,12 +439,17 @@ class SilhouetteObjective(eqx.Module):
             observations: the `fitting.Observation`s.
             sigma, contour_weight, smoothness, cull_backfaces, autodiff, aggregate: as in `fit_silhouettes`.
             pair_margin: the rasteriser's pair list is this times the rest mesh's pairs.
-            image_offset: fit a 2D image offset per observed camera (see the module docstring).
+            image_offset: True (or ``"camera"``): a 2D image offset per observed camera;
+                ``"shared"``: one for all cameras (one lens); False: none (module docstring).
+            registration: the `fitting.Registration` of times whose rigid pose is fitted, or None.
+            fit_mass_scale: eliminate the mesh-to-fruit mass ratio of scale readings (else 1).
 
         Returns:
             The `SilhouetteObjective`.
         """
         physics = space.physics if isinstance(space, FitSpace) else space
+        if image_offset not in (True, False, "camera", "shared"):
+            raise WitherInputError(f"image_offset must be True, False, 'camera' or 'shared', got {image_offset!r}")
         dt = float(params.dt)
         t_max = max(o.time_s for o in observations)
         n_steps = max(1, math.ceil(t_max / dt - 1e-9))
@@ -374,9 +462,21 @@ class SilhouetteObjective(eqx.Module):
             rows.append((lo, min(lo + 1, n_steps), w))
         names = list(cameras)
         cam_index = tuple(names.index(o.camera) for o in observations)
-        seen = [n for n in names if names.index(n) in cam_index] if image_offset else []
-        slots = tuple(seen.index(n) if n in seen else -1 for n in names)
-        space = FitSpace(physics=physics, offset_cameras=tuple(seen))
+        if image_offset == "shared":
+            seen, slots = ["shared"], tuple(0 for _ in names)
+        else:
+            seen = [n for n in names if names.index(n) in cam_index] if image_offset else []
+            slots = tuple(seen.index(n) if n in seen else -1 for n in names)
+        pose_slots, frame = (), None
+        if registration is not None:
+            times = registration.times_s
+            match = lambda t: next((k for k, rt in enumerate(times) if abs(rt - t) <= 1e-6 * max(1.0, abs(t))), -1)  # noqa: E731
+            pose_slots = tuple(match(o.time_s) for o in observations)
+            unseen = [t for k, t in enumerate(times) if k not in pose_slots]
+            if unseen:
+                raise WitherInputError(f"registration time {unseen[0]:g} s has no observation")
+            frame = jnp.asarray(registration.frame(model.rest_nodes), params.dt.dtype)
+        space = FitSpace(physics=physics, offset_cameras=tuple(seen), registration=registration)
         faces = jnp.asarray(model.boundary_faces, jnp.int32)
         rest = jnp.asarray(model.rest_nodes, params.dt.dtype)
         max_pairs = []
@@ -387,7 +487,8 @@ class SilhouetteObjective(eqx.Module):
                    faces=faces, adjacency=jnp.asarray(edge_adjacency(model.boundary_faces)), n_steps=n_steps, rows=tuple(rows), cam_index=cam_index, max_pairs=tuple(max_pairs),
                    sigma=float(sigma), contour_weight=float(contour_weight),
                    smoothness=float(smoothness) if "loss_field" in space.names else 0.0,
-                   cull_backfaces=bool(cull_backfaces), autodiff=autodiff, aggregate=aggregate, offset_slots=slots)
+                   cull_backfaces=bool(cull_backfaces), autodiff=autodiff, aggregate=aggregate, offset_slots=slots,
+                   pose_slots=pose_slots, pose_frame=frame, fit_mass_scale=bool(fit_mass_scale))
 
 
 @eqx.filter_custom_jvp
@@ -398,49 +499,55 @@ def _structured_residuals(x, *, objective, data):
 @_structured_residuals.def_jvp
 def _structured_residuals_jvp(primals, tangents, *, objective, data):
     # Every tangent is taken from the primal alone (the p physics tangents of the
-    # rollout; per observation, those p and its camera's 2 offset tangents through
+    # rollout; per observation, those p and its n_local nuisance tangents through
     # its own rasterisation), so under jacfwd / vmap this runs once and only the
     # final contraction with ``tx`` is batched. The rasteriser is traced once per
-    # observation, as in plain jacfwd.
+    # camera, as in plain jacfwd.
     (x,), (tx,) = primals, tangents
-    p = objective.space.n_physics
+    p, nl = objective.space.n_physics, objective.n_local
     eye = jnp.eye(p, dtype=x.dtype)
-    x_off = x[p:]
-    positions = lambda z: objective._curve(jnp.concatenate([z, x_off])).positions  # noqa: E731
-    pos, dpos = jax.vmap(lambda t: jax.jvp(positions, (x[:p],), (t,)), out_axes=(None, 0))(eye)  # dpos (p, rows, V, 3)
-    t_off = jnp.concatenate([jnp.zeros((p, 2), x.dtype), jnp.eye(2, dtype=x.dtype)])
+    x_rest = x[p:]
 
-    def make(c):
-        o = objective.offset_of(x, c)
-        sil = lambda q, oo: objective._soft(q, c, oo, "forward")  # noqa: E731
+    def rollout_outputs(z):
+        curve = objective._curve(jnp.concatenate([z, x_rest]))
+        return curve.positions, objective.mass_predicted(curve, data)
 
-        def one(args):
-            q, dq = args
-            t_pos = jnp.concatenate([dq, jnp.zeros((2,) + q.shape, q.dtype)])
-            return jax.vmap(lambda a, b: jax.jvp(sil, (q, o), (a, b)), out_axes=(None, 0))(t_pos, t_off.astype(o.dtype))
+    (pos, mpred), (dpos, dmpred) = jax.vmap(lambda t: jax.jvp(rollout_outputs, (x[:p],), (t,)), out_axes=((None, None), 0))(eye)
+    t_loc = jnp.concatenate([jnp.zeros((p, nl), x.dtype), jnp.eye(nl, dtype=x.dtype)])
+
+    def make(max_pairs):
+        def one(args, cam):
+            sil = lambda q, loc: objective._soft(q, cam, loc, "forward", max_pairs)  # noqa: E731
+            q, dq, loc = args
+            t_pos = jnp.concatenate([dq, jnp.zeros((nl,) + q.shape, q.dtype)])
+            return jax.vmap(lambda a, b: jax.jvp(sil, (q, loc), (a, b)), out_axes=(None, 0))(t_pos, t_loc.astype(loc.dtype))
 
         return one
 
     def at(i):
         lo, hi, w = objective.rows[i]
+        loc = objective.local_values(x, i)
         if w == 0.0:
-            return pos[lo], dpos[:, lo]
-        return (1.0 - w) * pos[lo] + w * pos[hi], (1.0 - w) * dpos[:, lo] + w * dpos[:, hi]
+            return pos[lo], dpos[:, lo], loc
+        return (1.0 - w) * pos[lo] + w * pos[hi], (1.0 - w) * dpos[:, lo] + w * dpos[:, hi], loc
 
     sils = objective.map_by_camera(make, [at(i) for i in range(len(objective.cam_index))])
     per_obs = []
-    for i, c in enumerate(objective.cam_index):
-        k = objective.offset_slots[c]
+    for i in range(len(objective.cam_index)):
         s, ds = sils[i]
-        ds = ds.reshape(p + 2, -1)
-        ts = ds.T @ jnp.concatenate([tx[:p], tx[p + 2 * k:p + 2 * k + 2]])  # d S / d x . tx
+        ds = ds.reshape(p + nl, -1)
+        ts = ds.T @ jnp.concatenate([tx[:p], objective.local_values(tx, i)])  # d S / d x . tx
         d, cr = objective._rows(i, s, data)
         td = data.weights[i] * ts
         tc = None if cr is None else math.sqrt(objective.contour_weight) * data.dist[i].reshape(-1) * ts
         per_obs.append(((d, td), None if cr is None else (cr, tc)))
+    mass = None
+    if data.n_mass:
+        mass = jax.jvp(lambda m: objective.mass_rows(m, data), (mpred,), (dmpred.T @ tx[:p],))
     prior = None if not objective.n_extra else jax.jvp(objective._prior, (x,), (tx,))
-    r = objective._assemble([(d[0], None if cr is None else cr[0]) for d, cr in per_obs], None if prior is None else prior[0])
-    t = objective._assemble([(d[1], None if cr is None else cr[1]) for d, cr in per_obs], None if prior is None else prior[1])
+    pick = lambda pair, k: None if pair is None else pair[k]  # noqa: E731
+    r = objective._assemble([(d[0], pick(cr, 0)) for d, cr in per_obs], pick(prior, 0), pick(mass, 0))
+    t = objective._assemble([(d[1], pick(cr, 1)) for d, cr in per_obs], pick(prior, 1), pick(mass, 1))
     return r, t
 
 
@@ -495,8 +602,8 @@ def _jvp_column(objective, x, data, tangent):
 
 
 @eqx.filter_jit
-def _offset_columns(objective, x, data):
-    return objective.offset_jacobian(x, data)
+def _nuisance_columns(objective, x, data):
+    return objective.nuisance_jacobian(x, data)
 
 
 def jacobian_by_columns(objective, x, data):
@@ -505,7 +612,7 @@ def jacobian_by_columns(objective, x, data):
     The same matrix as ``jax.jacfwd`` at the memory of one tangent: for the 32
     patches of a loss field, ``jacfwd`` carries 32 tangents of every pixel's
     rasteriser state at once. The image offsets' columns come together, from
-    each observation's own rasterisation (`SilhouetteObjective.offset_jacobian`).
+    each observation's own rasterisation (`SilhouetteObjective.nuisance_jacobian`).
 
     Arguments:
         objective: a `SilhouetteObjective` with ``autodiff="forward"``.
@@ -520,8 +627,8 @@ def jacobian_by_columns(objective, x, data):
     pairs = [_jvp_column(objective, x, data, eye[k]) for k in range(p)]
     r = np.asarray(pairs[0][0], np.float64)  # every jvp's primal output is the residual vector
     cols = [np.asarray(t, np.float64)[:, None] for _, t in pairs]
-    if objective.space.n_offset:
-        cols.append(np.asarray(_offset_columns(objective, x, data), np.float64))
+    if objective.space.n_nuisance:
+        cols.append(np.asarray(_nuisance_columns(objective, x, data), np.float64))
     return r, np.concatenate(cols, axis=1)
 
 
@@ -544,6 +651,7 @@ class SilhouetteFit:
         curve: dict ``time_s``, ``volume_m3``, ``mass_kg`` of the fitted run.
         observations: the observations fitted.
         image_offset: {camera name: (2,) fitted offset (dx, dy), px}; empty when not fitted.
+        poses: {time_s: (4,) fitted pose (yaw_deg, x_mm, y_mm, z_mm)}; empty without a registration.
     """
 
     report: FitReport
@@ -554,6 +662,7 @@ class SilhouetteFit:
     curve: dict
     observations: list
     image_offset: dict = dataclasses.field(default_factory=dict)
+    poses: dict = dataclasses.field(default_factory=dict)
 
 
 # The loss-field prior's default weight for silhouette fits of 128^2-pixel masks; other
@@ -604,7 +713,10 @@ def fit_silhouettes(
     intervals: str = "cluster",
     cluster_px: int = 16,
     target: str = "soft",
-    image_offset: bool = True,
+    image_offset: bool | str = True,
+    registration: Registration | None = None,
+    mass=None,
+    mass_sigma_kg: float | None = None,
 ) -> SilhouetteFit:
     """Fit parameters of a withering run to silhouettes over time.
 
@@ -646,7 +758,22 @@ def fit_silhouettes(
             nuisance (default True; see the module docstring). Its values and
             intervals are in ``report.stats["image_offset"]`` (and so in
             fit.json) and in ``SilhouetteFit.image_offset``, not among the
-            parameters; ``report.x`` holds the physics, then the offsets.
+            parameters; ``report.x`` holds the physics, then the offsets. ``"shared"``:
+            one offset for every camera (photos from one lens).
+        registration: a `fitting.Registration`: a rigid pose (turn about the vertical,
+            translation) per listed time, fitted as a nuisance beside the physics (the fruit
+            put back on the board differently each day; `fitting.initial_registration`
+            starts it from the masks). Values and intervals in ``report.stats["poses"]``
+            and ``SilhouetteFit.poses``.
+        mass: an optional `fitting.CurveTarget` of scale readings (``mass_kg``) fitted with
+            the masks. Each block is weighted by its noise: a first fit of the masks alone
+            gives the silhouettes' residual noise sigma_s; the readings' rows are then
+            ``(sigma_s / sigma_m) (a m(t) - y)`` with sigma_m the readings' own uncertainty
+            (their CSV column, else ``mass_sigma_kg``) and ``a`` the mesh-to-fruit mass
+            ratio, eliminated as in `fitting.CurveObjective`; the joint fit starts from the
+            first one.
+        mass_sigma_kg: the readings' one-sigma noise where the curve has no uncertainty
+            column (default 0.5 g: a kitchen scale that reads whole grams).
 
     Returns:
         The `SilhouetteFit` (check ``report.converged`` and ``report.warnings``).
@@ -674,8 +801,14 @@ def fit_silhouettes(
         raise WitherInputError(f"target must be 'soft' or 'binary', got {target!r}")
     if not (isinstance(cluster_px, int) and cluster_px >= 1):
         raise WitherInputError(f"cluster_px must be a positive integer, got {cluster_px!r}")
-    if not isinstance(image_offset, (bool, np.bool_)):
-        raise WitherInputError(f"image_offset must be True or False, got {image_offset!r}")
+    if not (isinstance(image_offset, (bool, np.bool_)) or image_offset in ("camera", "shared")):
+        raise WitherInputError(f"image_offset must be True, False, 'camera' or 'shared', got {image_offset!r}")
+    if registration is not None and not isinstance(registration, Registration):
+        raise WitherInputError("registration must be a fitting.Registration (see fitting.initial_registration)")
+    if mass is not None and getattr(mass, "quantity", None) != "mass_kg":
+        raise WitherInputError("mass must be a fitting.CurveTarget of mass (a curve with a mass column, e.g. time,mass_g)")
+    if mass_sigma_kg is not None and not (math.isfinite(mass_sigma_kg) and mass_sigma_kg > 0):
+        raise WitherInputError(f"mass_sigma_kg must be a positive number of kg, got {mass_sigma_kg!r}")
     if smoothness is None:
         smoothness = silhouette_smoothness(cameras, observations)
     names = tuple(n.strip() for n in fit.split(",")) if isinstance(fit, str) else tuple(fit)
@@ -689,28 +822,40 @@ def fit_silhouettes(
     objective = SilhouetteObjective.create(model, base_params, space, cameras, observations, sigma=sigma,
                                            contour_weight=contour_weight, smoothness=smoothness,
                                            cull_backfaces=cull_backfaces, autodiff=autodiff,
-                                           image_offset=bool(image_offset))
+                                           image_offset=image_offset if isinstance(image_offset, str) else bool(image_offset),
+                                           registration=registration)
     fspace = objective.space
     t0 = time.perf_counter()
     result = solve(objective, data, method=method, max_steps=max_steps, multistart=multistart, seed=seed,
                    rtol=rtol, atol=atol, scale_columns=method != "bfgs")
+    mass_stats = {"fitted": False}
+    if mass is not None:
+        # The silhouettes' noise from the masks-alone fit, then the joint fit from there.
+        x1 = jnp.asarray(result.x, dtype)
+        r1 = np.asarray(evaluate(dataclasses.replace(objective, autodiff="forward"), x1, data, "fwd")["residuals"], np.float64)
+        n_inf = _informative_pixels(_soft_all(dataclasses.replace(objective, autodiff="forward"), x1), data)
+        r1 = r1[: len(r1) - objective.n_extra]
+        sigma_s = math.sqrt(float(r1 @ r1) / max(n_inf - fspace.size, 1))
+        sigma_m = (np.asarray(mass.sigma, np.float64) if mass.sigma is not None
+                   else np.full(mass.n, 5e-4 if mass_sigma_kg is None else float(mass_sigma_kg)))
+        data = dataclasses.replace(data, mass_times_s=jnp.asarray(mass.times_s, dtype), mass_kg=jnp.asarray(mass.values, dtype),
+                                   mass_weights=jnp.asarray(sigma_s / sigma_m, dtype))
+        first = result
+        result = solve(objective, data, method=method, x0=np.asarray(first.x), max_steps=max_steps, seed=seed,
+                       rtol=rtol, atol=atol, scale_columns=method != "bfgs")
+        mass_stats = {"fitted": True, "n_readings": mass.n, "source": mass.source, "sigma_kg": sigma_m.tolist(),
+                      "sigma_from": "the curve's uncertainty column" if mass.sigma is not None else "mass_sigma_kg",
+                      "silhouette_noise": sigma_s, "masks_alone_steps": first.num_steps,
+                      "masks_alone_values": dict(zip(space.labels(), np.asarray(space.values(jnp.asarray(first.x[: space.size], dtype)), np.float64).tolist()))}
     x = jnp.asarray(result.x, dtype)
     fwd = dataclasses.replace(objective, autodiff="forward")
     sil = [np.asarray(s, np.float64) for s in _soft_all(fwd, x)]
-    iou = []
-    n_eff = 0
-    for s, m in zip(sil, data.masks):
-        m = np.asarray(m) > 0.5
-        h = s > 0.5
-        iou.append(float((h & m).sum() / max((h | m).sum(), 1)))
-        band = (s > 0.01) & (s < 0.99)
-        from scipy import ndimage
-
-        edge = m ^ ndimage.binary_erosion(m)
-        n_eff += int((band | edge).sum())
+    iou = [float(((s > 0.5) & (np.asarray(m) > 0.5)).sum() / max(((s > 0.5) | (np.asarray(m) > 0.5)).sum(), 1))
+           for s, m in zip(sil, data.masks)]
+    n_eff = _informative_pixels(sil, data) + data.n_mass  # a scale reading is one informative row
     warnings = []
     p = space.size  # the physics
-    n_total = fspace.size  # and the offsets
+    n_total = fspace.size  # and the offsets and poses
     labels = fspace.labels()
     if "loss_field" in space.names:
         # Many columns: one tangent at a time. The prior's rows stay in J, so the
@@ -740,6 +885,7 @@ def fit_silhouettes(
     phys_result = dataclasses.replace(result, x=np.asarray(result.x)[:p])
     values, ci = parameter_intervals(space, x[:p], phys_result, se[:p], identifiable, warnings)
     offsets, offset_stats = _offset_report(fspace, np.asarray(result.x, np.float64), se, corr)
+    poses, pose_stats = _pose_report(fspace, np.asarray(result.x, np.float64), se)
     if "loss_field" in space.names:
         warnings.append("loss_field intervals leave out the fit mesh's own error: across meshes a planted cut's "
                         "multiplier fell outside them (benchmarks/RESULTS.md)")
@@ -763,8 +909,10 @@ def fit_silhouettes(
         "stderr_gauss_newton": se_gn[:p].tolist(),
         "stderr_cluster_robust": se_cluster[:p].tolist(),
         "n_params": p,
-        "n_nuisance": fspace.n_offset,
+        "n_nuisance": fspace.n_nuisance,
         "image_offset": offset_stats,
+        "poses": pose_stats,
+        "mass": mass_stats,
         "ssr": float(r @ r),
         "loss_1_minus_iou": [1.0 - v for v in iou],
         "mean_iou": float(np.mean(iou)),
@@ -782,7 +930,38 @@ def fit_silhouettes(
                        residuals=r, predicted=np.interp(np.asarray(data.times_s), t_rows, v_rows))
     return SilhouetteFit(report=report, objective=objective, data=data, silhouettes=sil, iou=iou,
                          curve={"time_s": t_rows, "volume_m3": v_rows, "mass_kg": m_rows}, observations=observations,
-                         image_offset=offsets)
+                         image_offset=offsets, poses=poses)
+
+
+def _informative_pixels(silhouettes, data: SilhouetteData) -> int:
+    """Pixels that carry information: the soft prediction or the mask's outline within the boundary band."""
+    from scipy import ndimage
+
+    n = 0
+    for s, m in zip(silhouettes, data.masks):
+        s, m = np.asarray(s), np.asarray(m) > 0.5
+        n += int((((s > 0.01) & (s < 0.99)) | (m ^ ndimage.binary_erosion(m))).sum())
+    return n
+
+
+def _pose_report(space: FitSpace, x, se):
+    """The fitted poses by time and their fit.json entry (values, 95 % intervals, standard errors)."""
+    reg = space.registration
+    if reg is None:
+        return {}, {"fitted": False}
+    j0 = space.n_physics + space.n_offset
+    k = len(POSE_COMPONENTS)
+    poses, entries = {}, []
+    for n, t in enumerate(reg.times_s):
+        j = slice(j0 + k * n, j0 + k * (n + 1))
+        v, s_ = x[j], se[j]
+        poses[t] = v.copy()
+        entries.append({"time_s": t, "time_days": t / 86400, **{c: float(a) for c, a in zip(POSE_COMPONENTS, v)},
+                        "ci95": {c: [float(a - Z95 * b), float(a + Z95 * b)] for c, a, b in zip(POSE_COMPONENTS, v, s_)},
+                        "stderr": {c: float(b) for c, b in zip(POSE_COMPONENTS, s_)}})
+    return poses, {"fitted": True, "convention": "the fruit at each time moved from the reference frame: a turn of "
+                   "yaw_deg about the vertical axis through the pivot, then a translation (x_mm, y_mm, z_mm) along "
+                   "(e1, e2, axis)", "axis": list(reg.axis), "times": entries}
 
 
 def _offset_report(space: FitSpace, x, se, corr):

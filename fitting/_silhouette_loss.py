@@ -37,7 +37,7 @@ def soft_target(mask: Bool[ArrayLike, "H W"], sigma: float) -> Float[np.ndarray,
     return np.asarray(_contour_value(jnp.asarray(m), jnp.asarray(d * d), float(sigma)), np.float64)
 
 
-def soft_iou_loss(pred: Float[ArrayLike, "H W"], target: Float[ArrayLike, "H W"]) -> Float[Array, ""]:
+def soft_iou_loss(pred: Float[ArrayLike, "H W"], target: Float[ArrayLike, "H W"] | Bool[ArrayLike, "H W"]) -> Float[Array, ""]:
     """`1 - sum(p t) / sum(p + t - p t)`: 0 for a perfect match, 1 for disjoint.
 
     Arguments:

@@ -60,7 +60,7 @@ class CurveSimulator(eqx.Module):
         if quantity not in ("mass_kg", "volume_m3"):
             raise WitherInputError(f"unknown quantity {quantity!r}")
         if int(save_every) < 1:
-            raise WitherInputError("--save-every must be at least 1")
+            raise WitherInputError(f"save_every must be at least 1, got {save_every}")
         n_steps = steps_for(times_s, float(params.dt))
         return cls(model=model, state0=wj.init_state(model, params, seed=seed), quantity=quantity, n_steps=n_steps, save_every=int(save_every))
 

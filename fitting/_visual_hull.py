@@ -26,6 +26,8 @@ smoothing it does not shrink smooth parts): it rounds the creases where the cone
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from wither_jax import WitherInputError
@@ -68,7 +70,7 @@ def _grid(lo, hi, step):
     return axes, pts.reshape(-1, 3)
 
 
-def visual_hull(masks, intrinsics: Intrinsics, poses: "list[PhotoPose]", *, voxel_m: float | None = None, region_m: float = 0.25,
+def visual_hull(masks, intrinsics: Intrinsics, poses: Sequence[PhotoPose], *, voxel_m: float | None = None, region_m: float = 0.25,
                 smoothing_iterations: int = 10, names=None):
     """Carve the visual hull of a fruit standing on the board from ≥ `MIN_VIEWS` calibrated masks.
 

@@ -25,7 +25,7 @@ os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 import numpy as np  # noqa: E402
 
 from fitting._board import BoardSpec, board_image  # noqa: E402
-from wither_jax.skin._renderer import look_at  # noqa: E402
+from wither_jax.skin._renderer import look_at_z_up  # noqa: E402
 
 GL_TO_CV = np.diag([1.0, -1.0, -1.0])
 
@@ -60,7 +60,7 @@ def hand_held_poses(n: int, seed: int, distance=(0.38, 0.60), elevation_deg=(35.
         d = rng.uniform(*distance)
         target = np.r_[rng.uniform(-aim_m, aim_m, 2), 0.0]
         eye = target + d * np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
-        pose = look_at(eye, target)
+        pose = look_at_z_up(eye, target)
         roll = np.radians(rng.uniform(-roll_deg, roll_deg))
         c, s = np.cos(roll), np.sin(roll)
         pose[:3, :3] = pose[:3, :3] @ np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
@@ -175,7 +175,7 @@ def _render(out_dir, spec, fruit, n, seed, width, height, fx, fy, cx, cy, k1, k2
         scene = pyrender.Scene(bg_color=np.r_[table_rgb, 1.0], ambient_light=np.full(3, 0.45))
         scene.add(_board_mesh(spec, emissive=True))
         scene.add(pyrender.Mesh.from_trimesh(fruit, smooth=True))
-        light = look_at(np.array([0.25, -0.15, 0.5]), np.zeros(3))
+        light = look_at_z_up(np.array([0.25, -0.15, 0.5]), np.zeros(3))
         scene.add(pyrender.DirectionalLight(color=np.ones(3), intensity=2.5), pose=light)
         flags = pyrender.RenderFlags.NONE
         alone = pyrender.Scene(bg_color=np.zeros(4), ambient_light=np.ones(3))
@@ -230,3 +230,106 @@ def one_line_error(excinfo, *needles):
         assert str(n) in msg, msg
     return msg
 
+
+
+def withering_fruit_photos(out_dir, spec: BoardSpec, surfaces, placements, n: int = 6, seed: int = 0, width: int = 800,
+                           height: int = 600, rgb=(0.72, 0.16, 0.10), distance=(0.45, 0.60), **lens):
+    """Photos of a fruit on the board over days, moved and turned between them (hand-held, per day).
+
+    Arguments:
+        out_dir: where ``day_<k>/photo_<j>.jpg`` go.
+        spec: the board.
+        surfaces: per day, a trimesh of the fruit's skin (board frame orientation, any position).
+        placements: per day, ``(turn_deg, x_m, y_m)``: turned about the vertical through its
+            centroid, then stood on the board (lowest point on z = 0) at (x, y).
+        n: views per day; seed: the first day's camera seed (day k uses seed + k).
+        distance: the cameras' range of distances from the board, m.
+        rgb: the fruit's colour (vertex colours; the lamp shades it).
+        lens: `render_fruit_photos`'s camera and lens keywords (fx, fy, cx, cy, k1, k2, noise, jpeg_quality).
+
+    Returns:
+        ``(paths_by_day, truths_by_day, meshes_by_day)``: the photos, the `TrueCamera`s and the
+        placed skins (board frame) of each day.
+    """
+    import trimesh
+
+    paths, truths, placed = [], [], []
+    for k, (surface, (turn, x, y)) in enumerate(zip(surfaces, placements)):
+        mesh = surface.copy()
+        c = mesh.vertices.mean(axis=0)
+        th = np.radians(turn)
+        rot = np.array([[np.cos(th), -np.sin(th), 0], [np.sin(th), np.cos(th), 0], [0, 0, 1]])
+        v = (mesh.vertices - c) @ rot.T
+        v += np.array([x, y, -v[:, 2].min()])
+        mesh = trimesh.Trimesh(v, mesh.faces, process=False)
+        mesh.visual = trimesh.visual.ColorVisuals(mesh, vertex_colors=np.tile(np.r_[np.asarray(rgb) * 255, 255].astype(np.uint8),
+                                                                               (len(v), 1)))
+        poses = hand_held_poses(n, seed + k, distance=distance, elevation_deg=(25.0, 60.0), aim_m=0.015)
+        p, t, _ = render_fruit_photos(Path(out_dir) / f"day_{k}", spec, mesh, n=n, seed=seed + k, width=width, height=height,
+                                      poses=poses, **lens)
+        paths.append(p)
+        truths.append(t)
+        placed.append(mesh)
+    return paths, truths, placed
+
+
+#: The synthetic drying experiment's truth (tests/test_photos_fit.py, benchmarks/bench_photos.py).
+EXPERIMENT_KS = 3 * 16.5  # 3x the apple preset: ~1.2 % of the mass a day at 30 C, 30 % RH
+EXPERIMENT_CLIMATE = {"temperature": 30.0, "rh": 0.3}
+EXPERIMENT_LENS = dict(width=1024, height=768, fx=975.0, fy=970.0, cx=514.2, cy=380.3, k1=-0.10, k2=0.04)
+#: A 9 x 6 board of 30 mm squares (27 x 18 cm: A4 landscape): the fruit hides the middle of a
+#: 7 x 5 board from low views (fewer than 8 corners left in some photos).
+EXPERIMENT_BOARD = dict(squares_x=9, squares_y=6)
+
+
+def drying_experiment(folder, days=(0, 4, 8), views: int = 6, seed: int = 3, placements=None, distance=(0.38, 0.50)):
+    """Photos, tables and board of a synthetic drying experiment, as a person would bring them.
+
+    The truth: the embedded apple mesh (TetGen, ~5k tets) made oval (x 1.15), in ``physical``
+    mode with the ``solve`` contraction under `EXPERIMENT_KS` and `EXPERIMENT_CLIMATE`, 6-hour
+    steps; its skin on each of ``days`` photographed ``views`` times (`withering_fruit_photos`,
+    `EXPERIMENT_LENS`), put down each day at ``placements`` (default: a turn of up to 12 degrees
+    and up to 1 cm away); the scale readings are its mass each day, rounded to whole grams.
+
+    Writes ``folder/photos.csv``, ``folder/mass.csv``, ``folder/board/board.json`` and the photos.
+
+    Returns:
+        dict ``truths`` (per day, the `TrueCamera`s), ``placed`` (per day, the skin in the board
+        frame), ``placements``, ``volume_m3`` (the truth's rest volume), ``ks``.
+    """
+    import csv
+
+    import jax.numpy as jnp
+    import trimesh
+
+    import fitting
+    import wither_jax as wj
+
+    folder = Path(folder)
+    rng = np.random.default_rng(seed)
+    if placements is None:
+        placements = [(0.0, 0.004, -0.003)] + [(float(rng.uniform(-12, 12)), *rng.uniform(-0.008, 0.008, 2)) for _ in days[1:]]
+    base = wj.load_model(wj.default_apple_path())
+    model = wj.Model.from_arrays(np.asarray(base.rest_nodes) * [1.15, 1.0, 1.0], np.asarray(base.tets))
+    params = wj.make_params(model, wj.load_fruit("apple"), ks=EXPERIMENT_KS, dt=6 * 3600.0, contraction="solve",
+                            dtype=jnp.float64, **EXPERIMENT_CLIMATE)
+    per_day = 4
+    _, curve = wj.rollout(model, params, wj.init_state(model, params), max(days) * per_day, 1, save_fields=True)
+    faces = np.asarray(model.boundary_faces)
+    surfaces = [trimesh.Trimesh(np.asarray(curve.positions[d * per_day]), faces, process=False) for d in days]
+    spec = fitting.BoardSpec(**EXPERIMENT_BOARD)
+    paths, truths, placed = withering_fruit_photos(folder / "photos", spec, surfaces, placements, n=views, seed=seed,
+                                                   distance=distance, **EXPERIMENT_LENS)
+    fitting.write_board(folder / "board", spec)
+    with open(folder / "photos.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["path", "time_days"])
+        for d, day_paths in zip(days, paths):
+            for p in day_paths:
+                w.writerow([p.relative_to(folder).as_posix(), d])
+    mass_g = np.asarray(curve.observables.mass_kg) * 1e3
+    with open(folder / "mass.csv", "w") as f:
+        f.write("time_days,mass_g\n")
+        for d in range(max(days) + 1):
+            f.write(f"{d},{np.round(mass_g[d * per_day]):.0f}\n")
+    return dict(truths=truths, placed=placed, placements=placements, volume_m3=float(model.rest_volume.sum()), ks=EXPERIMENT_KS)

@@ -161,7 +161,7 @@ def _shape_solve_move(topo: Topology, x, s):
     F = _edge_matrices(x, topo.tets) @ topo.Dm_inv
     G = s[:, None, None] * _polar_rotation_svd(F)
     grad_n = np.concatenate([-topo.Dm_inv.sum(axis=1, keepdims=True), topo.Dm_inv], axis=1)  # (T, 4, 3)
-    N, T = len(x), len(topo.V0)
+    N = len(x)
     a = np.repeat(topo.tets, 4, axis=1).ravel()
     b = np.tile(topo.tets, (1, 4)).ravel()
     vals = (topo.V0[:, None, None] * np.einsum("tki,tli->tkl", grad_n, grad_n)).ravel()

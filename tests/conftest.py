@@ -1,6 +1,29 @@
 import os
+import sys
 
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+
+# Runtime type checking at test time (as optimistix's tests do): every function and
+# class of `wither_jax` and `fitting` gets jaxtyping's `@jaxtyped(typechecker=beartype)`
+# as it is imported, so the jaxtyping annotations (dtypes, shapes, shape names shared
+# between arguments and the return value) are checked on each call; inside `jit`, once
+# per trace. The hook must be in place before the first import of either package, hence
+# here. (`pytest --jaxtyping-packages=wither_jax,fitting,beartype.beartype` does the
+# same, but jaxtyping 0.3's option cannot carry a beartype configuration alongside more
+# than one package.) `On`: every item of a container is checked, not one at random;
+# `is_pep484_tower`: an int passes as a float, as for static checkers.
+# WITHER_TYPECHECK=0 turns it off (e.g. to time the checks' overhead).
+if os.environ.get("WITHER_TYPECHECK", "1") != "0":
+    import jaxtyping
+
+    _imported = sorted(p for p in ("wither_jax", "fitting") if p in sys.modules)
+    if _imported:
+        raise RuntimeError(f"imported before the jaxtyping import hook: {', '.join(_imported)}")
+    jaxtyping.install_import_hook(
+        ["wither_jax", "fitting"],
+        "beartype.beartype(conf=beartype.BeartypeConf("
+        "strategy=beartype.BeartypeStrategy.On, is_pep484_tower=True))",
+    )
 
 import jax  # noqa: E402
 
@@ -36,6 +59,19 @@ def apple_fruit():
     import wither_jax as wj
 
     return wj.load_fruit("apple")
+
+
+@pytest.fixture
+def without_typecheck():
+    """Turn the test-time type checks off for one test: for a test of a function's own
+    validation (a `WitherInputError`) of an argument that its annotation rules out, so
+    that the test sees what a caller sees."""
+    import jaxtyping
+
+    before = jaxtyping.config.jaxtyping_disable
+    jaxtyping.config.update("jaxtyping_disable", True)
+    yield
+    jaxtyping.config.update("jaxtyping_disable", before)
 
 
 @pytest.fixture(autouse=True, scope="module")

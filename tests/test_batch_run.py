@@ -114,9 +114,9 @@ def test_resume_after_a_crash_recomputes_nothing_and_loses_nothing(sweep, finish
     with open(out / "runs.csv", "a") as f:
         f.write("4,apple,1.0,")
 
-    with pytest.raises(WitherInputError, match="pass --resume"):
+    with pytest.raises(WitherInputError, match="pass resume=True"):
         run_sweep(sweep, out, chunk=2, progress=False)
-    with pytest.raises(WitherInputError, match="resume with --chunk 2"):
+    with pytest.raises(WitherInputError, match="resume with chunk=2"):
         run_sweep(sweep, out, chunk=3, resume=True, progress=False)
     report = run_sweep(sweep, out, resume=True, progress=False)
     assert report.skipped == [0, 1] and report.computed == [2, 3, 4, 5] and report.chunk == 2
@@ -144,8 +144,28 @@ def test_cli_batch_end_to_end(tmp_path):
     assert (tmp_path / "o" / "sweep.toml").read_text() == (tmp_path / "s.toml").read_text()
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=80)
     assert r.returncode == 2 and r.stderr.startswith("error: output folder") and r.stderr.count("\n") == 1
+    assert "pass --resume" in r.stderr  # the library's resume=True, said as the flag
+    stamps = {p.name: p.stat().st_mtime_ns for p in (tmp_path / "o" / "chunks").glob("*.npz")}
+    assert len(stamps) == 2
+    # --quiet: nothing on stdout or stderr on success (no progress bar, no summary); finished chunks are skipped.
     r = subprocess.run(cmd + ["--resume", "--quiet"], capture_output=True, text=True, timeout=80)
-    assert r.returncode == 0 and "computed 0 chunk(s)" in r.stdout and "skipped 2 finished" in r.stdout
+    assert r.returncode == 0, r.stderr
+    assert r.stdout == "" and r.stderr == "", (r.stdout, r.stderr)
+    assert {p.name: p.stat().st_mtime_ns for p in (tmp_path / "o" / "chunks").glob("*.npz")} == stamps
+
+
+def test_cli_batch_quiet_prints_nothing(tmp_path, capsys):
+    """``wither batch --quiet`` computes and prints nothing on success (in process: the library prints nothing either)."""
+    from wither_cli import main
+
+    (tmp_path / "s.toml").write_text('steps = 2\nsave_every = 1\n[parameters]\nrh = [0.5, 0.7]\n')
+    assert main(["batch", str(tmp_path / "s.toml"), "--out", str(tmp_path / "o"), "--cpu-devices", "0", "--quiet"]) == 0
+    out, err = capsys.readouterr()
+    assert out == "" and err == "", (out, err)
+    assert len(read_table(tmp_path / "o")["run_id"]) == 2
+    rc = main(["batch", str(tmp_path / "s.toml"), "--out", str(tmp_path / "o"), "--resume", "--chunk", "5", "--quiet"])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and err.startswith("error: ") and err.endswith("resume with --chunk 2") and "\n" not in err, err
 
 
 def test_devices_default_to_local(sweep):
@@ -154,7 +174,8 @@ def test_devices_default_to_local(sweep):
     assert local_mesh().devices.size == len(jax.local_devices())
 
 
-@pytest.mark.parametrize("flag, value", [("--inner", "-1"), ("--cpu-devices", "-2")])
+@pytest.mark.parametrize("flag, value", [("--inner", "-1"), ("--cpu-devices", "-2"), ("--chunk", "-1"), ("--process-id", "1"),
+                                         ("--num-processes", "-1"), ("--coordinator", "nohost")])
 def test_cli_batch_bad_layout_flags_are_one_line_errors(tmp_path, capsys, flag, value):
     from wither_cli import main
 

@@ -132,7 +132,7 @@ def test_too_many_runs_for_memory_without_chunking():
 
     model, _ = wj.load_default_apple()
     sw = parse_sweep({"steps": 10, "parameters": {"ks": {"min": 1, "max": 30, "num": 400}}})
-    with pytest.raises(WitherInputError, match="without chunking need .* over the 0.01 GB memory budget; use --chunk 4 or less"):
+    with pytest.raises(WitherInputError, match="without chunking need .* over the 0.01 GB memory budget; use chunk=4 or less"):
         choose_chunk(sw, model, 0, 1, memory_gb=0.01)
     with pytest.raises(WitherInputError, match="in chunks of 200"):
         choose_chunk(sw, model, 200, 1, memory_gb=0.01)

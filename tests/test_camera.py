@@ -124,10 +124,15 @@ def test_pixel_conventions_round_trip():
     # The centre of pixel (row 2, column 5) of a 48-high image in each convention.
     np.testing.assert_allclose(np.asarray(opencv_to_pixels([5.0, 2.0])), [5.5, 2.5], rtol=0, atol=0)
     np.testing.assert_allclose(np.asarray(pixels_to_opengl([5.5, 2.5], 48)), [5.5, 45.5], rtol=0, atol=0)
+
+
+def test_pixel_conventions_bad_inputs(without_typecheck):
+    from fitting._camera import opencv_to_pixels, opengl_to_pixels
+
     with pytest.raises(WitherInputError, match="shape"):
         opencv_to_pixels(np.zeros((3, 3)))
     with pytest.raises(WitherInputError, match="height"):
-        opengl_to_pixels(pts, 0)
+        opengl_to_pixels(np.zeros((7, 2)), 0)
 
 
 def test_opencv_pinhole_lands_on_the_same_pixel():
@@ -171,7 +176,7 @@ def test_opencv_pinhole_lands_on_the_same_pixel():
     (np.diag([-500.0, -500.0, 1.0]), "positive"),
     (np.eye(2), "3x3"),
 ])
-def test_bad_opencv_intrinsics(K, match):
+def test_bad_opencv_intrinsics(K, match, without_typecheck):
     from fitting._camera import camera_from_opencv
 
     with pytest.raises(WitherInputError, match=match):

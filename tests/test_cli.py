@@ -147,6 +147,8 @@ def test_mesh_command_writes_tetgen(tmp_path):
         (["--dt", "0"], "--dt must be"),
         (["--temperature", "500"], "temperature must be <="),
         (["--fruit", "durian"], "unknown fruit"),
+        (["--fruit", "durian"], "add one with --fruits FILE.toml"),
+        (["--mesh", "/nonexistent/fruit.node", "--size", "0.05"], "--size, --edge-length and --core apply to surface meshes"),
         (["--mesh", "/nonexistent/fruit.obj"], "not found"),
         (["--mesh", "/nonexistent/fruit.node"], "not found"),
         (["--mesh", "fruit.xyz"], "unknown mesh format"),

@@ -1,7 +1,6 @@
 """Diffusion: conservation, unconditional stability, and Crank's sphere solution."""
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest

@@ -87,6 +87,7 @@ def test_bad_curve_one_line_error(tmp_path, capsys, case):
     [
         (["--fit", "kz"], "unknown parameter 'kz'"),
         (["--fit", "ks,ks"], "named twice"),
+        (["--fit", " , "], "--fit needs at least one parameter name"),
         (["--fit", "rate"], "no effect in physical mode"),
         (["--fit", "ks", "--max-steps", "0"], "--max-steps"),
     ],
@@ -114,18 +115,18 @@ def test_existing_output_refused(tmp_path, capsys):
 
 def test_fit_silhouettes_from_the_command_line(tmp_path, capsys):
     """``wither fit --silhouettes`` on the stored pear masks (pyrender, 2 views x 4 days),
-    the pear re-sampled coarsely (12 x 16 surface, 12 mm tets, ~0.9k tets): fit.json with
+    the pear re-sampled coarsely (12 x 16 surface, 12 mm tets, 1.07k tets: the committed
+    mesh of data_synthetic/meshes/tests/, as fTetWild is not deterministic): fit.json with
     Ks near the truth (80), the overlay plot, the fitted curve."""
     import sys
 
     sys.path.insert(0, str(ROOT / "data_synthetic"))
     import make_silhouette_targets as mst
 
-    surface = tmp_path / "pear.obj"
-    mst.pear_surface(12, 16).export(surface)
+    mesh = mst.TEST_MESHES / f"{mst.fit_mesh_name(12, 16, 0.012)}.node"
     out = tmp_path / "fit"
     rc = main(["fit", "--silhouettes", str(ROOT / "data_synthetic" / "targets" / "pear_silhouettes" / "manifest.json"),
-               "--mesh", str(surface), "--edge-length", "0.012", "--fruits", str(mst.FRUITS_TOML),
+               "--mesh", str(mesh), "--fruits", str(mst.FRUITS_TOML),
                "--fruit", "pear", "--temperature", "25", "--rh", "0.4", "--dt", "172800", "--diffusivity", "1e-10",
                "--fit", "ks", "--out", str(out), "--quiet"])
     assert rc == 0, capsys.readouterr().err

@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 
 import fitting
-import wither_jax as wj
 from fitting._uncertainty import Z95
 from wither_jax import WitherInputError
 

@@ -1,7 +1,8 @@
 """The per-camera image offset, a nuisance of every silhouette fit (issue 14, "Sub-pixel truth first").
 
 One small problem throughout: the pear re-sampled coarsely (12 x 16 surface, 12 mm tets,
-~0.95k tets) in ``constant`` mode, its rate fitted from 2 views x 3 times (days 0, 10, 20)
+1066 tets: the committed mesh data_synthetic/meshes/tests/pear_12x16_e12mm, as fTetWild is
+not deterministic) in ``constant`` mode, its rate fitted from 2 views x 3 times (days 0, 10, 20)
 at 64^2; the truth runs on the same mesh, so what is measured is the offset's effect,
 not the mesh's.
 """
@@ -107,18 +108,19 @@ def test_offset_gradients_match_finite_differences(case):
 def test_bad_image_offset_argument(case):
     model, positions, cams = case
     obs = _our_masks(model, positions, cams)[:2]
-    with pytest.raises(WitherInputError, match="image_offset must be True or False"):
+    with pytest.raises(WitherInputError, match="image_offset must be True, False"):
         fitting.fit_silhouettes(model, _params(model), cams, obs, ("rate",), image_offset="yes")
 
 
 def test_recovers_a_planted_shift(case):
     """Masks by our rasteriser from cameras whose principal points are shifted by 0.4 px on
     each axis (opposite signs per view): the fit, starting from 1.5x the rate and zero
-    offsets, finds every shift to <= 0.05 px (measured errors 0.000 ... 0.024 px) and the
-    rate within 5 % (measured +0.6 % and -2.3 % on two fTetWild draws of the pear: 64^2 binary
-    masks quantise the outline by an amount that depends on the mesh draw, and the interval,
-    built from the residuals' scatter, does not cover that; on the second draw it missed the
-    truth by 0.1 %. Coverage over draws is benchmarks/accuracy_intervals.py's question)."""
+    offsets, finds every shift to <= 0.05 px (measured errors 0.001 ... 0.012 px) and the
+    rate within 5 % (measured -1.4 % on the committed mesh; +0.6 % and -2.3 % on two earlier
+    fTetWild draws of the pear: 64^2 binary masks quantise the outline by an amount that
+    depends on the mesh draw, and the interval, built from the residuals' scatter, does not
+    cover that; on the second of those draws it missed the truth by 0.1 %. Coverage over draws
+    is benchmarks/accuracy_intervals.py's question)."""
     model, positions, cams = case
     fit = _fit(model, cams, _our_masks(model, positions, cams, PLANTED))
     for name, planted in PLANTED.items():
@@ -185,10 +187,11 @@ def test_pyrender_depth_masks_offset_is_found(case):
     (0.375, 0.875) px from its top-left corner, not at its centre: a disc's depth mask sits
     (+0.125, -0.375) px off its analytic centre (measured here (+0.130, -0.374), spread over
     placements <= 0.03 px). Fitting depth masks of the pear, the offset comes out the same in
-    both views (measured (+0.122, -0.378) and (+0.123, -0.384)); asserted within 0.05 px of the
+    both views (measured (+0.123, -0.369) and (+0.107, -0.375)); asserted within 0.05 px of the
     disc's (the disc's placement spread plus the fit's 2 se, 0.02-0.03 px, rounded up). The rate
-    is not asserted: on two fTetWild draws of the pear it came out x1.015 (x1.044 without the
-    offsets) and x1.053, the mesh draw's own scatter at 64^2."""
+    is not asserted: x1.009 on the committed mesh (x1.056 without the offsets); on two earlier
+    fTetWild draws of the pear x1.015 (x1.044 without) and x1.053, the mesh draw's own scatter
+    at 64^2."""
     model, positions, cams = case
     disc, spread = _disc_offset()
     assert np.all(spread < 0.05) and np.allclose(disc, [0.125, -0.375], atol=0.03), (disc, spread)

@@ -137,10 +137,6 @@ def cycles(graph) -> list[list[str]]:
     return out
 
 
-# Prints left in libraries (issue 15): render_run's default ``log`` writes to stderr.
-KNOWN_PRINTS = {"wither_jax.skin._run"}
-
-
 def application_code(root: Path, graph) -> list[str]:
     """Argument parsing, exit codes or prints in a library module (outside the CLI layer)."""
     bad = []
@@ -154,7 +150,7 @@ def application_code(root: Path, graph) -> list[str]:
         for n in ast.walk(ast.parse(path.read_text())):
             if isinstance(n, ast.Attribute) and n.attr == "exit" and isinstance(n.value, ast.Name) and n.value.id == "sys":
                 bad.append(f"{mod}:{n.lineno} calls sys.exit")
-            if isinstance(n, ast.Call) and isinstance(n.func, ast.Name) and n.func.id == "print" and mod not in KNOWN_PRINTS:
+            if isinstance(n, ast.Call) and isinstance(n.func, ast.Name) and n.func.id == "print":
                 bad.append(f"{mod}:{n.lineno} prints")
     return bad
 

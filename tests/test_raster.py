@@ -185,7 +185,7 @@ def test_gradient_is_finite_in_edge_cases(aggregate):
      dict(sigma=0.0), dict(max_faces_per_tile=0), dict(faces=np.zeros((0, 3), int)), dict(camera="front"),
      dict(aggregate="max"), dict(adjacency=np.zeros((2, 3), int))],
 )
-def test_bad_inputs(kwargs):
+def test_bad_inputs(kwargs, without_typecheck):
     base = dict(vertices=np.eye(3), faces=np.array([[0, 1, 2]]),
                 camera=camera_from_description(2.0, 0.0, 0.0, 0.6, 16, 16))
     args = {**base, **kwargs}

@@ -3,7 +3,8 @@
 Run here: the Python block and each `wither` command, except those that take many minutes, which
 other tests and `make demo` run with the same flags: the skin-shell runs and their renders
 (`make demo`'s raisin; a shorter grape in tests/test_shell_cli.py) and the silhouette fit
-(tests/test_fit_cli.py, on a coarser pear mesh).
+(tests/test_fit_cli.py, on a coarser pear mesh); and `wither photos`, whose inputs are a
+person's own photos (tests/test_photos_fit.py runs it on rendered ones).
 """
 
 import os
@@ -17,7 +18,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 README = (ROOT / "README.md").read_text()
-SLOW = ("--skin shell", "--silhouettes")
+SLOW = ("--skin shell", "--silhouettes", "wither photos ")
 
 
 def _blocks(lang):

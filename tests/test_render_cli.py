@@ -48,6 +48,10 @@ def test_render_errors_are_one_line(run_dir, tmp_path, capsys):
     assert "fresh texture not found" in _err(capsys)
     assert main(["render", str(run_dir), "--out", out, "--fresh", str(tmp_path / "missing.png")]) == 2
     assert "both the fresh and the withered" in _err(capsys)
+    assert main(["render", str(run_dir), "--out", out, "--height", str(tmp_path / "h.png")]) == 2
+    assert "--height needs --fresh and --withered" in _err(capsys)
+    assert main(["render", str(run_dir), "--out", out, "--size", "8"]) == 2
+    assert "--size must be at least 16" in _err(capsys)
     assert main(["render", str(run_dir), "--out", str(run_dir)]) == 2
     assert "exists" in _err(capsys)
     assert not (tmp_path / "r").exists()

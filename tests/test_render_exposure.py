@@ -22,7 +22,7 @@ import pytest
 from wither_jax import load_default_apple
 from wither_jax._fruits import builtin_fruits
 from wither_jax.skin import Renderer, Skin, frame_camera, load_surface_obj, load_textures, skin_mesh, srgb_to_cielab
-from wither_jax.skin._renderer import Camera, look_at
+from wither_jax.skin._renderer import RenderCamera, look_at_z_up
 from wither_jax.skin._run import embedded_apple_surface
 from wither_jax.skin._textures import default_textures
 
@@ -69,7 +69,7 @@ def test_a_matte_grey_facing_the_camera_renders_at_its_albedo(ambient):
     decoded with the sRGB curve. The ambient share must not move the
     exposure: the lights make up the rest.
     """
-    camera = Camera(look_at([0.0, 0.0, 5.0], [0.0, 0.0, 0.0], up=(0.0, 1.0, 0.0)), np.radians(15.0), 1.0, 10.0, np.zeros(3))
+    camera = RenderCamera(look_at_z_up([0.0, 0.0, 5.0], [0.0, 0.0, 0.0], up=(0.0, 1.0, 0.0)), np.radians(15.0), 1.0, 10.0, np.zeros(3))
     worst, worst_mid = 0.0, 0.0
     with Renderer(64, ambient=ambient) as renderer:
         for roughness in (1.0, 0.85):

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from wither_jax import WitherInputError, load_default_apple, tet_volumes
-from wither_jax.skin import Cutaway, Renderer, Skin, SkinLook, choose_platform, frame_camera, load_surface_obj, skin_mesh, srgb_to_cielab
+from wither_jax.skin import Cutaway, Renderer, Skin, choose_platform, frame_camera, load_surface_obj, skin_mesh, srgb_to_cielab
 from wither_jax.skin._run import embedded_apple_surface
 from wither_jax.skin._textures import default_textures
 

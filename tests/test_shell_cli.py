@@ -23,7 +23,7 @@ def _wither(*args, cwd=None):
     (["--skin-poisson", "0.5"], "--skin-poisson must lie in (-1, 0.5)"),
     (["--flesh-poisson", "-1"], "--flesh-poisson must lie in (-1, 0.5)"),
     (["--skin-shrinkage", "1.5"], "--skin-shrinkage must lie in [0, 1]"),
-    (["--skin-edge", "1e-6"], "needs ~"),
+    (["--skin-edge", "1e-6"], "--skin-edge 1e-06 m needs ~"),
 ])
 def test_bad_shell_values_get_one_line_errors_before_compute(tmp_path, flags, message):
     r = _wither("simulate", "--fruit", "grape", "--mesh", str(GRAPE), "--skin", "shell", *flags, "--out", str(tmp_path / "run"))

@@ -1,4 +1,4 @@
-"""The ``wither`` command line: ``wither mesh|simulate|render|fit|masks|batch``.
+"""The ``wither`` command line: ``wither mesh|simulate|render|fit|masks|batch|board|calibrate|photos``.
 
 Every user error ends as one line ``error: ...`` on stderr and exit status 2;
 nothing already on disk is overwritten unless ``--overwrite`` is given.
@@ -21,7 +21,7 @@ def _optional_commands():
     """Subcommands of higher layers (rendering, fitting, batches), if installed."""
     found = []
     for name in ("wither_cli._render_cmd", "wither_cli._fit_cmd", "wither_cli._masks_cmd", "wither_cli._batch_cmd",
-                 "wither_cli._board_cmd"):
+                 "wither_cli._board_cmd", "wither_cli._photos_cmd"):
         try:
             found.append(__import__(name, fromlist=["register"]))
         except ModuleNotFoundError as e:

@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import json
+import re
+from pathlib import Path
+
 from wither_jax._errors import WitherInputError
 
 
@@ -19,22 +23,65 @@ def register(sub) -> None:
     p.add_argument("--coordinator", default=None, metavar="HOST:PORT", help="multi-host: address of process 0")
     p.add_argument("--num-processes", type=int, default=None, help="multi-host: number of processes")
     p.add_argument("--process-id", type=int, default=None, help="multi-host: this process's id (0 = writes the table)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--quiet", action="store_true", help="print nothing but errors (no progress bar, no summary)")
     p.set_defaults(run=run)
 
 
-def run(args) -> int:
-    from pathlib import Path
+def check_layout_flags(args) -> None:
+    """The flags of chunks, devices and processes (said as flags; the library checks the same as arguments)."""
+    if args.chunk is not None and args.chunk < 0:
+        raise WitherInputError(f"--chunk must not be negative (0 = no chunking), got {args.chunk}")
+    if args.memory_gb is not None and not args.memory_gb > 0:
+        raise WitherInputError(f"--memory-gb must be positive, got {args.memory_gb}")
+    if args.inner is not None and args.inner < 0:
+        raise WitherInputError(f"--inner must be 0 or more, got {args.inner}")
+    if args.cpu_devices is not None and args.cpu_devices < 0:
+        raise WitherInputError(f"--cpu-devices must be 0 or more (0: JAX's default), got {args.cpu_devices}")
+    n, pid, coordinator = args.num_processes, args.process_id, args.coordinator
+    if not n or n == 1:
+        if coordinator is not None or pid not in (None, 0):
+            raise WitherInputError("--coordinator and --process-id need --num-processes > 1")
+        return
+    if n < 1:
+        raise WitherInputError(f"--num-processes must be positive, got {n}")
+    if pid is not None and not 0 <= pid < n:
+        raise WitherInputError(f"--process-id must be in 0..{n - 1}, got {pid}")
+    if coordinator is not None and (":" not in coordinator or not coordinator.rsplit(":", 1)[1].isdigit()):
+        raise WitherInputError(f"--coordinator must be host:port, got {coordinator!r}")
 
+
+def check_out_flags(args) -> None:
+    """``--out`` against ``--resume`` and ``--chunk``, before any compute (process 0; the others join its folder)."""
+    out = Path(args.out)
+    if not out.is_dir() or not any(out.iterdir()):
+        return
+    manifest = out / "manifest.json"
+    if not manifest.is_file():
+        raise WitherInputError(f"output folder {out} exists and is not a sweep folder; choose another --out")
+    if not args.resume:
+        raise WitherInputError(f"output folder {out} holds a sweep; pass --resume to continue it")
+    try:
+        chunk = json.loads(manifest.read_text()).get("chunk")
+    except (OSError, ValueError, AttributeError):
+        return  # the library says what is wrong with the manifest
+    if args.chunk is not None and chunk is not None and args.chunk != chunk:
+        raise WitherInputError(f"{out} was written in chunks of {chunk} runs; resume with --chunk {chunk}")
+
+
+def said_with_flags(e: WitherInputError) -> WitherInputError:
+    """A `run_sweep` message with its argument values said as flags (``use chunk=4 or less``: ``use --chunk 4 or less``)."""
+    flags = {"chunk": "--chunk", "memory_gb": "--memory-gb"}
+    text = re.sub(r"(?<![\w./-])(chunk|memory_gb)=(\S+?)(?=[\s,;)]|$)", lambda m: f"{flags[m[1]]} {m[2]}", str(e))
+    return WitherInputError(text.replace("resume=True", "--resume"))
+
+
+def run(args) -> int:
     from wither_jax.batch import _distributed
     from wither_jax.batch._run_sweep import run_sweep
     from wither_jax.batch._sweep import load_sweep
 
     sweep = load_sweep(args.sweep)  # every check of the file, before JAX starts
-    if args.memory_gb is not None and not args.memory_gb > 0:
-        raise WitherInputError(f"--memory-gb must be positive, got {args.memory_gb}")
-    if args.inner is not None and args.inner < 0:
-        raise WitherInputError(f"--inner must be 0 or more, got {args.inner}")
+    check_layout_flags(args)
     inner = "auto" if args.inner is None else (args.inner or None)
     if sweep.dtype == "float64":
         import jax
@@ -42,10 +89,17 @@ def run(args) -> int:
         jax.config.update("jax_enable_x64", True)
     _distributed.set_cpu_devices("auto" if args.cpu_devices is None else args.cpu_devices)
     pid, nproc = _distributed.initialize(args.coordinator, args.num_processes, args.process_id)
-    report = run_sweep(
-        sweep, args.out, chunk=args.chunk, resume=args.resume, memory_gb=args.memory_gb, inner=inner,
-        progress=not args.quiet, source_text=Path(args.sweep).read_text(),
-    )
+    if pid == 0:
+        check_out_flags(args)
+    try:
+        report = run_sweep(
+            sweep, args.out, chunk=args.chunk, resume=args.resume, memory_gb=args.memory_gb, inner=inner,
+            progress=not args.quiet, source_text=Path(args.sweep).read_text(),
+        )
+    except WitherInputError as e:
+        raise said_with_flags(e) from None
+    if args.quiet:
+        return 0
     rate = f", {report.runs_computed / report.seconds:.1f} runs/s" if report.runs_computed and report.seconds else ""
     print(
         f"process {pid}/{nproc}: computed {len(report.computed)} chunk(s) ({report.runs_computed} runs), "

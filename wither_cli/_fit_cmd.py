@@ -61,6 +61,15 @@ def add_silhouette_flags(p) -> None:
                    help="--silhouettes: do not fit each camera's sub-pixel image offset (a nuisance, fitted by default; fit.json stats.image_offset)")
 
 
+def fit_names(args) -> tuple[str, ...]:
+    """The parameter names of ``--fit``, validated (an empty list said with the flag)."""
+    import fitting
+
+    if not any(n.strip() for n in args.fit.split(",")):
+        raise WitherInputError("--fit needs at least one parameter name")
+    return fitting.parse_parameter_names(args.fit)
+
+
 def check_fit_arguments(args) -> dict:
     """The checks both kinds of fit share, before any compute.
 
@@ -90,7 +99,7 @@ def run(args) -> int:
     import fitting
 
     out = check_output_dir(args.out, args.overwrite)
-    names = fitting.parse_parameter_names(args.fit)
+    names = fit_names(args)
     target = fitting.load_curve(args.target)
     solver_kw = check_fit_arguments(args)
     if args.save_every < 1:
@@ -130,7 +139,7 @@ def run_silhouette_fit(args) -> int:
     if args.silhouettes is None:
         raise WitherInputError("give the silhouettes with --silhouettes MANIFEST.json")
     out = check_output_dir(args.out, args.overwrite)
-    names = fitting.parse_parameter_names(args.fit)
+    names = fit_names(args)
     cameras, observations = fitting.load_manifest(args.silhouettes)
     solver_kw = check_fit_arguments(args)
     sigma = float(args.sigma)

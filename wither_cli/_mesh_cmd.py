@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from wither_jax._errors import WitherInputError
 from ._output import atomic_output_dir, check_output_dir
-from ._simulate_cmd import add_mesh_arguments
+from ._simulate_cmd import add_mesh_arguments, check_mesh_flags
 
 
 def register(sub) -> None:
@@ -24,6 +24,7 @@ def run(args) -> int:
 
     if args.edge_length is not None and not args.edge_length > 0:
         raise WitherInputError("--edge-length must be positive")
+    check_mesh_flags(args, args.input)
     out = check_output_dir(args.out, args.overwrite)
     with atomic_output_dir(out, args.overwrite) as tmp:
         model = load_model(args.input, scale=args.scale, size=args.size, edge_length=args.edge_length, core=args.core, cache_dir=out.parent / ".wither-cache")

@@ -29,7 +29,7 @@ def register(sub) -> None:
     p.add_argument("--no-spots", action="store_true", help="no procedural dark spots (the default; kept for old scripts)")
     p.add_argument("--displacement", type=float, default=0.0, metavar="M", help="displace the skin by height x crump, metres at full crump (default: 0, bump map only)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
-    p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    p.add_argument("--quiet", action="store_true", help="print nothing but errors (no notes, no summary)")
     p.set_defaults(run=run)
 
 
@@ -59,6 +59,16 @@ def run(args) -> int:
         raise WitherInputError(f"--texture-size must be in 16..4096, got {args.texture_size}")
     if args.spots and args.no_spots:
         raise WitherInputError("give --spots or --no-spots, not both")
+    if args.size < 16:
+        raise WitherInputError(f"--size must be at least 16 pixels, got {args.size}")
+    if not 1 <= args.views <= 36:
+        raise WitherInputError(f"--views must be in 1..36, got {args.views}")
+    if not (math.isfinite(args.fps) and args.fps > 0):
+        raise WitherInputError(f"--fps must be positive, got {args.fps}")
+    if (args.fresh is None) != (args.withered is None):
+        raise WitherInputError("give both the fresh and the withered texture (--fresh and --withered), or neither")
+    if args.height is not None and args.fresh is None:
+        raise WitherInputError("--height needs --fresh and --withered too")
     check_output_dir(args.out, args.overwrite)
     formats = [f.strip() for f in args.format.split(",") if f.strip()]
     look = SkinLook(withered_at=args.withered_at, spots=args.spots, displacement_m=args.displacement)

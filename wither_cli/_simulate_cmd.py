@@ -80,6 +80,11 @@ def add_skin_arguments(p) -> None:
     p.add_argument("--skin-seed", type=int, default=0, help="seed of the symmetry-breaking perturbation (default: 0)")
 
 
+# The shell flags with a fruit preset: flag (as an attribute of args) -> the `Fruit` field.
+_SKIN_PRESETS = {"skin_thickness": "skin_thickness_m", "skin_modulus": "skin_modulus_pa", "skin_poisson": "skin_poisson",
+                 "flesh_modulus": "flesh_modulus_pa", "flesh_poisson": "flesh_poisson", "skin_shrinkage": "skin_shrinkage"}
+
+
 def shell_settings(args, fruit):
     """`ShellSettings` from the flags and the fruit's preset (checked before any compute)."""
     from wither_jax.shell import ShellSettings
@@ -94,6 +99,10 @@ def shell_settings(args, fruit):
             raise WitherInputError(f"--{flag.replace('_', '-')} must lie in (-1, 0.5), got {v}")
     if args.skin_shrinkage is not None and not (0.0 <= args.skin_shrinkage <= 1.0):
         raise WitherInputError(f"--skin-shrinkage must lie in [0, 1], got {args.skin_shrinkage}")
+    missing = [f"--{flag.replace('_', '-')}" for flag, preset in _SKIN_PRESETS.items()
+               if getattr(args, flag) is None and getattr(fruit, preset, None) is None]
+    if missing:
+        raise WitherInputError(f"fruit {fruit.name!r} has no skin preset for {', '.join(missing)}; give them as flags or in its fruits file")
     return ShellSettings.from_fruit(fruit, thickness_m=args.skin_thickness, skin_modulus_pa=args.skin_modulus,
                                     flesh_modulus_pa=args.flesh_modulus, skin_poisson=args.skin_poisson,
                                     flesh_poisson=args.flesh_poisson, skin_shrinkage=args.skin_shrinkage,
@@ -118,18 +127,34 @@ def shell_surface(args, model):
     return model.rest_nodes[used], inverse.reshape(-1, 3), "tet-mesh boundary"
 
 
+def fruit_from_flags(args):
+    """The `Fruit` of ``--fruit`` (default: the apple) and ``--fruits``; an unknown name is said with the flags."""
+    from wither_jax._fruits import builtin_fruits, load_fruit
+
+    name = args.fruit or DEFAULT_FRUIT
+    if args.fruits is None and name not in builtin_fruits():
+        raise WitherInputError(f"unknown fruit {name!r}; known: {', '.join(sorted(builtin_fruits()))} (add one with --fruits FILE.toml)")
+    return load_fruit(name, args.fruits)
+
+
+def check_mesh_flags(args, mesh) -> None:
+    """Refuse ``--size``/``--edge-length``/``--core`` for a TetGen mesh (used as it is), before loading it."""
+    if Path(mesh).suffix.lower() in (".node", ".ele", ".face", "") and (
+            args.size is not None or args.edge_length is not None or args.core is not None):
+        raise WitherInputError("--size, --edge-length and --core apply to surface meshes, not to TetGen files")
+
+
 def setup_run(args):
     """Model, fruit and Params from the shared flags (validated before any compute)."""
     import jax
 
-    from wither_jax._fruits import load_fruit
     from wither_jax._loading import default_apple_path, load_model
     from wither_jax._params import make_params
 
     if args.float64:
         # The CLI is an application: it may choose the precision (a library import never does).
         jax.config.update("jax_enable_x64", True)
-    fruit = load_fruit(args.fruit or DEFAULT_FRUIT, args.fruits)
+    fruit = fruit_from_flags(args)
     for name in ("size", "edge_length", "scale"):
         v = getattr(args, name)
         if v is not None and not (math.isfinite(v) and v > 0):
@@ -151,6 +176,7 @@ def setup_run(args):
             factor = args.scale if args.scale is not None else fruit.diameter_m / extent
             model = Model.from_arrays(model.rest_nodes * factor, model.tets, model.material)
     else:
+        check_mesh_flags(args, args.mesh)
         model = load_model(args.mesh, scale=args.scale, size=args.size, edge_length=args.edge_length, core=args.core)
     try:
         params = make_params(model, fruit, mode=args.mode, contraction=args.contraction,
@@ -231,9 +257,7 @@ def run(args) -> int:
     if args.skin == "shell":
         import jax
 
-        from wither_jax._fruits import load_fruit
-
-        settings = shell_settings(args, load_fruit(args.fruit or DEFAULT_FRUIT, args.fruits))
+        settings = shell_settings(args, fruit_from_flags(args))
         # The shell's energy is solved in float64 (the CLI is an application and may choose).
         jax.config.update("jax_enable_x64", True)
     elif any(getattr(args, f) is not None for f in ("skin_thickness", "skin_modulus", "flesh_modulus", "skin_poisson",
@@ -241,10 +265,13 @@ def run(args) -> int:
         raise WitherInputError("the --skin-*/--flesh-* flags need --skin shell")
     model, fruit, params = setup_run(args)
     if args.skin == "shell":
-        from wither_jax.shell import estimated_faces
+        from wither_jax.shell import MAX_FACES, estimated_faces
 
         surf_v, surf_f, surf_source = shell_surface(args, model)
-        estimated_faces(surf_v, surf_f, settings)  # refuses an edge that needs too many triangles
+        n_faces = estimated_faces(surf_v, surf_f, settings, check=False)
+        if args.skin_edge is not None and n_faces > settings.max_faces:  # an edge that needs too many triangles
+            raise WitherInputError(f"--skin-edge {args.skin_edge:g} m needs ~{n_faces} triangles on this skin, more than the cap "
+                                   f"{settings.max_faces} (raise --skin-max-faces, at most {MAX_FACES}, or coarsen the edge)")
 
     t0 = time.perf_counter()
     timing: dict = {}

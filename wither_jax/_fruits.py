@@ -189,5 +189,5 @@ def load_fruit(name: str, fruits_file: str | Path | None = None) -> Fruit:
         table = read_toml(path, "fruits file")
         fruits.update(_parse(table, str(path)))
     if name not in fruits:
-        raise WitherInputError(f"unknown fruit {name!r}; known: {', '.join(sorted(fruits))} (add one with --fruits FILE.toml)")
+        raise WitherInputError(f"unknown fruit {name!r}; known: {', '.join(sorted(fruits))} (add one in a fruits file, fruits_file)")
     return fruits[name]

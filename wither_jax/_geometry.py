@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import jax.numpy as jnp
-from jaxtyping import Array, Float, Int
+from jaxtyping import Array, ArrayLike, Float, Int
 
 
-def tet_volumes(positions: Float[Array, "nodes 3"], tets: Int[Array, "tets 4"]) -> Float[Array, " tets"]:
+def tet_volumes(positions: Float[ArrayLike, "nodes 3"], tets: Int[ArrayLike, "tets 4"]) -> Float[Array, " tets"]:
     """Signed volumes of the tets (positive for the rest orientation)."""
-    x = positions[tets]
+    x = jnp.asarray(positions)[tets]
     return tet_volumes_from_corners(x)
 
 

@@ -46,7 +46,7 @@ def load_model(
     suffix = path.suffix.lower()
     if suffix in (".node", ".ele", ".face", ""):
         if size is not None or edge_length is not None or core is not None:
-            raise WitherInputError("--size, --edge-length and --core apply to surface meshes, not to TetGen files")
+            raise WitherInputError("size, edge_length and core apply to surface meshes, not to TetGen files")
         mesh = read_tetgen(path)
         nodes = mesh.nodes * (1.0 if scale is None else float(scale))
         material = mesh.material

@@ -22,7 +22,9 @@ class Params(eqx.Module):
 
     Every array field is a leaf that `jax.grad` can differentiate; ``mode`` and
     ``contraction`` and ``volume_iterations`` are static (they pick code paths). Build one with
-    `make_params`, which fills defaults from a `Fruit` and validates values.
+    `make_params`, which fills defaults from a `Fruit` and validates values. The
+    leaves are scalars (``loss_multiplier``: (F,)); a batch of runs (`wither_jax.batch`)
+    stacks them, every leaf with the same leading axes (``*batch``).
 
     Attributes:
         ks: transpiration coefficient, mg/(kg*s*MPa) (``physical`` mode).
@@ -43,18 +45,18 @@ class Params(eqx.Module):
             or the ``solve`` step (0: none; ignored by ``thesis``).
     """
 
-    ks: Float[Array, ""]
-    rate: Float[Array, ""]
-    diffusivity: Float[Array, ""]
-    shrinkage: Float[Array, ""]
-    temperature: Float[Array, ""]
-    rh: Float[Array, ""]
-    vpl: Float[Array, ""]
-    water_content: Float[Array, ""]
-    density: Float[Array, ""]
-    phi_min: Float[Array, ""]
-    dt: Float[Array, ""]
-    loss_multiplier: Float[Array, " faces"]
+    ks: Float[Array, "*batch"]
+    rate: Float[Array, "*batch"]
+    diffusivity: Float[Array, "*batch"]
+    shrinkage: Float[Array, "*batch"]
+    temperature: Float[Array, "*batch"]
+    rh: Float[Array, "*batch"]
+    vpl: Float[Array, "*batch"]
+    water_content: Float[Array, "*batch"]
+    density: Float[Array, "*batch"]
+    phi_min: Float[Array, "*batch"]
+    dt: Float[Array, "*batch"]
+    loss_multiplier: Float[Array, "*batch faces"]
     mode: str = eqx.field(static=True, default="physical")
     contraction: str = eqx.field(static=True, default="shape")
     volume_iterations: int = eqx.field(static=True, default=DEFAULT_VOLUME_ITERATIONS)

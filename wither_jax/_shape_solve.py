@@ -63,44 +63,11 @@ ASSEMBLED = True
 AMG_MAX_COARSE = 300
 
 
-@functools.lru_cache(maxsize=8)
-def _operator_constants(model: Model):
-    """Rest-shape gradients dN_k (T, 4, 3), the Jacobi diagonal (N,), node volumes (N,)."""
-    dm_inv = np.asarray(model.rest_edges_inv)  # F = Ds @ dm_inv, so grad N_{k+1} = row k
-    grads = np.concatenate([-dm_inv.sum(axis=1, keepdims=True), dm_inv], axis=1)
-    v0 = np.asarray(model.rest_volume)
-    diag = np.zeros(model.n_nodes)
-    np.add.at(diag, model.tets.reshape(-1), (v0[:, None] * (grads**2).sum(-1)).reshape(-1))
-    node_volume = np.zeros(model.n_nodes)
-    np.add.at(node_volume, model.tets.reshape(-1), np.repeat(v0 / 4.0, 4))
-    return grads, diag, node_volume
-
-
-def _translation_constants(model: Model):
-    """The rank-one translation stiffness ``c m m^T / sum(m)``: (c, m)."""
-    _, diag, node_volume = _operator_constants(model)
-    return float(diag.mean()), node_volume
-
-
-@functools.lru_cache(maxsize=8)
-def stiffness_matrix(model: Model) -> sp.csr_matrix:
-    """The scalar P1 Laplacian ``sum_t V0_t grad N_a . grad N_b`` (N, N), SciPy CSR, float64."""
-    grads, _, _ = _operator_constants(model)
-    ke = np.asarray(model.rest_volume)[:, None, None] * np.einsum("tkj,tlj->tkl", grads, grads)
-    tets = np.asarray(model.tets)
-    rows = np.broadcast_to(tets[:, :, None], ke.shape)
-    cols = np.broadcast_to(tets[:, None, :], ke.shape)
-    a = sp.coo_matrix((ke.ravel(), (rows.ravel(), cols.ravel())), shape=(model.n_nodes,) * 2).tocsr()
-    a.sum_duplicates()
-    a.sort_indices()
-    return a
-
-
 # Row groups of `_ell`: 1 (plain ELLPACK) measured fastest at 43k tets (2, 4, 8 groups: 1.2-1.5x slower).
 ELL_SLICES = 1
 
 
-def _ell(a: sp.spmatrix, slices: int | None = None):
+def _ell(a: sp.sparray | sp.spmatrix, slices: int | None = None):
     """A sparse matrix as padded rows in slices (sliced ELLPACK), for `_spmv`.
 
     Rows are sorted by their number of entries and cut into ``slices`` groups of
@@ -137,50 +104,120 @@ def _ell(a: sp.spmatrix, slices: int | None = None):
     return tuple(groups), inverse
 
 
-@functools.lru_cache(maxsize=8)
-def amg_hierarchy(model: Model):
-    """The smoothed-aggregation hierarchy of the full operator (Laplacian + translation term).
+class SolveConstants:
+    """The ``solve`` contraction's constants of one rest mesh, in NumPy float64.
 
-    Set up once per mesh with pyamg (constant near-null space, standard
-    aggregation, Jacobi-smoothed prolongators) on the scalar Laplacian; the
-    rank-one translation term is carried to every level exactly (``q_l = P_l^T
-    q_{l-1}``: the hierarchy is the Galerkin one of the whole operator), which
-    also makes the coarsest matrix non-singular.
+    Built once per `Model` (`solve_constants`: made on first use and kept on the
+    instance); the AMG hierarchy, the costly part, is set up only when a
+    multigrid preconditioner first asks for it.
 
-    Returns:
-        ``(levels, coarse_inverse, (c, sum(m)))``: per level but the last, a
-        dict of the level's operator ``A`` and prolongator ``P`` / restriction
-        ``R`` (`_ell` pairs), the smoother's inverse diagonal
-        times its weight ``wdinv`` and the translation vector ``q``; and the
-        coarsest operator's dense inverse. All NumPy float64.
+    Arguments:
+        model: the `Model`.
+
+    Attributes:
+        grads: (T, 4, 3) rest-shape gradients grad N_k of each tet's corners.
+        diag: (N,) the Laplacian's diagonal (the Jacobi preconditioner).
+        node_volume: (N,) a quarter of the rest volume of every tet at each node.
+        translation: c, the stiffness of the translation term ``c m m^T / sum(m)``
+            (m = ``node_volume``): the mean of ``diag``.
+        stiffness: (N, N) the scalar P1 Laplacian ``sum_t V0_t grad N_a . grad N_b``,
+            SciPy CSR.
+        stiffness_ell: ``stiffness`` as `_ell` padded rows, for `_spmv`.
     """
-    import pyamg
 
-    laplacian = stiffness_matrix(model)
-    c, m = _translation_constants(model)
-    total = float(m.sum())
-    # pyamg estimates spectral radii (its prolongator smoothing's and the weights
-    # below) by Lanczos from np.random's global state: seeded here, so that one mesh
-    # always gets the same hierarchy (and a fit the same numbers), and restored.
-    rng_state = np.random.get_state()
-    np.random.seed(0)
-    try:
-        ml = pyamg.smoothed_aggregation_solver(laplacian, B=np.ones((model.n_nodes, 1)), max_coarse=AMG_MAX_COARSE,
-                                               keep=False)
-        levels, q = [], m.copy()
-        for lvl in ml.levels[:-1]:
-            a = sp.csr_matrix(lvl.A)
-            d = a.diagonal() + c * q * q / total
-            # Damped Jacobi, weight 4 / (3 rho(D^-1 A)): the standard smoothed-aggregation choice.
-            rho = pyamg.util.linalg.approximate_spectral_radius(sp.diags(1.0 / d) @ a)
-            levels.append(dict(A=_ell(a), P=_ell(lvl.P), R=_ell(sp.csr_matrix(lvl.P).T), wdinv=(4.0 / (3.0 * rho)) / d,
-                               q=q))
-            q = sp.csr_matrix(lvl.P).T @ q
-    finally:
-        np.random.set_state(rng_state)
-    coarse = np.asarray(sp.csr_matrix(ml.levels[-1].A).toarray()) + c * np.outer(q, q) / total
-    inv = np.linalg.inv(coarse)
-    return levels, 0.5 * (inv + inv.T), (c, total)
+    def __init__(self, model: Model):
+        dm_inv = np.asarray(model.rest_edges_inv)  # F = Ds @ dm_inv, so grad N_{k+1} = row k
+        grads = np.concatenate([-dm_inv.sum(axis=1, keepdims=True), dm_inv], axis=1)
+        v0 = np.asarray(model.rest_volume)
+        tets = np.asarray(model.tets)
+        n = model.n_nodes
+        ke = v0[:, None, None] * np.einsum("tkj,tlj->tkl", grads, grads)
+        rows = np.broadcast_to(tets[:, :, None], ke.shape)
+        cols = np.broadcast_to(tets[:, None, :], ke.shape)
+        a = sp.coo_matrix((ke.ravel(), (rows.ravel(), cols.ravel())), shape=(n, n)).tocsr()
+        a.sum_duplicates()
+        a.sort_indices()
+        self.grads = grads
+        self.diag = np.bincount(tets.ravel(), weights=(v0[:, None] * (grads**2).sum(-1)).ravel(), minlength=n)
+        self.node_volume = np.bincount(tets.ravel(), weights=np.repeat(v0 / 4.0, 4), minlength=n)
+        self.translation = float(self.diag.mean())
+        self.stiffness = a
+        self.stiffness_ell = _ell(a)
+        for value in (self.grads, self.diag, self.node_volume):
+            value.setflags(write=False)
+
+    @functools.cached_property
+    def amg(self):
+        """The smoothed-aggregation hierarchy of the full operator (Laplacian + translation term).
+
+        Set up on first use with pyamg (constant near-null space, standard
+        aggregation, Jacobi-smoothed prolongators) on the scalar Laplacian; the
+        rank-one translation term is carried to every level exactly (``q_l = P_l^T
+        q_{l-1}``: the hierarchy is the Galerkin one of the whole operator), which
+        also makes the coarsest matrix non-singular.
+
+        Returns:
+            ``(levels, coarse_inverse, (c, sum(m)))``: per level but the last, a
+            dict of the level's operator ``A`` and prolongator ``P`` / restriction
+            ``R`` (`_ell` pairs), the smoother's inverse diagonal
+            times its weight ``wdinv`` and the translation vector ``q``; and the
+            coarsest operator's dense inverse. All NumPy float64.
+        """
+        import pyamg
+
+        laplacian, c, m = self.stiffness, self.translation, self.node_volume
+        total = float(m.sum())
+        # pyamg estimates spectral radii (its prolongator smoothing's and the weights
+        # below) by Lanczos from np.random's global state: seeded here, so that one mesh
+        # always gets the same hierarchy (and a fit the same numbers), and restored.
+        rng_state = np.random.get_state()
+        np.random.seed(0)
+        try:
+            ml = pyamg.smoothed_aggregation_solver(laplacian, B=np.ones((laplacian.shape[0], 1)),
+                                                   max_coarse=AMG_MAX_COARSE, keep=False)
+            levels, q = [], m.copy()
+            for lvl in ml.levels[:-1]:
+                a = sp.csr_matrix(lvl.A)
+                d = a.diagonal() + c * q * q / total
+                # Damped Jacobi, weight 4 / (3 rho(D^-1 A)): the standard smoothed-aggregation choice.
+                rho = pyamg.util.linalg.approximate_spectral_radius(sp.diags(1.0 / d) @ a)
+                levels.append(dict(A=_ell(a), P=_ell(lvl.P), R=_ell(sp.csr_matrix(lvl.P).T),
+                                   wdinv=(4.0 / (3.0 * rho)) / d, q=q))
+                q = sp.csr_matrix(lvl.P).T @ q
+        finally:
+            np.random.set_state(rng_state)
+        coarse = np.asarray(sp.csr_matrix(ml.levels[-1].A).toarray()) + c * np.outer(q, q) / total
+        inv = np.linalg.inv(coarse)
+        return levels, 0.5 * (inv + inv.T), (c, total)
+
+
+
+def solve_constants(model: Model) -> SolveConstants:
+    """The `SolveConstants` of ``model``: built on first use, then kept on the instance.
+
+    Not built by `Model.from_arrays` (which stays cheap for models that never use
+    ``solve``); kept outside the model's fields, so they take no part in its digest,
+    equality, hash or pickle.
+    """
+    constants = model.__dict__.get("_solve_constants")
+    if constants is None:
+        constants = SolveConstants(model)
+        object.__setattr__(model, "_solve_constants", constants)  # a cache, not a field: Model stays frozen
+    return constants
+
+def stiffness_matrix(model: Model) -> sp.csr_matrix:
+    """The scalar P1 Laplacian ``sum_t V0_t grad N_a . grad N_b`` (N, N), SciPy CSR, float64 (built once per model)."""
+    return solve_constants(model).stiffness
+
+
+def amg_hierarchy(model: Model):
+    """``model``'s AMG hierarchy (`SolveConstants.amg`), set up once per model."""
+    return solve_constants(model).amg
+
+
+def _stiffness_ell(model: Model):
+    """``model``'s Laplacian as `_ell` padded rows (`SolveConstants.stiffness_ell`)."""
+    return solve_constants(model).stiffness_ell
 
 
 def _spmv(ell, x, dtype):
@@ -188,11 +225,6 @@ def _spmv(ell, x, dtype):
     groups, inverse = ell
     parts = [jnp.einsum("nk,nkc->nc", jnp.asarray(vals, dtype), x[jnp.asarray(cols)]) for cols, vals in groups]
     return parts[0] if inverse is None else jnp.concatenate(parts)[jnp.asarray(inverse)]
-
-
-@functools.lru_cache(maxsize=8)
-def _stiffness_ell(model: Model):
-    return _ell(stiffness_matrix(model))
 
 
 def _amg_vcycle(model: Model, dtype, additive_fine: bool = False):
@@ -203,7 +235,7 @@ def _amg_vcycle(model: Model, dtype, additive_fine: bool = False):
     symmetric positive definite as well, and with no operator application on the
     finest level.
     """
-    levels, coarse_inv, (c, total) = amg_hierarchy(model)
+    levels, coarse_inv, (c, total) = solve_constants(model).amg
 
     def apply(level, x):
         lv = levels[level]
@@ -225,7 +257,7 @@ def _amg_vcycle(model: Model, dtype, additive_fine: bool = False):
 
 def _forces(model: Model, h: Float[Array, "tets 3 3"]) -> Float[Array, "nodes 3"]:
     """sum_t H_t grad N_k scattered to the nodes: the transpose of x -> F(x), applied to per-tet H_t."""
-    grads, _, _ = _operator_constants(model)
+    grads = solve_constants(model).grads
     per_corner = jnp.einsum("tij,tkj->tki", h, jnp.asarray(grads, h.dtype)).reshape(-1, 3)
     return jax.ops.segment_sum(per_corner, jnp.asarray(model.tets.reshape(-1)), num_segments=model.n_nodes)
 
@@ -234,7 +266,7 @@ def _stiffness_apply(model: Model, u: Float[Array, "nodes 3"]) -> Float[Array, "
     """sum_t V0_t G_t^T G_t u: `_forces` of V0 F(u), on 1-D
     columns (twelve (T,) gathers and three 1-D scatter-adds: several times
     faster on CPU than the (T, 4, 3) gather and scatter of the same sums)."""
-    grads, _, _ = _operator_constants(model)
+    grads = solve_constants(model).grads
     dtype = u.dtype
     g = [[jnp.asarray(grads[:, k, j], dtype) for j in range(3)] for k in range(4)]
     v0 = jnp.asarray(model.rest_volume, dtype)
@@ -255,8 +287,7 @@ def _linear_solver(model: Model, dtype, preconditioner: str | None = None, retur
     preconditioner = PRECONDITIONER if preconditioner is None else preconditioner
     if preconditioner not in PRECONDITIONERS:
         raise ValueError(f"unknown preconditioner {preconditioner!r}; choose one of {PRECONDITIONERS}")
-    _, diag, _ = _operator_constants(model)
-    d = jnp.broadcast_to(jnp.asarray(diag, dtype)[:, None], (model.n_nodes, 3))
+    d = jnp.broadcast_to(jnp.asarray(solve_constants(model).diag, dtype)[:, None], (model.n_nodes, 3))
     vcycle = None if preconditioner == "jacobi" else _amg_vcycle(model, dtype, additive_fine=preconditioner == "amg")
 
     def solve(mv, b):
@@ -290,15 +321,15 @@ def solve_shape(model: Model, positions: Float[Array, "nodes 3"], gradients: Flo
 def _system(model: Model, positions, gradients, targets):
     """(matvec, rhs) of the step's move."""
     dtype = positions.dtype
-    _, diag, node_volume = _operator_constants(model)
+    constants = solve_constants(model)
     v0 = jnp.asarray(model.rest_volume, dtype)
-    m = jnp.asarray(node_volume, dtype)
+    m = jnp.asarray(constants.node_volume, dtype)
     # Stiffness of the translation mode only: c m m^T / sum(m), c ~ the mean diagonal.
-    c = float(diag.mean())
+    c = constants.translation
     m_unit = m / jnp.sum(m)
 
     if ASSEMBLED:
-        ell = _stiffness_ell(model)
+        ell = constants.stiffness_ell
         stiffness = lambda u: _spmv(ell, u, dtype)  # noqa: E731
     else:
         stiffness = lambda u: _stiffness_apply(model, u)  # noqa: E731

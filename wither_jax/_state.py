@@ -5,7 +5,7 @@ from __future__ import annotations
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-from jaxtyping import Array, Float, Key
+from jaxtyping import Array, Float, Int, Key
 
 from ._params import Params
 from ._topology import Model
@@ -27,13 +27,14 @@ class State(eqx.Module):
     key: Key[Array, ""]
 
 
-def init_state(model: Model, params: Params, *, seed: int = 0) -> State:
+def init_state(model: Model, params: Params, *, seed: int | Int[Array, ""] = 0) -> State:
     """The rest state: rest positions, full water, time 0.
 
     Arguments:
         model: the static `Model`.
         params: used for the float dtype.
-        seed: seed of the ``random`` mode's key (reproducible runs).
+        seed: seed of the ``random`` mode's key (reproducible runs); an integer array
+            under `jax.vmap` (a batch of runs).
 
     Returns:
         The `State` at rest.

@@ -8,9 +8,13 @@ content of its arrays, so it can be a static argument of ``jax.jit`` /
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import hashlib
+import typing
 
 import numpy as np
+from jaxtyping import Float64, Int8, Int32
 
 from ._errors import WitherInputError
 
@@ -56,47 +60,74 @@ def face_table(tets: np.ndarray):
     return faces[boundary], owner[boundary], owner[order[double]], owner[order[double + 1]], faces[order[double]]
 
 
+@dataclasses.dataclass(frozen=True, eq=False, repr=False, kw_only=True)
 class Model:
     """Static topology and rest geometry of a fruit's tetrahedral mesh.
 
-    Build it with `Model.from_arrays`. All attributes are read-only NumPy arrays.
+    Build it with `Model.from_arrays`. Every field is declared below with its
+    dtype and shape (N nodes, T tets, F skin triangles); all are read-only,
+    C-contiguous NumPy arrays, and the model itself is frozen. Equality and the
+    hash are by content (`digest`), so a `Model` is a static argument of
+    ``jax.jit`` / ``eqx.filter_jit`` and equal meshes share one compilation.
 
     Attributes:
         rest_nodes: (N, 3) rest positions, metres.
         tets: (T, 4) node ids, positively oriented.
         material: (T,) 0 flesh, 1 core (loses no water, keeps its rest shape).
-        rest_volume: (T,) rest volumes.
+        rest_volume: (T,) rest volumes, m^3.
         rest_offsets: (T, 4, 3) rest node positions minus the rest centroid.
         rest_edges_inv: (T, 3, 3) inverse of the rest edge matrix [X1-X0, X2-X0, X3-X0].
         boundary_faces: (F, 3) skin triangles, wound outward.
         face_owner: (F,) the tet each skin triangle belongs to.
-        n_boundary: (T,) number of skin triangles of each tet.
-        pairs: (P, 2) face-adjacent flesh tet pairs.
-        pair_geometry: (P,) rest area of the shared face / distance of the rest centroids.
-        node_weight: (N,) sum of rest volumes of the tets at each node.
-        node_count: (N,) number of tets at each node.
         neighbors: (T, 4) face-adjacent flesh tets of each tet (itself where none).
-        neighbor_geometry: (T, 4) A/h towards each neighbour (0 where none).
-        corner_volume_weight: (T, 4) V0_e / node_weight of each corner's node (the
-            weights of the volume-weighted segment mean; they sum to 1 per node).
-        corner_plain_weight: (T, 4) 1 / node_count of each corner's node.
+        neighbor_geometry: (T, 4) A/h towards each neighbour (shared-face area over
+            the distance of the rest centroids; 0 where none).
+        corner_volume_weight: (T, 4) V0_t / (sum of V0 of the tets at the corner's
+            node): the weights of the volume-weighted segment mean (1 per node).
+        corner_plain_weight: (T, 4) 1 / (number of tets at the corner's node).
     """
 
-    def __init__(self, **arrays: np.ndarray):
-        for name, value in arrays.items():
-            value = np.ascontiguousarray(value)
-            value.setflags(write=False)
-            object.__setattr__(self, name, value)
-        digest = hashlib.sha256()
-        for name in sorted(arrays):
-            digest.update(name.encode())
-            digest.update(str(arrays[name].dtype).encode())
-            digest.update(np.ascontiguousarray(arrays[name]).tobytes())
-        object.__setattr__(self, "_digest", digest.hexdigest())
-        object.__setattr__(self, "_names", tuple(sorted(arrays)))
+    rest_nodes: Float64[np.ndarray, "N 3"]
+    tets: Int32[np.ndarray, "T 4"]
+    material: Int8[np.ndarray, " T"]
+    rest_volume: Float64[np.ndarray, " T"]
+    rest_offsets: Float64[np.ndarray, "T 4 3"]
+    rest_edges_inv: Float64[np.ndarray, "T 3 3"]
+    boundary_faces: Int32[np.ndarray, "F 3"]
+    face_owner: Int32[np.ndarray, " F"]
+    neighbors: Int32[np.ndarray, "T 4"]
+    neighbor_geometry: Float64[np.ndarray, "T 4"]
+    corner_volume_weight: Float64[np.ndarray, "T 4"]
+    corner_plain_weight: Float64[np.ndarray, "T 4"]
 
-    def __setattr__(self, name, value):
-        raise AttributeError("Model is immutable")
+    def __post_init__(self):
+        """Check every field against its declaration, make it read-only, hash the content.
+
+        Raises:
+            WitherInputError: a field's dtype or shape does not match its
+                declaration (or the sizes N, T, F disagree between fields).
+        """
+        sizes: dict[str, int] = {}
+        digest = hashlib.sha256()
+        for name, (dtype, dims) in _declared_fields().items():
+            value = np.ascontiguousarray(getattr(self, name))
+            if value.dtype != dtype or value.ndim != len(dims):
+                raise WitherInputError(f"Model.{name} must be a {dtype} array of shape ({', '.join(dims)}), "
+                                       f"got {value.dtype} {value.shape}")
+            for dim, n in zip(dims, value.shape):
+                expected = int(dim) if dim.isdigit() else sizes.setdefault(dim, n)
+                if n != expected:
+                    raise WitherInputError(f"Model.{name} has shape {value.shape}, declared ({', '.join(dims)}) "
+                                           f"with {dim} = {expected}")
+            if value.flags.writeable or value.base is not None:
+                # A private copy: the caller's array stays writable, and nothing can
+                # change the model's content behind its digest.
+                value = value.copy()
+                value.setflags(write=False)
+            object.__setattr__(self, name, value)
+            digest.update(f"{name}:{value.dtype}:{value.shape}".encode())
+            digest.update(value.tobytes())
+        object.__setattr__(self, "_digest", digest.hexdigest())
 
     def __hash__(self) -> int:
         return hash(self._digest)
@@ -104,24 +135,32 @@ class Model:
     def __eq__(self, other) -> bool:
         return isinstance(other, Model) and other._digest == self._digest
 
+    def __reduce__(self):
+        # Rebuild from the fields (re-frozen, re-hashed), without what was cached on the instance
+        # (`wither_jax._shape_solve.solve_constants`).
+        return _rebuild, ({f.name: getattr(self, f.name) for f in dataclasses.fields(self)},)
+
     def __repr__(self) -> str:
         return f"Model(nodes={self.n_nodes}, tets={self.n_tets}, skin_faces={self.n_faces}, core_tets={int((self.material == CORE).sum())})"
 
     @property
     def n_nodes(self) -> int:
+        """N, the number of nodes."""
         return self.rest_nodes.shape[0]
 
     @property
     def n_tets(self) -> int:
+        """T, the number of tets."""
         return self.tets.shape[0]
 
     @property
     def n_faces(self) -> int:
+        """F, the number of skin triangles."""
         return self.boundary_faces.shape[0]
 
     @property
     def digest(self) -> str:
-        """SHA-256 of the model's arrays."""
+        """SHA-256 (hex) of the declared fields' names, dtypes, shapes and bytes."""
         return self._digest
 
     @classmethod
@@ -135,6 +174,11 @@ class Model:
 
         Returns:
             The `Model`.
+
+        Raises:
+            WitherInputError: malformed arrays, non-finite nodes, ids out of
+                range, degenerate tets, unused nodes, a non-manifold mesh or no
+                flesh tet.
         """
         nodes = np.asarray(nodes, dtype=np.float64)
         tets = np.asarray(tets)
@@ -180,8 +224,9 @@ class Model:
         area = 0.5 * np.linalg.norm(np.cross(ps[:, 1] - ps[:, 0], ps[:, 2] - ps[:, 0]), axis=1)
         dist = np.linalg.norm(centroid[a] - centroid[b], axis=1)
 
-        node_weight = np.bincount(tets.ravel(), weights=np.repeat(vol, 4), minlength=len(nodes))
-        node_count = np.bincount(tets.ravel(), minlength=len(nodes)).astype(np.float64)
+        # Per node: the summed rest volume and the number of its tets (for the corner weights).
+        node_volume = np.bincount(tets.ravel(), weights=np.repeat(vol, 4), minlength=len(nodes))
+        node_tets = np.bincount(tets.ravel(), minlength=len(nodes)).astype(np.float64)
         neighbors, neighbor_geometry = _neighbor_table(len(tets), a, b, area / dist)
 
         return cls(
@@ -193,15 +238,10 @@ class Model:
             rest_edges_inv=np.linalg.inv(edges),
             boundary_faces=boundary_faces.astype(np.int32),
             face_owner=face_owner.astype(np.int32),
-            n_boundary=np.bincount(face_owner, minlength=len(tets)).astype(np.int32),
-            pairs=np.stack([a, b], axis=1).astype(np.int32),
-            pair_geometry=area / dist,
-            node_weight=node_weight,
-            node_count=node_count,
             neighbors=neighbors,
             neighbor_geometry=neighbor_geometry,
-            corner_volume_weight=vol[:, None] / node_weight[tets],
-            corner_plain_weight=1.0 / node_count[tets],
+            corner_volume_weight=vol[:, None] / node_volume[tets],
+            corner_plain_weight=1.0 / node_tets[tets],
         )
 
     def stats(self) -> dict:
@@ -236,3 +276,16 @@ def _neighbor_table(n_tets, a, b, geometry):
     geo[src, slot] = g
     return nbr.astype(np.int32), geo
 
+
+
+@functools.cache
+def _declared_fields() -> dict[str, tuple[np.dtype, tuple[str, ...]]]:
+    """{field: (dtype, dimension names)} from `Model`'s annotations, in declaration order."""
+    hints = typing.get_type_hints(Model)
+    return {f.name: (np.dtype(hints[f.name].dtypes[0]), tuple(hints[f.name].dim_str.split()))
+            for f in dataclasses.fields(Model)}
+
+
+def _rebuild(fields: dict) -> Model:
+    """`Model` from its fields (unpickling)."""
+    return Model(**fields)

@@ -40,7 +40,7 @@ def set_cpu_devices(n: int | str | None) -> None:
         return
     auto = n == "auto"
     if not auto and n < 0:
-        raise WitherInputError(f"--cpu-devices must be positive, got {n}")
+        raise WitherInputError(f"set_cpu_devices: n must be 0 or more (0: JAX's default), got {n}")
     if "xla_force_host_platform_device_count" in os.environ.get("XLA_FLAGS", ""):
         return  # the user chose already
     try:
@@ -67,14 +67,14 @@ def initialize(coordinator: str | None, num_processes: int | None, process_id: i
 
     if not num_processes or num_processes == 1:
         if coordinator is not None or process_id not in (None, 0):
-            raise WitherInputError("--coordinator and --process-id need --num-processes > 1")
+            raise WitherInputError("coordinator and process_id need num_processes > 1")
         return 0, 1
     if num_processes < 1:
-        raise WitherInputError(f"--num-processes must be positive, got {num_processes}")
+        raise WitherInputError(f"num_processes must be positive, got {num_processes}")
     if process_id is not None and not 0 <= process_id < num_processes:
-        raise WitherInputError(f"--process-id must be in 0..{num_processes - 1}, got {process_id}")
+        raise WitherInputError(f"process_id must be in 0..{num_processes - 1}, got {process_id}")
     if coordinator is not None and (":" not in coordinator or not coordinator.rsplit(":", 1)[1].isdigit()):
-        raise WitherInputError(f"--coordinator must be host:port, got {coordinator!r}")
+        raise WitherInputError(f"coordinator must be host:port, got {coordinator!r}")
     if not jax.distributed.is_initialized():
         jax.distributed.initialize(coordinator_address=coordinator, num_processes=num_processes, process_id=process_id)
     return jax.process_index(), jax.process_count()

@@ -75,9 +75,9 @@ def prepare_output(out, sweep, chunk: int, n_chunks: int, resume: bool, source_t
         raise WitherInputError(f"output path {out} exists and is not a folder")
     if out.exists() and any(out.iterdir()):
         if not path.exists():
-            raise WitherInputError(f"output folder {out} exists and is not a sweep folder; choose another --out")
+            raise WitherInputError(f"output folder {out} exists and is not a sweep folder; choose another output folder")
         if not resume:
-            raise WitherInputError(f"output folder {out} holds a sweep; pass --resume to continue it")
+            raise WitherInputError(f"output folder {out} holds a sweep; pass resume=True to continue it")
         try:
             old = json.loads(path.read_text())
         except (OSError, json.JSONDecodeError) as e:
@@ -85,7 +85,7 @@ def prepare_output(out, sweep, chunk: int, n_chunks: int, resume: bool, source_t
         if old.get("digest") != sweep.digest:
             raise WitherInputError(f"{out} was made by a different sweep (digest {old.get('digest')}, this one {sweep.digest})")
         if old.get("chunk") != chunk:
-            raise WitherInputError(f"{out} was written in chunks of {old.get('chunk')} runs; resume with --chunk {old.get('chunk')}")
+            raise WitherInputError(f"{out} was written in chunks of {old.get('chunk')} runs; resume with chunk={old.get('chunk')}")
         return out
     (out / "chunks").mkdir(parents=True, exist_ok=True)
     if source_text is not None:

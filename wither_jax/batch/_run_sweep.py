@@ -84,13 +84,13 @@ def choose_chunk(sweep, model, chunk: int | None, n_devices: int, memory_gb: flo
         chunk = min(largest, RUNS_PER_DEVICE * n_devices, fits)
         return max(n_devices, chunk - chunk % n_devices) if chunk >= n_devices else chunk
     if chunk < 0:
-        raise WitherInputError(f"--chunk must not be negative (0 = no chunking), got {chunk}")
+        raise WitherInputError(f"chunk must not be negative (0 = no chunking), got {chunk}")
     want = largest if chunk == 0 else min(chunk, largest)
     if want * per_run > budget:
         what = "without chunking" if chunk == 0 else f"in chunks of {chunk}"
         raise WitherInputError(
             f"{want} runs at once {what} need ~{want * per_run / 1e9:.2g} GB, over the {budget / 1e9:.2g} GB memory budget; "
-            f"use --chunk {fits} or less"
+            f"use chunk={fits} or less"
         )
     return want
 

@@ -85,8 +85,8 @@ class ShellSettings:
         values = {**preset, **{k: v for k, v in overrides.items() if v is not None}}
         missing = [k for k in keys if values.get(k) is None]
         if missing:
-            raise WitherInputError(f"fruit {fruit.name!r} has no skin preset for {', '.join(missing)}; give them as flags "
-                                   f"(--skin-thickness, --skin-modulus, ...) or in its fruits file")
+            raise WitherInputError(f"fruit {fruit.name!r} has no skin preset for {', '.join(missing)}; give them to "
+                                   f"ShellSettings.from_fruit as overrides or in its fruits file")
         return cls(**values)
 
     @property
@@ -99,18 +99,19 @@ def _area(vertices, faces):
     return 0.5 * np.linalg.norm(np.cross(x[:, 1] - x[:, 0], x[:, 2] - x[:, 0]), axis=1)
 
 
-def estimated_faces(vertices: np.ndarray, faces: np.ndarray, settings: ShellSettings) -> int:
-    """Triangles the refined skin would have at ``settings.edge_m``; refuses more than `MAX_FACES`.
+def estimated_faces(vertices: np.ndarray, faces: np.ndarray, settings: ShellSettings, *, check: bool = True) -> int:
+    """Triangles the refined skin would have at ``settings.edge_m``; refuses more than ``settings.max_faces``.
 
     An explicit edge length is a request: past the cap it is an error (before any
     compute); the default edge is capped at ``settings.max_faces`` instead.
+    ``check=False`` only counts (a caller that words the refusal itself).
     """
     area = float(_area(np.asarray(vertices, np.float64), np.asarray(faces)).sum())
     edge = settings.edge_m if settings.edge_m is not None else settings.material.theory.wavelength_m / 8.0
     n = int(area / (0.433 * edge * edge))  # equilateral triangles of side `edge`
-    if settings.edge_m is not None and n > settings.max_faces:
-        raise WitherInputError(f"--skin-edge {settings.edge_m:g} m needs ~{n} triangles on this skin, more than the cap "
-                               f"{settings.max_faces} (raise --skin-max-faces, at most {MAX_FACES}, or coarsen the edge)")
+    if check and settings.edge_m is not None and n > settings.max_faces:
+        raise WitherInputError(f"edge_m = {settings.edge_m:g} m needs ~{n} triangles on this skin, more than max_faces = "
+                               f"{settings.max_faces} (raise max_faces, at most {MAX_FACES}, or coarsen the edge)")
     return n
 
 

@@ -21,7 +21,7 @@ from ._embedding import (
 )
 from ._media import contact_sheet as contact_sheet, write_frames as write_frames, write_movie as write_movie
 from ._normals import height_to_normals as height_to_normals, sobel_gradients as sobel_gradients
-from ._renderer import Camera as Camera, Renderer as Renderer, frame_camera as frame_camera, choose_platform as choose_platform, gl_platform as gl_platform, skin_mesh as skin_mesh
+from ._renderer import RenderCamera as RenderCamera, Renderer as Renderer, frame_camera as frame_camera, choose_platform as choose_platform, gl_platform as gl_platform, skin_mesh as skin_mesh
 from ._run import render_run as render_run, skin_for_run as skin_for_run
 from ._skin import Skin as Skin, SkinFrame as SkinFrame, SkinLook as SkinLook
 from ._skin_water import UVRaster as UVRaster, rasterize_uv as rasterize_uv

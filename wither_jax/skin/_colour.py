@@ -105,12 +105,12 @@ def oklab_to_srgb8(lab: np.ndarray) -> np.ndarray:
     return SRGB8Encoder()((lms @ m2.T).astype(np.float32))
 
 
-def dryness(phi: np.ndarray, phi_ref: np.ndarray, withered_at: float = 0.2) -> np.ndarray:
+def dryness(phi: np.ndarray, phi_ref: np.ndarray | float, withered_at: float = 0.2) -> np.ndarray:
     """How withered the skin looks, 0 (fresh) .. 1 (the withered texture).
 
     Arguments:
         phi: water per vertex (or texel) now.
-        phi_ref: the same at the start of the run.
+        phi_ref: the same at the start of the run (or one number for all).
         withered_at: fraction of the skin's water lost at which it looks fully
             withered (0.2: a fifth of its water).
 

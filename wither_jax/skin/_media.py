@@ -35,7 +35,7 @@ def check_movie_formats(formats) -> tuple[str, ...]:
         try:
             import imageio_ffmpeg  # noqa: F401
         except ImportError:
-            raise WitherInputError("MP4 output needs the imageio-ffmpeg package: pip install imageio-ffmpeg (or use --gif)") from None
+            raise WitherInputError("MP4 output needs the imageio-ffmpeg package: pip install imageio-ffmpeg (or write GIF movies instead)") from None
     return tuple(out)
 
 

@@ -75,8 +75,10 @@ def gl_platform() -> str:
 
 
 @dataclass(frozen=True)
-class Camera:
-    """A perspective camera.
+class RenderCamera:
+    """A framing camera for pyrender renders (z-up scenes; the image size is the renderer's).
+
+    Not `fitting.Camera`, the image-sized pinhole that silhouettes are fitted through.
 
     Attributes:
         pose: (4, 4) camera-to-world (pyrender: looks along its -z, y up).
@@ -92,8 +94,11 @@ class Camera:
     target: np.ndarray
 
 
-def look_at(eye, target, up=(0.0, 0.0, 1.0)) -> np.ndarray:
-    """Camera/light pose at ``eye`` looking at ``target`` (pyrender convention: looks along -z)."""
+def look_at_z_up(eye, target, up=(0.0, 0.0, 1.0)) -> np.ndarray:
+    """Camera/light pose at ``eye`` looking at ``target`` with z up (pyrender convention: looks along -z).
+
+    Not `fitting.look_at`, whose ``up`` defaults to +y.
+    """
     eye, target, up = (np.asarray(a, np.float64) for a in (eye, target, up))
     z = eye - target
     z /= np.linalg.norm(z)
@@ -108,7 +113,7 @@ def look_at(eye, target, up=(0.0, 0.0, 1.0)) -> np.ndarray:
 
 
 def frame_camera(vertices: np.ndarray, azimuth_deg: float = -60.0, elevation_deg: float = 20.0,
-                 yfov_deg: float = 22.5, margin: float = 1.12) -> Camera:
+                 yfov_deg: float = 22.5, margin: float = 1.12) -> RenderCamera:
     """A camera that frames the whole of ``vertices`` (bounding sphere, with a margin).
 
     Frame the rest shape once and keep the camera for a whole time-lapse, so
@@ -123,7 +128,7 @@ def frame_camera(vertices: np.ndarray, azimuth_deg: float = -60.0, elevation_deg
         margin: the bounding sphere's radius times this fills the view.
 
     Returns:
-        The `Camera`.
+        The `RenderCamera`.
     """
     v = np.asarray(vertices, np.float64)
     centre = 0.5 * (v.min(0) + v.max(0))
@@ -132,8 +137,8 @@ def frame_camera(vertices: np.ndarray, azimuth_deg: float = -60.0, elevation_deg
     dist = radius * margin / np.sin(yfov / 2)
     az, el = np.radians(azimuth_deg), np.radians(elevation_deg)
     direction = np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
-    pose = look_at(centre + dist * direction, centre)
-    return Camera(pose, float(yfov), max(dist - 3 * radius, 0.01 * dist), dist + 3 * radius, centre)
+    pose = look_at_z_up(centre + dist * direction, centre)
+    return RenderCamera(pose, float(yfov), max(dist - 3 * radius, 0.01 * dist), dist + 3 * radius, centre)
 
 
 # Exposure. pyrender's mesh.frag shades a dielectric (metallic 0) texel of linear albedo rho as
@@ -170,11 +175,11 @@ def photometric_intensity(ambient: float = 0.12, rig=LIGHT_RIG) -> float:
     return float(np.pi * (1.0 - ambient) / (DIFFUSE_GAIN * facing))
 
 
-def three_point_lights(camera: Camera, intensity: float | None = None, ambient: float = 0.12):
+def three_point_lights(camera: RenderCamera, intensity: float | None = None, ambient: float = 0.12):
     """Key, fill and rim directional lights placed relative to the camera (`LIGHT_RIG`).
 
     Arguments:
-        camera: the `Camera` they light for.
+        camera: the `RenderCamera` they light for.
         intensity: the key light's intensity (fill and rim are fixed fractions
             of it); default `photometric_intensity` of ``ambient``, so that a
             matte surface facing the camera renders at its albedo.
@@ -193,7 +198,7 @@ def three_point_lights(camera: Camera, intensity: float | None = None, ambient: 
     for direction, ratio in LIGHT_RIG:
         d = axes @ np.asarray(direction, np.float64)
         d /= np.linalg.norm(d)
-        lights.append((pyrender.DirectionalLight(color=np.ones(3), intensity=intensity * ratio), look_at(t + d, t)))
+        lights.append((pyrender.DirectionalLight(color=np.ones(3), intensity=intensity * ratio), look_at_z_up(t + d, t)))
     return lights
 
 
@@ -253,12 +258,12 @@ class Renderer:
         self.background = np.r_[np.asarray(background, float), 1.0]
         self.ambient = ambient
 
-    def render(self, meshes, camera: Camera, lights=None, flat: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    def render(self, meshes, camera: RenderCamera, lights=None, flat: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """Render pyrender meshes (or ``(mesh, pose)`` pairs) from ``camera``.
 
         Arguments:
             meshes: list of ``pyrender.Mesh`` or ``(mesh, pose)``.
-            camera: the `Camera`.
+            camera: the `RenderCamera`.
             lights: ``(light, pose)`` list; default `three_point_lights`.
             flat: unlit colours (for masks and colour-coded views).
 

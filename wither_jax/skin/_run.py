@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import sys
 import time
 from importlib import resources
 from pathlib import Path
@@ -19,10 +18,6 @@ from ._textures import SkinTextures, default_textures, load_textures, textures_b
 def _note(log, msg: str) -> None:
     if log is not None:
         log(msg)
-
-
-def _stderr(msg: str) -> None:
-    print(msg, file=sys.stderr)
 
 
 def embedded_apple_surface() -> Path:
@@ -45,7 +40,7 @@ def _surface_path_of_run(run: dict, run_dir: Path | None) -> Path | None:
 
 def skin_for_run(run: dict, *, run_dir: str | Path | None = None, surface: str | Path | None = None,
                  fresh: str | Path | None = None, withered: str | Path | None = None, height: str | Path | None = None,
-                 texture_size: int = 512, look: SkinLook | None = None, log=_stderr) -> Skin:
+                 texture_size: int = 512, look: SkinLook | None = None, log=None) -> Skin:
     """The `Skin` of a loaded run (`wither_jax._run_files.load_run`), with its surface and textures.
 
     The surface is, in order: ``surface``; the OBJ the run was meshed from
@@ -62,7 +57,7 @@ def skin_for_run(run: dict, *, run_dir: str | Path | None = None, surface: str |
         fresh, withered, height: texture files (fresh and withered together).
         texture_size: side of the baked textures.
         look: `SkinLook` settings.
-        log: callable for one-line notes (default: stderr; None: silent).
+        log: callable for one-line notes, e.g. ``print`` (default None: silent; the notes are in ``Skin.note`` too).
 
     Returns:
         The `Skin` (its ``note`` repeats what was said).
@@ -90,12 +85,12 @@ def skin_for_run(run: dict, *, run_dir: str | Path | None = None, surface: str |
                 notes.append(f"{path} does not match the run's mesh (extent or position); using the tet mesh's boundary with spherical UVs")
             skin_surface = fitted
     if (fresh is None) != (withered is None):
-        raise WitherInputError("give both the fresh and the withered texture (--fresh and --withered), or neither")
+        raise WitherInputError("give both the fresh and the withered texture (fresh and withered), or neither")
     textures: SkinTextures | None = None
     if fresh is not None:
         textures = load_textures(fresh, withered, height)
     elif height is not None:
-        raise WitherInputError("--height needs --fresh and --withered too")
+        raise WitherInputError("height (a wrinkle map) needs fresh and withered too")
     elif path is not None and path != embedded_apple_surface():
         textures = textures_beside(path)
     if textures is None:
@@ -149,7 +144,7 @@ def render_run(run_dir: str | Path, out_dir: str | Path, *, size: int = 512, vie
                turntable_frames: int = 36, gif: bool = False, mp4: bool = False, formats=(), cutaway: bool = False,
                water_range: tuple[float, float] | None = None, fps: float = 8.0, surface=None, fresh=None, withered=None,
                height=None, texture_size: int | None = None, look: SkinLook | None = None, overwrite: bool = False,
-               log=_stderr) -> dict:
+               log=None) -> dict:
     """Render a run folder written by ``wither simulate``: stills, contact sheet, time-lapse, turntable, cut-away.
 
     Writes into ``out_dir`` (atomically; refused if it exists unless ``overwrite``):
@@ -175,7 +170,7 @@ def render_run(run_dir: str | Path, out_dir: str | Path, *, size: int = 512, vie
         texture_size: baked texture side (default: ``size``, 256..1024).
         look: `SkinLook` settings.
         overwrite: replace an existing ``out_dir``.
-        log: callable for one-line notes (default stderr; None: silent).
+        log: callable for one-line notes, e.g. ``print`` (default None: silent; the notes are in ``render.json`` too).
 
     Returns:
         dict of what was written (the content of ``render.json``).

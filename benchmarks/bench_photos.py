@@ -1,0 +1,101 @@
+"""Benchmark: `wither photos` on a synthetic drying experiment, each step timed, accuracy against the truth.
+
+    python benchmarks/bench_photos.py                      # 8 views x 6 days at 1024 x 768, seed 3
+    python benchmarks/bench_photos.py --views 6 --days 0,4,8 --seeds 3,4,5
+    python benchmarks/bench_photos.py --quick              # 6 views x 3 days
+
+The experiment is `tests/_board_photos.drying_experiment` (the oval apple withering under a
+known Ks, photographed on the ChArUco board each day, moved and turned between days, weighed
+to the gram); the pipeline is the command a person runs, on the files alone. Printed per seed:
+the time of calibration and segmentation per photo, of the rest mesh (visual hull and fTetWild)
+and of the fit (from fit.json's ``timing_s``), the intrinsics' and camera centres' errors, the
+hull's volume against the truth's, each day's pose error, and Ks with its interval. Goals
+(issue 14): masks and calibration <= 1 s a photo, rest mesh <= 60 s, fit <= 10 min (2 cores).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+
+jax.config.update("jax_enable_x64", True)  # the truth runs in float64, as `wither photos --float64` fits
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests"))
+
+from _board_photos import EXPERIMENT_CLIMATE, drying_experiment  # noqa: E402
+
+
+def run_one(folder: Path, days, views: int, seed: int, fit_px: int, edge: float) -> dict:
+    import wither_cli
+
+    t0 = time.perf_counter()
+    truth = drying_experiment(folder, days, views=views, seed=seed)
+    render_s = time.perf_counter() - t0
+    out = folder / "fit"
+    argv = ["photos", "--photos", str(folder / "photos.csv"), "--board", str(folder / "board" / "board.json"),
+            "--mass", str(folder / "mass.csv"), "--out", str(out), "--fit", "ks", "--fruit", "apple", "--dt", "86400",
+            "--float64", "--edge-length", str(edge), "--fit-px", str(fit_px), "--quiet",
+            "--temperature", str(EXPERIMENT_CLIMATE["temperature"]), "--rh", str(EXPERIMENT_CLIMATE["rh"])]
+    status = wither_cli.main(argv)
+    if status != 0:
+        raise SystemExit(f"seed {seed}: wither photos exited with {status}")
+    fit = json.loads((out / "fit.json").read_text())
+    cams = json.loads((out / "cameras.json").read_text())
+    t = truth["truths"][0][0]
+    intr_err = {k: cams["intrinsics"][k] / getattr(t, k) - 1 for k in ("fx", "fy", "cx", "cy")}
+    centres = np.array([p["camera_centre_m"] for p in cams["photos"]])
+    true_centres = np.array([c.centre for day in truth["truths"] for c in day])
+    placed = truth["placed"]
+    poses = []
+    for p, (turn, _, _), mesh in zip(fit["stats"]["poses"]["times"], truth["placements"][1:], placed[1:]):
+        moved = 1e3 * (mesh.center_mass - placed[0].center_mass)
+        poses.append({"day": p["time_days"], "turn_err_deg": p["yaw_deg"] - (turn - truth["placements"][0][0]),
+                      "move_err_mm": float(np.abs(np.array([p["x_mm"], p["y_mm"], p["z_mm"]]) - moved).max())})
+    lo, hi = fit["params"]["ks"]["ci95"]
+    return {"seed": seed, "photos": len(cams["photos"]), "render_s": render_s, "timing_s": fit["timing_s"],
+            "intrinsics_rel_err": intr_err, "camera_centre_err_mm_max": float(1e3 * np.linalg.norm(centres - true_centres, axis=1).max()),
+            "hull_volume_rel_err": fit["rest_mesh"]["hull_volume_m3"] / truth["volume_m3"] - 1, "tets": fit["rest_mesh"]["tets"],
+            "poses": poses, "ks": fit["params"]["ks"]["value"], "ks_ci95": [lo, hi], "ks_rel_err": fit["params"]["ks"]["value"] / truth["ks"] - 1,
+            "covered": bool(lo < truth["ks"] < hi), "converged": fit["converged"], "mean_iou": fit["stats"]["mean_iou"]}
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--views", type=int, default=8)
+    ap.add_argument("--days", default="0,2,4,6,8,10")
+    ap.add_argument("--seeds", default="3")
+    ap.add_argument("--fit-px", type=int, default=128)
+    ap.add_argument("--edge", type=float, default=0.015, help="rest mesh tet edge length, m")
+    ap.add_argument("--quick", action="store_true", help="6 views x 3 days (0, 4, 8)")
+    ap.add_argument("--json", default=None, help="also write the results here")
+    args = ap.parse_args(argv)
+    days = (0, 4, 8) if args.quick else tuple(int(d) for d in args.days.split(","))
+    views = 6 if args.quick else args.views
+    rows = []
+    for seed in (int(s) for s in args.seeds.split(",")):
+        with tempfile.TemporaryDirectory() as tmp:
+            r = run_one(Path(tmp), days, views, seed, args.fit_px, args.edge)
+        rows.append(r)
+        ts = r["timing_s"]
+        print(f"seed {seed}: {r['photos']} photos; calibration {ts['calibration_per_photo']:.2f} s/photo, segmentation "
+              f"{ts['segmentation_per_photo']:.2f} s/photo, rest mesh {ts['rest_mesh']:.0f} s ({r['tets']} tets), fit {ts['fit']:.0f} s, "
+              f"total {ts['total']:.0f} s (+ {r['render_s']:.0f} s rendering)")
+        print(f"  intrinsics {', '.join(f'{k} {v:+.2%}' for k, v in r['intrinsics_rel_err'].items())}; camera centres <= "
+              f"{r['camera_centre_err_mm_max']:.2f} mm; hull volume {r['hull_volume_rel_err']:+.1%}")
+        print("  poses: " + "; ".join(f"day {p['day']:g} turn {p['turn_err_deg']:+.2f} deg, move <= {p['move_err_mm']:.2f} mm" for p in r["poses"]))
+        print(f"  Ks {r['ks']:.2f} ({r['ks_rel_err']:+.2%}), 95 % CI {r['ks_ci95'][0]:.2f} .. {r['ks_ci95'][1]:.2f} "
+              f"({'covers' if r['covered'] else 'MISSES'} the truth); mean IoU {r['mean_iou']:.4f}")
+    if args.json:
+        Path(args.json).write_text(json.dumps(rows, indent=1))
+    return rows
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,276 @@
+"""From a person's photos of a fruit on the printed board to what a silhouette fit needs.
+
+The steps, each usable alone:
+
+* `read_photo_table`: ``PHOTOS.csv`` (``path,time_days``; paths relative to the CSV) -> the
+  photos and their times; the earliest time's photos build the rest mesh.
+* `fitting.calibrate` (all photos: one camera, a pose per photo), `fitting.undistort`,
+  `fitting.segment_photo` -> a mask per photo.
+* `fitting.visual_hull` of the earliest photos' masks: the rest surface.
+* `fit_view`: a photo's mask and camera cropped to the fruit and resampled to a square of
+  ``size`` pixels with square pixels (the silhouette fit works at that size; a phone's
+  4000-pixel photo would cost 1000x more and say little more about a 7 cm fruit).
+* `photo_observations`: every photo's `fit_view` as the cameras and observations of
+  `fitting.fit_silhouettes`; `write_fit_overlays` and `plot_mass_fit` show the fit.
+* `check_mass_units`: scale readings against the fruit the photos show (wrong units refused).
+
+Frames: the board's (origin at the chessboard's centre, z up out of the paper, metres) is
+the world frame of every camera, of the rest mesh and of the poses (`fitting.Registration`,
+vertical axis +z).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+
+from wither_jax import WitherInputError
+
+from ._calibration import Intrinsics, PhotoPose
+from ._camera import Camera, camera_from_opencv
+from ._manifest import Observation
+
+PHOTO_COLUMNS = ("path", "time_days")
+
+
+@dataclasses.dataclass(frozen=True)
+class PhotoTable:
+    """The photos of a drying experiment.
+
+    Attributes:
+        paths: the photo files (resolved against the table's folder).
+        times_s: when each was taken, seconds from the first photos.
+        source: the table's path.
+    """
+
+    paths: tuple
+    times_s: tuple
+    source: str
+
+    @property
+    def rest_time_s(self) -> float:
+        """The earliest time: its photos build the rest mesh."""
+        return min(self.times_s)
+
+    def at(self, time_s: float) -> list[int]:
+        """Indices of the photos taken at ``time_s``."""
+        return [k for k, t in enumerate(self.times_s) if t == time_s]
+
+
+def read_photo_table(path) -> PhotoTable:
+    """Read ``PHOTOS.csv``: columns ``path,time_days``, one row per photo.
+
+    Arguments:
+        path: the CSV; relative photo paths are relative to its folder.
+
+    Returns:
+        The `PhotoTable` (times in seconds).
+
+    Raises:
+        WitherInputError: an unreadable table, missing columns, a bad or negative time, a photo
+            that does not exist, or fewer than two photos at some time (one line, naming the row).
+    """
+    path = Path(path)
+    try:
+        with open(path, newline="") as f:
+            rows = list(csv.DictReader(f))
+            header = rows[0].keys() if rows else []
+    except (OSError, UnicodeDecodeError, csv.Error) as e:
+        raise WitherInputError(f"{path}: cannot read the photo table ({e.__class__.__name__}: {e})") from None
+    missing = [c for c in PHOTO_COLUMNS if c not in header]
+    if not rows or missing:
+        raise WitherInputError(f"{path}: needs the columns {', '.join(PHOTO_COLUMNS)} and at least one row"
+                               + (f" (missing: {', '.join(missing)})" if missing else ""))
+    paths, times = [], []
+    for n, row in enumerate(rows, start=2):
+        try:
+            t = float(row["time_days"])
+        except (TypeError, ValueError):
+            raise WitherInputError(f"{path}, line {n}: time_days must be a number, got {row['time_days']!r}") from None
+        if not (math.isfinite(t) and t >= 0):
+            raise WitherInputError(f"{path}, line {n}: time_days must be a finite number >= 0, got {t:g}")
+        photo = Path(row["path"] or "")
+        photo = photo if photo.is_absolute() else path.parent / photo
+        if not row["path"] or not photo.is_file():
+            raise WitherInputError(f"{path}, line {n}: photo {row['path']!r} not found")
+        paths.append(photo)
+        times.append(t * 86400.0)
+    t0 = min(times)
+    times = [t - t0 for t in times]
+    for t in sorted(set(times)):
+        if times.count(t) < 2:
+            raise WitherInputError(f"{path}: only one photo at day {t / 86400:g}; every day needs at least two views")
+    return PhotoTable(tuple(paths), tuple(times), str(path))
+
+
+def fit_view(mask, intrinsics: Intrinsics, pose: PhotoPose, *, size: int = 128, margin: float = 0.25,
+             name: str = "photo", supersample: int = 4) -> tuple[Camera, np.ndarray]:
+    """A photo's mask and camera, cropped to the fruit and resampled to ``size`` x ``size`` square pixels.
+
+    The crop is the mask's bounding box grown by ``margin`` of its size on each side, made square
+    in the camera's angles (so ``fx != fy`` becomes square pixels); each output pixel is the
+    fraction of its ``supersample``^2 samples on the mask, kept where it is at least 1/2.
+
+    Arguments:
+        mask: (H, W) bool mask of the *undistorted* photo.
+        intrinsics: the calibrated camera (fx, fy, cx, cy; OpenCV convention).
+        pose: the photo's pose in the board frame.
+        size: the output's width and height, pixels.
+        margin: the crop's margin around the mask, a fraction of its size.
+        name: the camera's name.
+        supersample: samples per output pixel along each axis.
+
+    Returns:
+        ``(camera, mask)``: the `fitting.Camera` of the crop (board frame as world) and its
+        (size, size) bool mask.
+    """
+    import cv2
+
+    m = np.asarray(mask, bool)
+    if m.shape != (intrinsics.height, intrinsics.width):
+        raise WitherInputError(f"{name}: mask is {m.shape[1]}x{m.shape[0]} but the camera is {intrinsics.width}x{intrinsics.height}")
+    v, u = np.nonzero(m)
+    if len(u) == 0:
+        raise WitherInputError(f"{name}: the mask is empty")
+    fx, fy = intrinsics.fx, intrinsics.fy
+    # Box centre and half-size in the ``pixels`` convention (corner origin): the mask's pixels
+    # span [u, u + 1) x [v, v + 1).
+    uc, vc = 0.5 * (u.min() + u.max() + 1), 0.5 * (v.min() + v.max() + 1)
+    half = 0.5 * max((u.max() + 1 - u.min()) / fx, (v.max() + 1 - v.min()) / fy) * (1 + 2 * margin)  # in x/z units
+    bw, bh = 2 * half * fx, 2 * half * fy  # the box in source pixels along x and y
+    x0, y0 = uc - bw / 2, vc - bh / 2
+    k = int(supersample)
+    g = (np.arange(size * k) + 0.5) / k  # output pixel coordinates of the samples
+    mx = (x0 + g * bw / size - 0.5).astype(np.float32)  # OpenCV source coordinates (centres at integers)
+    my = (y0 + g * bh / size - 0.5).astype(np.float32)
+    mx, my = np.meshgrid(mx, my)
+    samples = cv2.remap(m.astype(np.uint8), mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    cover = samples.reshape(size, k, size, k).mean(axis=(1, 3))
+    f = fx * size / bw
+    cx = (intrinsics.cx + 0.5 - x0) * size / bw - 0.5  # OpenCV convention in the crop
+    cy = (intrinsics.cy + 0.5 - y0) * size / bh - 0.5
+    K = np.array([[f, 0.0, cx], [0.0, f, cy], [0.0, 0.0, 1.0]])
+    camera = camera_from_opencv(K, size, size, pose.rotation, pose.translation, name=name, znear=0.01, zfar=10.0)
+    return camera, cover >= 0.5
+
+
+def check_mass_units(mass_kg: float, volume_m3: float, density_kg_m3: float, source: str = "the scale readings") -> float:
+    """The ratio of the first scale reading to the photographed fruit's mass; refuse wrong units.
+
+    Arguments:
+        mass_kg: the first reading, kg (as read from the CSV's unit).
+        volume_m3: the rest mesh's volume.
+        density_kg_m3: the fruit's density (its preset).
+        source: what to call the readings in the error.
+
+    Returns:
+        The ratio (1 for a hull of exactly the fruit's volume and the preset's density).
+
+    Raises:
+        WitherInputError: a ratio outside [1/3, 3]: no visual hull is that far off, a unit is.
+    """
+    ratio = mass_kg / (volume_m3 * density_kg_m3)
+    if not (1 / 3 <= ratio <= 3):
+        raise WitherInputError(f"{source}: the first reading is {mass_kg * 1e3:.4g} g but the fruit in the photos "
+                               f"({volume_m3 * 1e6:.0f} ml at {density_kg_m3:g} kg/m^3) weighs ~{volume_m3 * density_kg_m3 * 1e3:.0f} g; "
+                               "wrong units (mass_g vs mass_kg)?")
+    return ratio
+
+
+def photo_names(table: PhotoTable) -> list[str]:
+    """A unique name per photo (its file's stem, numbered where stems repeat)."""
+    stems = [Path(p).stem for p in table.paths]
+    return [s if stems.count(s) == 1 else f"{s}_{k:03d}" for k, s in enumerate(stems)]
+
+
+def photo_observations(table: PhotoTable, intrinsics: Intrinsics, poses, masks, *, size: int = 128,
+                       margin: float = 0.25) -> tuple[dict, list]:
+    """The cameras and observations of a silhouette fit: every photo's `fit_view`.
+
+    Arguments:
+        table: the `PhotoTable`.
+        intrinsics: the calibrated camera.
+        poses: one `PhotoPose` per photo (`fitting.calibrate`'s ``photos``).
+        masks: one (H, W) bool mask of the undistorted photo per photo.
+        size, margin: as in `fit_view`.
+
+    Returns:
+        ``(cameras, observations)``: `Camera`s by photo name (`photo_names`) and one
+        `fitting.Observation` per photo (``mask_path`` the photo's path).
+    """
+    cameras, observations = {}, []
+    for name, path, t, pose, mask in zip(photo_names(table), table.paths, table.times_s, poses, masks):
+        cam, small = fit_view(mask, intrinsics, pose, size=size, margin=margin, name=name)
+        cameras[name] = cam
+        observations.append(Observation(float(t), name, small, str(path)))
+    return cameras, observations
+
+
+def _outline(mask: np.ndarray) -> np.ndarray:
+    from scipy import ndimage
+
+    return mask & ~ndimage.binary_erosion(mask)
+
+
+def write_fit_overlays(folder, fit, *, scale: int = 3) -> list[Path]:
+    """One PNG per observation: the observed mask (grey), its outline (blue) and the fitted
+    silhouette's outline (red), at ``scale`` x the fit's pixels; written atomically.
+
+    Arguments:
+        folder: where to write (created); files are named after the observations' cameras.
+        fit: the `fitting.SilhouetteFit`.
+        scale: pixel replication factor.
+
+    Returns:
+        The files written.
+    """
+    from PIL import Image
+
+    from ._board import _replace_atomically
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    out = []
+    for o, s, target in zip(fit.observations, fit.silhouettes, fit.data.masks):
+        observed = np.asarray(target) > 0.5
+        fitted = np.asarray(s) > 0.5
+        rgb = np.full(observed.shape + (3,), 255, np.uint8)
+        rgb[observed] = (200, 200, 200)
+        rgb[_outline(observed)] = (40, 90, 255)
+        rgb[_outline(fitted)] = (230, 30, 30)
+        big = np.repeat(np.repeat(rgb, scale, axis=0), scale, axis=1)
+        path = folder / f"{o.camera}.png"
+        _replace_atomically(path, lambda tmp, im=big: Image.fromarray(im).save(tmp, format="PNG"))
+        out.append(path)
+    return out
+
+
+def plot_mass_fit(path, fit) -> Path:
+    """Fitted vs measured mass over time (``fit.report.stats["mass"]`` must be fitted); atomic PNG."""
+    from ._board import _replace_atomically
+    from ._report import agg_subplots
+
+    data = fit.data
+    if not data.n_mass:
+        raise WitherInputError("the fit has no scale readings to plot")
+    obj = fit.objective
+    t = np.asarray(fit.curve["time_s"]) / 86400
+    m = np.asarray(fit.curve["mass_kg"])
+    y = np.asarray(data.mass_kg)
+    pred = np.interp(np.asarray(data.mass_times_s), np.asarray(fit.curve["time_s"]), m)
+    a = float(obj.mass_scale(np.asarray(pred), data)) if obj.fit_mass_scale else 1.0
+    sigma = np.asarray(fit.report.stats["mass"]["sigma_kg"])
+    fig, ax = agg_subplots(1, 1, figsize=(5, 3.4), dpi=110)
+    ax.plot(t, 1e3 * a * m, color="tab:red", label="fitted (masks and scale)")
+    ax.errorbar(np.asarray(data.mass_times_s) / 86400, 1e3 * y, yerr=1e3 * sigma, fmt="o", color="k", ms=4, label="scale readings")
+    ax.set_xlabel("time (days)")
+    ax.set_ylabel("mass (g)")
+    ax.legend(frameon=False)
+    fig.tight_layout()
+    path = Path(path)
+    _replace_atomically(path, lambda tmp: fig.savefig(tmp, format="png"))
+    return path

@@ -1,0 +1,123 @@
+"""`wither photos` end to end, on photos nobody hand-tuned (issue 14).
+
+The truth (`tests/_board_photos.drying_experiment`): the embedded apple mesh (an independent
+TetGen mesh, ~5k tets) made oval (x 1.15), withering in ``physical`` mode under a known Ks for 8
+days (the ``solve`` contraction, as `wither photos`' default, whose volume does not depend on the
+mesh; 6-hour steps, the fit 1-day ones); its skin on days 0, 4 and 8 rendered by pyrender
+standing on the ChArUco board (hand-held cameras, a distorting lens, a lamp, light falloff,
+noise, JPEG), put back on the board each day somewhere else and turned. Scale readings: the
+truth's mass, rounded to whole grams.
+
+From the files alone (PHOTOS.csv, board.json, MASS.csv), `wither photos` calibrates, segments,
+carves the rest mesh (fTetWild on the hull: a mesh the truth never saw), and fits Ks with a pose
+per later day, jointly with the readings. Measured values print with ``-s``."""
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+import wither_cli
+from _board_photos import EXPERIMENT_CLIMATE, EXPERIMENT_KS, drying_experiment
+
+DAY = 86400.0
+DAYS = (0, 4, 8)
+PLACEMENTS = [(0.0, 0.004, -0.003), (12.0, -0.006, 0.002), (-9.0, 0.002, 0.007)]  # (turn_deg, x_m, y_m) per day
+TRUE_KS = EXPERIMENT_KS
+CLIMATE = ["--temperature", str(EXPERIMENT_CLIMATE["temperature"]), "--rh", str(EXPERIMENT_CLIMATE["rh"])]
+
+
+@pytest.fixture(scope="module")
+def experiment(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("experiment")
+    return dict(folder=folder, **drying_experiment(folder, DAYS, views=6, seed=3, placements=PLACEMENTS))
+
+
+def test_photos_to_ks(experiment, capsys):
+    folder = experiment["folder"]
+    out = folder / "fit"
+    status = wither_cli.main(["photos", "--photos", str(folder / "photos.csv"), "--board", str(folder / "board" / "board.json"),
+                              "--mass", str(folder / "mass.csv"), "--out", str(out), "--fit", "ks", "--fruit", "apple",
+                              "--dt", str(DAY), "--float64", "--edge-length", "0.015", *CLIMATE])
+    printed = capsys.readouterr()
+    print(printed.out, printed.err)
+    assert status == 0, printed.err
+    fit = json.loads((out / "fit.json").read_text())
+    cams = json.loads((out / "cameras.json").read_text())
+
+    # Cameras from the files alone: intrinsics and every camera centre.
+    truth = experiment["truths"][0][0]
+    intr = cams["intrinsics"]
+    for k in ("fx", "fy", "cx", "cy"):
+        print(f"{k}: {intr[k]:.2f} (truth {getattr(truth, k):.2f})")
+        assert abs(intr[k] / getattr(truth, k) - 1) < 0.02
+    centres = np.array([p["camera_centre_m"] for p in cams["photos"]])
+    true_centres = np.array([t.centre for day in experiment["truths"] for t in day])
+    err_mm = 1e3 * np.linalg.norm(centres - true_centres, axis=1)
+    print(f"camera centres: max error {err_mm.max():.2f} mm")
+    assert err_mm.max() < 2.0
+
+    # The rest mesh: the hull's volume against the truth's (an upper bound: the hull cannot see the stem cavity).
+    hull = fit["rest_mesh"]["hull_volume_m3"]
+    print(f"rest volume: hull {hull * 1e6:.1f} ml, truth {experiment['volume_m3'] * 1e6:.1f} ml ({hull / experiment['volume_m3'] - 1:+.1%})")
+    assert 0.0 < hull / experiment["volume_m3"] - 1 < 0.12
+
+    # Per-day poses against the planted placements (turn, and where the centroid went).
+    placed = experiment["placed"]
+    poses = fit["stats"]["poses"]["times"]
+    assert [p["time_days"] for p in poses] == list(DAYS[1:])
+    for p, (turn, _, _), mesh in zip(poses, PLACEMENTS[1:], placed[1:]):
+        moved_mm = 1e3 * (mesh.center_mass - placed[0].center_mass)
+        print(f"day {p['time_days']:g}: turn {p['yaw_deg']:+.2f} (planted {turn - PLACEMENTS[0][0]:+.2f}) deg, moved "
+              f"({p['x_mm']:+.2f}, {p['y_mm']:+.2f}, {p['z_mm']:+.2f}) mm (truth {np.round(moved_mm, 2)})")
+        assert abs(p["yaw_deg"] - (turn - PLACEMENTS[0][0])) < 1.0
+        np.testing.assert_allclose([p["x_mm"], p["y_mm"], p["z_mm"]], moved_mm, atol=1.0)
+
+    ks = fit["params"]["ks"]["value"]
+    lo, hi = fit["params"]["ks"]["ci95"]
+    print(f"Ks {ks:.3f} (truth {TRUE_KS}; {ks / TRUE_KS - 1:+.2%}), 95 % CI {lo:.3f} .. {hi:.3f}")
+    assert abs(ks / TRUE_KS - 1) < 0.05
+    assert lo < TRUE_KS < hi
+    assert fit["stats"]["mass"]["fitted"] and fit["converged"]
+    for sub in ("masks", "fit_overlays", "rest_mesh"):
+        assert any((out / sub).iterdir()), sub
+    assert (out / "mass_fit.png").is_file() and (out / "fitted_curve.csv").is_file()
+
+
+def test_bad_inputs_leave_the_folder_alone(experiment, tmp_path, capsys):
+    folder = experiment["folder"]
+    out = tmp_path / "keep"
+    out.mkdir()
+    (out / "precious.txt").write_text("x")
+    board = str(folder / "board" / "board.json")
+
+    def run(*extra, photos=str(folder / "photos.csv")):
+        status = wither_cli.main(["photos", "--photos", photos, "--board", board, "--out", str(out), "--overwrite", *extra])
+        err = capsys.readouterr().err.strip()
+        assert status == 2 and err.startswith("error: ") and "\n" not in err, err
+        return err
+
+    # Photos of different sizes; an unreadable image; a photo without the board; a scale CSV in kg labelled as g.
+    rows = list(csv.reader(open(folder / "photos.csv")))
+    first = folder / rows[1][0]
+    from PIL import Image
+
+    small = tmp_path / "small.jpg"
+    Image.open(first).resize((512, 384)).save(small)
+    broken = tmp_path / "broken.jpg"
+    broken.write_bytes(b"not a jpeg")
+    blank = tmp_path / "blank.jpg"
+    Image.new("RGB", (1024, 768), (120, 130, 140)).save(blank)
+    for bad, needle in ((small, "same size"), (broken, "broken.jpg"), (blank, "board not found")):
+        table = tmp_path / f"photos_{bad.stem}.csv"
+        with open(table, "w") as f:
+            f.write("path,time_days\n")
+            for r in rows[1:]:
+                f.write(f"{(folder / r[0]).as_posix()},{r[1]}\n")
+            f.write(f"{bad.as_posix()},0\n")
+        assert needle in run(photos=str(table))
+    grams_as_kg = tmp_path / "mass_kg.csv"
+    grams_as_kg.write_text("time_days,mass_g\n0,0.16\n4,0.15\n8,0.14\n")
+    assert "wrong units" in run("--mass", str(grams_as_kg), "--fruit", "apple", "--edge-length", "0.012")
+    assert sorted(p.name for p in out.iterdir()) == ["precious.txt"]

@@ -1,0 +1,152 @@
+"""``wither photos``: from photos of a fruit on the printed board (and scale readings) to fitted parameters.
+
+The chain (each step is also a function of `fitting`): calibrate every photo against the
+board (one camera), undistort and segment each, carve the rest mesh from the earliest day's
+masks, tetrahedralise it, and fit the physics to every photo's silhouette with a rigid pose
+per later day (the fruit put back differently) and one shared sub-pixel image offset,
+jointly with the scale readings if given. Writes, atomically, ``DIR/fit.json``,
+``DIR/cameras.json``, ``DIR/masks/`` (each photo's mask and its outline on the photo),
+``DIR/rest_mesh/surface.obj``, ``DIR/fit_overlays/`` (fitted over observed silhouette, per
+photo), ``DIR/fitted_curve.csv`` and, with ``--mass``, ``DIR/mass_fit.png``. Exit status as
+``wither fit``: 0 converged, 2 bad input, 3 not converged.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from pathlib import Path
+
+from wither_jax._errors import WitherInputError
+from ._fit_cmd import EXIT_NOT_CONVERGED, _print_report
+from ._output import atomic_output_dir, check_output_dir
+from ._simulate_cmd import add_simulation_arguments, fruit_from_flags, setup_run
+
+
+def register(sub) -> None:
+    p = sub.add_parser("photos", help="fit parameters to photos of a fruit on a printed ChArUco board (and scale readings)")
+    p.add_argument("--photos", required=True, metavar="PHOTOS.csv", help="table of photos: path,time_days (paths relative to it)")
+    p.add_argument("--board", required=True, metavar="board.json", help="the board in the photos (written by `wither board`)")
+    p.add_argument("--out", required=True, help="output folder (refused if it exists, unless --overwrite)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
+    p.add_argument("--mass", default=None, metavar="MASS.csv", help="scale readings: time_days,mass_g (optional sigma_g), fitted with the masks")
+    p.add_argument("--mass-sigma-g", type=float, default=0.5, help="scale noise where MASS.csv has no sigma column, g (default 0.5)")
+    p.add_argument("--fit", default="ks", metavar="NAMES", help="comma-separated: ks, diffusivity, shrinkage, loss_field, ... (default ks)")
+    p.add_argument("--fruit-size-mm", default=None, metavar="W[,H]",
+                   help="the fruit's rough width (and height), mm, to find it in the photos (default: the --fruit preset's)")
+    p.add_argument("--fit-px", type=int, default=128, help="each photo's fruit is fitted at this many pixels square (default 128)")
+    p.add_argument("--solver", default="auto", choices=("auto", "lm", "gauss-newton", "bfgs"), help="optimiser (default auto)")
+    p.add_argument("--max-steps", type=int, default=50, help="solver step limit (default 50)")
+    p.add_argument("--intervals", default="cluster", choices=("cluster", "gauss-newton"), help="95 %% intervals (default cluster-robust)")
+    p.add_argument("--quiet", action="store_true", help="print only errors")
+    add_simulation_arguments(p, contraction="solve")
+    p.set_defaults(run=run)
+
+
+def _fruit_size(args, fruit) -> tuple[float, float]:
+    if args.fruit_size_mm is None:
+        return float(fruit.diameter_m), float(fruit.diameter_m)  # height unknown: as tall as wide
+    try:
+        vals = [float(v) for v in args.fruit_size_mm.split(",")]
+    except ValueError:
+        vals = []
+    if len(vals) not in (1, 2) or not all(math.isfinite(v) and v > 0 for v in vals):
+        raise WitherInputError(f"--fruit-size-mm must be W or W,H in millimetres (positive), got {args.fruit_size_mm!r}")
+    return vals[0] / 1e3, vals[-1] / 1e3
+
+
+def run(args) -> int:
+    import fitting
+
+    say = (lambda *a: None) if args.quiet else (lambda *a: print(*a, flush=True))
+    if args.mesh is not None:
+        raise WitherInputError("wither photos builds the rest mesh from the photos; --mesh is not used here")
+    out = check_output_dir(args.out, args.overwrite)
+    names = fitting.parse_parameter_names(args.fit)
+    if args.max_steps < 1:
+        raise WitherInputError("--max-steps must be at least 1")
+    if args.fit_px < 32:
+        raise WitherInputError(f"--fit-px must be at least 32, got {args.fit_px}")
+    if not (math.isfinite(args.mass_sigma_g) and args.mass_sigma_g > 0):
+        raise WitherInputError(f"--mass-sigma-g must be a positive number of grams, got {args.mass_sigma_g:g}")
+    table = fitting.read_photo_table(args.photos)
+    spec = fitting.read_board(args.board)
+    mass = None
+    if args.mass is not None:
+        mass = fitting.load_curve(args.mass)
+        if mass.quantity != "mass_kg":
+            raise WitherInputError(f"{args.mass}: the scale readings need a mass column (mass_g or mass_kg), not a volume")
+    size_m = _fruit_size(args, fruit_from_flags(args))
+
+    t0 = time.perf_counter()
+    n = len(table.paths)
+    say(f"calibrating {n} photos against the {spec.squares_x}x{spec.squares_y} board ...")
+    cal = fitting.calibrate(table.paths, spec)
+    calibration_s = time.perf_counter() - t0
+    i = cal.intrinsics
+    say(f"  fx {i.fx:.1f} fy {i.fy:.1f} cx {i.cx:.1f} cy {i.cy:.1f} px, k1 {i.k1:.4f} k2 {i.k2:.4f}; RMS {cal.rms_px:.3f} px")
+    masks, images = [], []
+    t_seg = time.perf_counter()
+    for k, (path, pose) in enumerate(zip(table.paths, cal.photos)):
+        image = fitting.undistort(fitting.read_photo(path), i)
+        masks.append(fitting.segment_photo(image, i, pose, spec, size_m, name=str(path)))
+        images.append(image)
+        say(f"  segmented {k + 1}/{n}: {Path(path).name}")
+    seg_s = time.perf_counter() - t_seg
+    rest = table.at(table.rest_time_s)
+    t_mesh = time.perf_counter()
+    hull = fitting.visual_hull([masks[k] for k in rest], i, [cal.photos[k] for k in rest], names=[str(table.paths[k]) for k in rest])
+    say(f"rest mesh: visual hull of {len(rest)} views, {hull.volume * 1e6:.1f} ml")
+    if mass is not None:  # before the meshing: wrong units are refused at once
+        fitting.check_mass_units(float(mass.values[0]), float(hull.volume), float(fruit_from_flags(args).density), str(args.mass))
+
+    with atomic_output_dir(out, args.overwrite) as tmp:
+        (tmp / "rest_mesh").mkdir()
+        surface = tmp / "rest_mesh" / "surface.obj"
+        hull.export(surface)
+        args.mesh = str(surface)
+        model, fruit, params = setup_run(args)
+        mesh_s = time.perf_counter() - t_mesh
+        say(f"  {model.n_tets} tets")
+        cameras, observations = fitting.photo_observations(table, i, cal.photos, masks, size=args.fit_px)
+        registration = fitting.initial_registration(cameras, observations)
+        say(f"fitting {', '.join(names)} to {len(observations)} silhouettes ({args.fit_px} px), "
+            f"{len(registration.times_s)} day poses" + (f" and {mass.n} scale readings" if mass is not None else "") + " ...")
+        t_fit = time.perf_counter()
+        fit = fitting.fit_silhouettes(model, params, cameras, observations, names, method=args.solver, max_steps=args.max_steps,
+                                      intervals=args.intervals, image_offset="shared", registration=registration,
+                                      mass=mass, mass_sigma_kg=args.mass_sigma_g / 1e3)
+        fit_s = time.perf_counter() - t_fit
+        report = fit.report
+        extra = {
+            "photos": {"table": str(args.photos), "n_photos": n, "days": sorted({t / 86400 for t in table.times_s}),
+                       "fit_px": args.fit_px, "iou": dict(zip(cameras, fit.iou))},
+            "rest_mesh": {"views": len(rest), "hull_volume_m3": float(hull.volume), "tets": model.n_tets,
+                          "limits": "a visual hull cannot see concavities (an apple's stem cavity): its volume is an upper bound"},
+            "run": {"fruit": fruit.name, "mode": args.mode, "dt_s": args.dt, "dtype": "float64" if args.float64 else "float32"},
+            "timing_s": {"calibration_per_photo": calibration_s / n, "segmentation_per_photo": seg_s / n,
+                         "rest_mesh": mesh_s, "fit": fit_s, "total": time.perf_counter() - t0},
+        }
+        fitting.write_cameras(tmp / "cameras.json", cal)
+        names_ = fitting.photo_names(table)
+        for name, image, m in zip(names_, images, masks):
+            fitting.write_overlay(tmp / "masks" / f"{name}.png", image, m)
+            fitting.write_mask(tmp / "masks" / f"{name}_mask.png", m)
+        fitting.write_fit_overlays(tmp / "fit_overlays", fit)
+        fitting.write_silhouette_curve(tmp / "fitted_curve.csv", fit.curve)
+        if mass is not None:
+            fitting.plot_mass_fit(tmp / "mass_fit.png", fit)
+        fitting.write_fit_json(tmp / "fit.json", report, extra)
+    _print_report(report, args.quiet)
+    if not args.quiet:
+        for t, pose in fit.poses.items():
+            print(f"day {t / 86400:g}: turned {pose[0]:+.2f} deg, moved ({pose[1]:+.2f}, {pose[2]:+.2f}, {pose[3]:+.2f}) mm")
+        st = report.stats
+        print(f"{st['solver']}: {st['result']} in {st['num_steps']} steps; mean IoU {st['mean_iou']:.4f}; "
+              f"{time.perf_counter() - t0:.0f} s in all; wrote {out}/")
+    if not report.converged:
+        print(f"error: the fit did not converge ({report.stats['result']}); what it reached is in {out}/fit.json", file=sys.stderr)
+        return EXIT_NOT_CONVERGED
+    return 0
+
