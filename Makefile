@@ -6,7 +6,7 @@ STAMP  := $(VENV)/.installed
 OUT    ?= out
 export PYOPENGL_PLATFORM ?= egl
 
-.PHONY: install demo test bench clean system-deps
+.PHONY: install demo test check validate bench clean system-deps
 
 # Headless OpenGL (Mesa EGL) for pyrender; installed from Debian only if missing.
 system-deps:
@@ -38,8 +38,19 @@ demo: $(STAMP)
 	@echo "  run:     $(OUT)/apple/   (curve.csv, summary.json, curves.png, frames.npz, surface_final.obj)"
 	@if [ -d $(OUT)/apple_render ]; then echo "  renders: $(OUT)/apple_render/  (before/after images, time-lapse GIF, cut-away)"; fi
 
+# make test: everything but the long validations (<= 10 min on 2 cores, two workers);
+# make validate: the long validations (slow-marked, ~40 min: docs/validation.md);
+# make check: the quick unit tests, for development (<= 2 min).
 test: $(STAMP)
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n 2 -m "not slow"
+
+validate: $(STAMP)
+	$(PY) -m pytest -q -m slow
+
+CHECK_TESTS := layering ruff model parameter_table jaxtyping_hook transpiration diffusion crank camera soft_target \
+	uncertainty fit_targets shell_mesh shell_measure tetgen skin_geometry wrinkle_map fruit_presets polar
+check: $(STAMP)
+	$(PY) -m pytest -q -n 2 $(foreach t,$(CHECK_TESTS),tests/test_$(t).py)
 
 bench: $(STAMP)
 	$(PY) -m pip install -q -e '.[bench]'

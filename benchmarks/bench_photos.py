@@ -32,7 +32,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 from _board_photos import EXPERIMENT_CLIMATE, drying_experiment  # noqa: E402
 
 
-def run_one(folder: Path, days, views: int, seed: int, fit_px: int, edge: float) -> dict:
+def run_one(folder: Path, days, views: int, seed: int, fit_px: int, edge: float, fit_names: str) -> dict:
     import wither_cli
 
     t0 = time.perf_counter()
@@ -40,7 +40,7 @@ def run_one(folder: Path, days, views: int, seed: int, fit_px: int, edge: float)
     render_s = time.perf_counter() - t0
     out = folder / "fit"
     argv = ["photos", "--photos", str(folder / "photos.csv"), "--board", str(folder / "board" / "board.json"),
-            "--mass", str(folder / "mass.csv"), "--out", str(out), "--fit", "ks", "--fruit", "apple", "--dt", "86400",
+            "--mass", str(folder / "mass.csv"), "--out", str(out), "--fit", fit_names, "--fruit", "apple", "--dt", "86400",
             "--float64", "--edge-length", str(edge), "--fit-px", str(fit_px), "--quiet",
             "--temperature", str(EXPERIMENT_CLIMATE["temperature"]), "--rh", str(EXPERIMENT_CLIMATE["rh"])]
     status = wither_cli.main(argv)
@@ -59,11 +59,12 @@ def run_one(folder: Path, days, views: int, seed: int, fit_px: int, edge: float)
         poses.append({"day": p["time_days"], "turn_err_deg": p["yaw_deg"] - (turn - truth["placements"][0][0]),
                       "move_err_mm": float(np.abs(np.array([p["x_mm"], p["y_mm"], p["z_mm"]]) - moved).max())})
     lo, hi = fit["params"]["ks"]["ci95"]
-    return {"seed": seed, "photos": len(cams["photos"]), "render_s": render_s, "timing_s": fit["timing_s"],
+    mass = fit["stats"]["mass"]
+    return {"seed": seed, "photos": len(cams["photos"]), "masks_alone": mass.get("masks_alone_values"), "render_s": render_s, "timing_s": fit["timing_s"],
             "intrinsics_rel_err": intr_err, "camera_centre_err_mm_max": float(1e3 * np.linalg.norm(centres - true_centres, axis=1).max()),
             "hull_volume_rel_err": fit["rest_mesh"]["hull_volume_m3"] / truth["volume_m3"] - 1, "tets": fit["rest_mesh"]["tets"],
             "poses": poses, "ks": fit["params"]["ks"]["value"], "ks_ci95": [lo, hi], "ks_rel_err": fit["params"]["ks"]["value"] / truth["ks"] - 1,
-            "covered": bool(lo < truth["ks"] < hi), "converged": fit["converged"], "mean_iou": fit["stats"]["mean_iou"]}
+            "covered": bool(lo < truth["ks"] < hi), "params": {k: v["value"] for k, v in fit["params"].items()}, "converged": fit["converged"], "mean_iou": fit["stats"]["mean_iou"]}
 
 
 def main(argv=None):
@@ -72,16 +73,23 @@ def main(argv=None):
     ap.add_argument("--days", default="0,2,4,6,8,10")
     ap.add_argument("--seeds", default="3")
     ap.add_argument("--fit-px", type=int, default=128)
-    ap.add_argument("--edge", type=float, default=0.015, help="rest mesh tet edge length, m")
+    ap.add_argument("--edge", type=float, default=0.025, help="rest mesh tet edge length, m")
+    ap.add_argument("--fit", default="ks,shrinkage", help="parameters fitted (default ks,shrinkage, as wither photos with --mass)")
     ap.add_argument("--quick", action="store_true", help="6 views x 3 days (0, 4, 8)")
     ap.add_argument("--json", default=None, help="also write the results here")
+    ap.add_argument("--keep", default=None, metavar="DIR", help="keep each seed's experiment and outputs in DIR/seed_<n>")
     args = ap.parse_args(argv)
     days = (0, 4, 8) if args.quick else tuple(int(d) for d in args.days.split(","))
     views = 6 if args.quick else args.views
     rows = []
     for seed in (int(s) for s in args.seeds.split(",")):
-        with tempfile.TemporaryDirectory() as tmp:
-            r = run_one(Path(tmp), days, views, seed, args.fit_px, args.edge)
+        if args.keep:
+            folder = Path(args.keep) / f"seed_{seed}"
+            folder.mkdir(parents=True, exist_ok=False)
+            r = run_one(folder, days, views, seed, args.fit_px, args.edge, args.fit)
+        else:
+            with tempfile.TemporaryDirectory() as tmp:
+                r = run_one(Path(tmp), days, views, seed, args.fit_px, args.edge, args.fit)
         rows.append(r)
         ts = r["timing_s"]
         print(f"seed {seed}: {r['photos']} photos; calibration {ts['calibration_per_photo']:.2f} s/photo, segmentation "
@@ -91,7 +99,7 @@ def main(argv=None):
               f"{r['camera_centre_err_mm_max']:.2f} mm; hull volume {r['hull_volume_rel_err']:+.1%}")
         print("  poses: " + "; ".join(f"day {p['day']:g} turn {p['turn_err_deg']:+.2f} deg, move <= {p['move_err_mm']:.2f} mm" for p in r["poses"]))
         print(f"  Ks {r['ks']:.2f} ({r['ks_rel_err']:+.2%}), 95 % CI {r['ks_ci95'][0]:.2f} .. {r['ks_ci95'][1]:.2f} "
-              f"({'covers' if r['covered'] else 'MISSES'} the truth); mean IoU {r['mean_iou']:.4f}")
+              f"({'covers' if r['covered'] else 'MISSES'} the truth); mean IoU {r['mean_iou']:.4f}; fitted {r['params']}; masks alone {r['masks_alone']}")
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=1))
     return rows

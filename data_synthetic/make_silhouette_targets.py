@@ -4,9 +4,12 @@
 
 * the ground truth runs on a *finer and differently tetrahedralised* mesh than
   the one fitted: the committed pear surface (32 x 44 samples) tetrahedralised
-  by fTetWild at a 6 mm edge length (7.2k tets, 2.3k skin faces), while fits use
+  by fTetWild at a 6 mm edge length (6.8k tets, 2.3k skin faces), while fits use
   the same procedural pear re-sampled at a coarser surface resolution
-  (`pear_surface`, default 24 x 32) and meshed at 10 mm (3.1k tets, 1.3k faces);
+  (`pear_surface`, default 24 x 32) and meshed at 10 mm (3.4k tets, 1.4k faces);
+  fTetWild is not deterministic, so both are committed (``meshes/tests/``, written
+  by make_test_meshes.py) and `truth_model` / `fit_model` read them (the stored
+  targets were made before that, on a draw of 7.2k tets: ``truth.json``);
 * masks are rendered with **pyrender** (`tests/_pyrender_utils.py`'s
   coverage-resolved white-on-black render), not with the JAX rasteriser;
 * boundary jitter: every pixel within 1 px of the mask's boundary flips with
@@ -42,6 +45,7 @@ import wither_jax as wj  # noqa: E402
 from fitting import Observation, camera_from_description, write_manifest, write_mask  # noqa: E402
 
 PEAR_OBJ = HERE / "fruits" / "pear" / "surface.obj"
+TEST_MESHES = HERE / "meshes" / "tests"  # committed tet meshes of `fit_model` / `truth_model` (make_test_meshes.py)
 FRUITS_TOML = HERE / "fruits" / "fruits.toml"  # the pear for `wither ... --fruits FILE --fruit pear`
 PEAR = wj.load_fruit("pear", FRUITS_TOML)
 # A warm, dry store so that silhouettes change by several pixels in 40 days
@@ -73,14 +77,45 @@ def pear_surface(n_lat: int = 12, n_lon: int = 16) -> trimesh.Trimesh:
     return m
 
 
-def fit_model(cache_dir: str | os.PathLike, n_lat: int = 24, n_lon: int = 32, edge_length: float = 0.010) -> wj.Model:
-    """The coarse model that fits use (surface written to ``cache_dir``, tetrahedralised, cached there)."""
+def fit_surface_path(cache_dir: str | os.PathLike, n_lat: int = 24, n_lon: int = 32) -> Path:
+    """``cache_dir/pear_<n_lat>x<n_lon>.obj``: the `pear_surface` that fits mesh, written there once."""
     cache_dir = Path(cache_dir)
     cache_dir.mkdir(parents=True, exist_ok=True)
     path = cache_dir / f"pear_{n_lat}x{n_lon}.obj"
     if not path.exists():
         pear_surface(n_lat, n_lon).export(path)
-    return wj.load_model(path, edge_length=edge_length)
+    return path
+
+
+def _mm(length_m: float) -> str:
+    return f"{length_m * 1e3:g}".replace(".", "p")
+
+
+def fit_mesh_name(n_lat: int = 24, n_lon: int = 32, edge_length: float = 0.010) -> str:
+    """The committed mesh of `fit_model`'s settings: ``pear_24x32_e10mm`` (``.node``/``.ele`` in `TEST_MESHES`)."""
+    return f"pear_{n_lat}x{n_lon}_e{_mm(edge_length)}mm"
+
+
+def truth_mesh_name(edge_length: float = 0.006) -> str:
+    """The committed mesh of `truth_model`'s settings: ``pear_surface_e6mm`` (the committed surface.obj)."""
+    return f"pear_surface_e{_mm(edge_length)}mm"
+
+
+def committed_model(name: str) -> wj.Model | None:
+    """The committed tet mesh ``TEST_MESHES/<name>.node`` as a `Model` (no re-meshing), or None if there is none."""
+    path = TEST_MESHES / f"{name}.node"
+    return wj.load_model(path) if path.is_file() else None
+
+
+def fit_model(cache_dir: str | os.PathLike, n_lat: int = 24, n_lon: int = 32, edge_length: float = 0.010, *,
+              committed: bool = True) -> wj.Model:
+    """The coarse model that fits use: the committed mesh of these settings if there is one
+    (`TEST_MESHES`, written by make_test_meshes.py: fTetWild is not deterministic, so tests and
+    notebooks get one mesh, always); else (or with ``committed=False``) the surface written to
+    ``cache_dir``, tetrahedralised by fTetWild, cached there."""
+    if committed and (model := committed_model(fit_mesh_name(n_lat, n_lon, edge_length))) is not None:
+        return model
+    return wj.load_model(fit_surface_path(cache_dir, n_lat, n_lon), edge_length=edge_length)
 
 
 def add_fit_mesh_arguments(ap) -> None:
@@ -100,8 +135,11 @@ def fit_model_from_arguments(args, cache_dir: str | os.PathLike, truth: wj.Model
     return fit_model(cache_dir, n_lat, n_lon, edge_length=args.fit_edge)
 
 
-def truth_model(edge_length: float = 0.006) -> wj.Model:
-    """The fine ground-truth model: the committed pear surface, fTetWild at ``edge_length``."""
+def truth_model(edge_length: float = 0.006, *, committed: bool = True) -> wj.Model:
+    """The fine ground-truth model: the committed pear surface, fTetWild at ``edge_length`` (the
+    committed mesh of that edge length if there is one, unless ``committed=False``; see `fit_model`)."""
+    if committed and (model := committed_model(truth_mesh_name(edge_length))) is not None:
+        return model
     return wj.load_model(PEAR_OBJ, edge_length=edge_length)
 
 

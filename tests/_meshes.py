@@ -1,6 +1,8 @@
 """Sphere tet meshes for tests and benchmarks (pytetwild 0.2.3 from an icosphere).
 
 pytetwild returns negatively oriented tets; they are flipped to positive here.
+fTetWild is not deterministic, so the spheres that tests use are committed
+(``data_synthetic/meshes/tests/``, written by ``data_synthetic/make_test_meshes.py``).
 """
 
 from __future__ import annotations
@@ -9,6 +11,8 @@ import os
 from pathlib import Path
 
 import numpy as np
+
+COMMITTED = Path(__file__).resolve().parents[1] / "data_synthetic" / "meshes" / "tests"
 
 
 def orient_positive(nodes: np.ndarray, tets: np.ndarray) -> np.ndarray:
@@ -21,12 +25,22 @@ def orient_positive(nodes: np.ndarray, tets: np.ndarray) -> np.ndarray:
     return tets
 
 
-def sphere_mesh(*, radius=0.035, subdivisions=2, edge_length_fac=0.2, cache_dir=None):
+def sphere_mesh_name(*, radius=0.035, subdivisions=2, edge_length_fac=0.2):
+    """The committed mesh of these settings: ``sphere_r35mm_ico2_f0p2`` (``.node``/``.ele`` in `COMMITTED`)."""
+    return f"sphere_r{radius * 1e3:g}mm_ico{subdivisions}_f{edge_length_fac:g}".replace(".", "p")
+
+
+def sphere_mesh(*, radius=0.035, subdivisions=2, edge_length_fac=0.2, cache_dir=None, committed=True):
     """(nodes (N,3) float64, tets (T,4) int64, positively oriented).
 
     Defaults give ~1.6k tets; ``subdivisions=4, edge_length_fac=0.025`` ~43k.
-    With ``cache_dir`` the mesh is stored/loaded as an .npz there.
+    The committed mesh of these settings is read when there is one (unless
+    ``committed=False``); else pytetwild meshes the icosphere. With
+    ``cache_dir`` the mesh is stored/loaded as an .npz there.
     """
+    name = sphere_mesh_name(radius=radius, subdivisions=subdivisions, edge_length_fac=edge_length_fac)
+    if committed and (COMMITTED / f"{name}.node").is_file():
+        return read_tetgen(COMMITTED / f"{name}.node")
     path = None
     if cache_dir is not None:
         path = Path(cache_dir) / f"sphere_r{radius:g}_s{subdivisions}_f{edge_length_fac:g}.npz"

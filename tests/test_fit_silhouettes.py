@@ -67,9 +67,10 @@ def test_malformed_manifest_is_one_line(tmp_path):
     assert r.stderr.strip().count("\n") == 0 and r.stderr.startswith("error: ") and "cameras" in r.stderr
 
 
+@pytest.mark.slow  # make validate (minutes: docs/validation.md)
 def test_ks_and_d_from_two_view_pear_silhouettes(models):
     """The stored targets (pyrender masks of the 7.2k-tet truth, 2 views x 4 times at
-    96^2, 1 px boundary jitter) fitted on a fresh ~3k-tet fTetWild pear from Ks x 1.5,
+    96^2, 1 px boundary jitter) fitted on the committed 3.4k-tet fTetWild pear from Ks x 1.5,
     D x 0.5, against the masks' soft targets: Ks within 5 % (measured -1 ... +1 %).
     D is weakly seen at this size: over 10 jitter draws and over fTetWild's
     (non-deterministic) meshes it landed -26 ... +21 % with intervals of about x/ 1.2, so
@@ -95,6 +96,7 @@ def test_ks_and_d_from_two_view_pear_silhouettes(models):
     assert [w for w in fit.report.warnings if w.startswith("the diffusivity interval leaves out")], fit.report.warnings
 
 
+@pytest.mark.slow  # make validate (minutes: docs/validation.md)
 def test_loss_field_intervals_from_the_regularised_jacobian(models):
     """A loss-field fit reports per-patch intervals: the Jacobian is taken one tangent at a
     time (the same matrix as jacfwd), with the prior's rows in it, and every interval is
@@ -129,11 +131,12 @@ def test_loss_field_intervals_from_the_regularised_jacobian(models):
     np.testing.assert_allclose(j1, j2, rtol=0, atol=1e-9 * np.abs(j2).max())
 
 
+@pytest.mark.slow  # make validate (minutes: docs/validation.md)
 def test_planted_cut_ranks_first_among_32_patches(models, tmp_path):
     """Issue 3's cut, small: x5 loss on one of the fit mesh's 32 k-means skin patches (its
-    Voronoi cell on the 7.2k-tet truth's skin, ~3 % of it), pyrender masks from 6 views at days
+    Voronoi cell on the 6.8k-tet truth's skin, ~3 % of it), pyrender masks from 6 views at days
     0, 10, 20, 40 at 96^2 with 1 px jitter (seed 3, as the benchmark's first); BFGS on the 32
-    log multipliers of a fresh ~3k-tet pear with the default prior. The patch must come out
+    log multipliers of the committed 3.4k-tet pear with the default prior. The patch must come out
     first, and above every other patch by more than any of them departs from 1 (the no-cut
     value). The multiplier's accuracy (within 20 %) needs more pixels: the benchmark's, 12
     views at 256^2 (benchmarks/RESULTS.md)."""

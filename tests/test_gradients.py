@@ -38,10 +38,13 @@ CASES = {
 # "shape+volume": the shape mean followed by volume-projection sweeps.
 CONTRACTIONS = {"shape": dict(contraction="shape"), "solve": dict(contraction="solve"), "thesis": dict(contraction="thesis"),
                 "shape+volume": dict(contraction="shape", volume_iterations=8)}
+# The volume-projection sweeps compile into a program twice the others' size: their finite-
+# difference check is in `make validate`; their no-NaN check below stays in `make test`.
+SLOW_CONTRACTIONS = {"shape+volume"}
 
 
 @pytest.mark.parametrize("mode", sorted(CASES))
-@pytest.mark.parametrize("contraction", sorted(CONTRACTIONS))
+@pytest.mark.parametrize("contraction", [pytest.param(c, marks=pytest.mark.slow) if c in SLOW_CONTRACTIONS else c for c in sorted(CONTRACTIONS)])
 def test_gradients_match_finite_differences(sphere_1k, apple_fruit, mode, contraction):
     names, values, kw = CASES[mode]
     base = wj.make_params(sphere_1k, apple_fruit, **CONTRACTIONS[contraction], dtype=jnp.float64, **kw)

@@ -143,9 +143,10 @@ def test_no_shift_leaves_the_physics_alone(case):
     ring flipped): fitting the offsets too moves the rate by a small fraction of its own
     standard error. Why that bound: the nuisance moves the physics by the offsets' noise times
     their correlation with it, a shift whose variance is se_on^2 - se_off^2 (Hausman); here
-    the offsets cost the rate no precision (cluster-robust se 0.055 with, 0.058 without; GN
-    0.0254 vs 0.0255), so the shift must be far below se -- measured 0.011 se (rate x1.0364
-    with the offsets, x1.0370 without). Asserted: below 0.1 se."""
+    the offsets cost the rate little precision (cluster-robust se 0.064 with, 0.068 without;
+    GN 0.0281 vs 0.0279), so the shift must be well below se. Measured over 10 fTetWild draws
+    of this pear: 0.003 ... 0.176 se (the committed mesh: 0.176, rate x0.976 with the offsets,
+    x0.987 without). Asserted: below 0.25 se."""
     model, positions, cams = case
     obs = _our_masks(model, positions, cams, None, jitter_seed=1)
     on = _fit(model, cams, obs)
@@ -153,7 +154,7 @@ def test_no_shift_leaves_the_physics_alone(case):
     assert off.report.stats["image_offset"] == {"fitted": False} and off.image_offset == {} and off.report.x.shape == (1,)
     se = on.report.stats["stderr_cluster_robust"][0]  # of log(rate)
     shift = abs(np.log(on.report.values["rate"] / off.report.values["rate"]))
-    assert shift < 0.1 * se, (shift / se, on.report.values, off.report.values)
+    assert shift < 0.25 * se, (shift / se, on.report.values, off.report.values)
     # The offsets found are the jitter's noise: within their own intervals' reach of 0.
     for entry in on.report.stats["image_offset"]["cameras"].values():
         assert np.all(np.abs(entry["value_px"]) < 3 * np.asarray(entry["stderr_px"]) + 0.05), entry

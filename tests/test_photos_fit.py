@@ -34,6 +34,7 @@ def experiment(tmp_path_factory):
     return dict(folder=folder, **drying_experiment(folder, DAYS, views=6, seed=3, placements=PLACEMENTS))
 
 
+@pytest.mark.slow  # make validate: ~10 min on 2 cores (benchmarks/RESULTS.md, "Photos to a fit")
 def test_photos_to_ks(experiment, capsys):
     folder = experiment["folder"]
     out = folder / "fit"

@@ -56,7 +56,6 @@ def test_the_python_example_runs(tmp_path):
     assert r.returncode == 0, r.stderr
 
 
-@pytest.mark.slow
 def test_the_commands_run_in_order(tmp_path):
     commands = _commands()
     assert any(c.startswith("wither simulate") for c in commands) and any(c.startswith("wither render") for c in commands)

@@ -1,7 +1,7 @@
 """Per-day rigid poses (`fitting.Registration`) fitted beside the physics, and scale readings
 fitted with the masks.
 
-The pear of tests/test_image_offset.py (~0.95k tets, ``constant`` mode), stretched 1.3x along x
+The pear of tests/test_image_offset.py (the committed 1066-tet mesh, ``constant`` mode), stretched 1.3x along x
 so that a turn about the vertical is visible, seen by 3 cameras at 64^2 on days 0, 10 and 20;
 the truth runs on the same mesh and is moved by planted poses on days 10 and 20, so what is
 measured is the registration, not the mesh. Run with ``-s`` to see the measured errors.
