@@ -74,7 +74,7 @@ def main(argv=None):
     ap.add_argument("--seeds", default="3")
     ap.add_argument("--fit-px", type=int, default=128)
     ap.add_argument("--edge", type=float, default=0.025, help="rest mesh tet edge length, m")
-    ap.add_argument("--fit", default="ks,shrinkage", help="parameters fitted (default ks,shrinkage, as wither photos with --mass)")
+    ap.add_argument("--fit", default="ks", help="parameters fitted (default ks, as wither photos)")
     ap.add_argument("--quick", action="store_true", help="6 views x 3 days (0, 4, 8)")
     ap.add_argument("--json", default=None, help="also write the results here")
     ap.add_argument("--keep", default=None, metavar="DIR", help="keep each seed's experiment and outputs in DIR/seed_<n>")

@@ -32,8 +32,7 @@ def register(sub) -> None:
     p.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
     p.add_argument("--mass", default=None, metavar="MASS.csv", help="scale readings: time_days,mass_g (optional sigma_g), fitted with the masks")
     p.add_argument("--mass-sigma-g", type=float, default=0.5, help="scale noise where MASS.csv has no sigma column, g (default 0.5)")
-    p.add_argument("--fit", default=None, metavar="NAMES",
-                   help="comma-separated: ks, diffusivity, shrinkage, loss_field, ... (default ks,shrinkage with --mass, else ks)")
+    p.add_argument("--fit", default="ks", metavar="NAMES", help="comma-separated: ks, diffusivity, shrinkage, loss_field, ... (default ks)")
     p.add_argument("--fruit-size-mm", default=None, metavar="W[,H]",
                    help="the fruit's rough width (and height), mm, to find it in the photos (default: the --fruit preset's)")
     p.add_argument("--fit-px", type=int, default=128, help="each photo's fruit is fitted at this many pixels square (default 128)")
@@ -64,10 +63,7 @@ def run(args) -> int:
     if args.mesh is not None:
         raise WitherInputError("wither photos builds the rest mesh from the photos; --mesh is not used here")
     out = check_output_dir(args.out, args.overwrite)
-    # With scale readings, Ks comes from the weights (their relative loss does not depend on the mesh) and the
-    # shrinkage from the photos, which absorbs the visual hull's error (docs/photos.md: with the shrinkage held,
-    # the hull's oversize seen from later days' views read as less shrinkage and Ks came out 14-17 % low).
-    names = fitting.parse_parameter_names(args.fit or ("ks,shrinkage" if args.mass else "ks"))
+    names = fitting.parse_parameter_names(args.fit)
     if args.max_steps < 1:
         raise WitherInputError("--max-steps must be at least 1")
     if args.fit_px < 32:
