@@ -38,11 +38,12 @@ demo: $(STAMP)
 	@echo "  run:     $(OUT)/apple/   (curve.csv, summary.json, curves.png, frames.npz, surface_final.obj)"
 	@if [ -d $(OUT)/apple_render ]; then echo "  renders: $(OUT)/apple_render/  (before/after images, time-lapse GIF, cut-away)"; fi
 
-# make test: everything but the long validations (<= 10 min on 2 cores, two workers);
+# make test: everything but the long validations (<= 10 min on 2 cores: two workers, each module's
+# fixtures built once);
 # make validate: the long validations (slow-marked, ~40 min: docs/validation.md);
 # make check: the quick unit tests, for development (<= 2 min).
 test: $(STAMP)
-	$(PY) -m pytest -q -n 2 -m "not slow"
+	$(PY) -m pytest -q -n 2 --dist loadscope -m "not slow"
 
 validate: $(STAMP)
 	$(PY) -m pytest -q -m slow

@@ -114,7 +114,8 @@ def test_bad_inputs_leave_the_folder_alone(experiment, tmp_path, capsys):
         return err
 
     # Photos of different sizes; an unreadable image; a photo without the board; a scale CSV in kg labelled as g.
-    rows = list(csv.reader(open(folder / "photos.csv")))
+    with open(folder / "photos.csv", newline="") as f:
+        rows = list(csv.reader(f))
     first = folder / rows[1][0]
     from PIL import Image
 

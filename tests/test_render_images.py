@@ -73,6 +73,82 @@ def test_cutaway_shows_water_colours(scene):
     assert dry[m][:, 0].mean() > dry[m][:, 2].mean() + 40  # 0 %: red
 
 
+def _staircase_mesh(rest_nodes, tets, point, normal, fraction):
+    """The cut-away as it was before issue 15: whole tets kept by their centroid, one flat colour per tet."""
+    import colour
+    import pyrender
+
+    from wither_jax.skin import water_colours
+
+    faces_of_tet = np.array([[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]])
+    kept = np.nonzero((rest_nodes[tets].mean(1) - point) @ normal <= 0)[0]
+    faces, owner = tets[kept][:, faces_of_tet].reshape(-1, 3), np.repeat(kept, 4)
+    _, inverse, counts = np.unique(np.sort(faces, axis=1), axis=0, return_inverse=True, return_counts=True)
+    once = counts[inverse.ravel()] == 1
+    faces, owner = faces[once], owner[once]
+    x = rest_nodes[faces]
+    fn = np.cross(x[:, 1] - x[:, 0], x[:, 2] - x[:, 0])
+    fn /= np.linalg.norm(fn, axis=1, keepdims=True)
+    linear = np.asarray(colour.models.eotf_sRGB(water_colours(fraction[owner])))
+    colours = np.concatenate([np.repeat(linear, 3, axis=0), np.ones((3 * len(faces), 1))], 1)
+    material = pyrender.MetallicRoughnessMaterial(baseColorFactor=np.ones(4), metallicFactor=0.0, roughnessFactor=0.9)
+    return pyrender.Mesh([pyrender.Primitive(positions=x.reshape(-1, 3).astype(np.float32), normals=np.repeat(fn, 3, 0).astype(np.float32),
+                                             color_0=colours.astype(np.float32), material=material)])
+
+
+def _section_row(rgb, depth):
+    """The image's middle row, cut to the middle 60 % of the run of covered pixels around the centre (the section)."""
+    row = SIZE // 2
+    covered = depth[row] > 0
+    lo = hi = SIZE // 2
+    while lo > 0 and covered[lo - 1]:
+        lo -= 1
+    while hi < SIZE - 1 and covered[hi + 1]:
+        hi += 1
+    w = hi - lo
+    cols = np.arange(lo + int(0.2 * w), hi - int(0.2 * w))
+    return rgb[row, cols].astype(np.int64), depth[row, cols].astype(np.float64), cols
+
+
+def test_cutaway_section_is_flat_with_smooth_water_colours(scene):
+    # Issue 15: the tets are sliced, so the cut face is one plane with the water field interpolated across it.
+    model, skin, renderer = scene
+    cam = frame_camera(skin.rest_vertices)
+    towards = cam.pose[:3, 2] * [1, 1, 0]
+    towards /= np.linalg.norm(towards)
+    x, tets = np.asarray(model.rest_nodes, np.float64), np.asarray(model.tets)
+    c = x[tets].mean(1)
+    r = np.linalg.norm(c - c.mean(0), axis=1)
+    frac = 1.0 - 0.8 * (r / r.max()) ** 2  # a wet core, a dry rim: 100 % -> 20 %
+    new = renderer.render([Cutaway.build(x, tets, cam.target, towards).mesh(x, frac)], cam)
+    old = renderer.render([_staircase_mesh(x, tets, np.asarray(cam.target), towards, frac)], cam)
+    (rgb_n, z_n, cols_n), (rgb_o, z_o, cols_o) = _section_row(*new), _section_row(*old)
+    assert len(cols_n) > 0.3 * SIZE  # the section spans the fruit's middle
+    step_n, step_o = np.abs(np.diff(rgb_n, axis=0)).max(1), np.abs(np.diff(rgb_o, axis=0)).max(1)
+    distinct_n, distinct_o = len(np.unique(rgb_n, axis=0)), len(np.unique(rgb_o, axis=0))
+    # Measured (384 px, llvmpipe): sliced max step 3, ~90 distinct colours; staircase max step ~100, ~20 colours.
+    assert step_n.max() <= 8, step_n.max()
+    assert step_o.max() > 3 * step_n.max()
+    assert distinct_n > 2 * distinct_o, (distinct_n, distinct_o)
+    # Flat: 1/depth is affine along an image row on a plane (perspective); the staircase's is not.
+    def residual(z, cols):
+        fit = np.polyfit(cols, 1.0 / z, 1)
+        return np.abs(np.polyval(fit, cols) - 1.0 / z).max() / np.abs(1.0 / z).mean()
+    assert residual(z_n, cols_n) < 1e-3
+    assert residual(z_o, cols_o) > 10 * residual(z_n, cols_n)
+
+
+def test_cutaway_default_scale_is_the_thesis_one(scene):
+    # 95 % of the initial water is blue on the thesis's 0-100 % scale (a run's own range made it red).
+    model, skin, renderer = scene
+    cam = frame_camera(skin.rest_vertices)
+    towards = cam.pose[:3, 2] * [1, 1, 0]
+    cut = Cutaway.build(model.rest_nodes, model.tets, cam.target, towards)
+    rgb, depth = renderer.render([cut.mesh(model.rest_nodes, np.full(model.n_tets, 0.95))], cam)
+    px, _, _ = _section_row(rgb, depth)
+    assert np.all(px[:, 2] > px[:, 0] + 60), px[:, :3].mean(0)
+
+
 def test_no_opengl_platform_names_what_to_install():
     with pytest.raises(WitherInputError, match="libegl1.*libosmesa6"):
         choose_platform("", loadable=lambda p: False)

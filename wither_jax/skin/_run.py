@@ -142,7 +142,7 @@ def _day_labels(time_s: np.ndarray) -> list[str]:
 
 def render_run(run_dir: str | Path, out_dir: str | Path, *, size: int = 512, views: int = 1, turntable: bool = False,
                turntable_frames: int = 36, gif: bool = False, mp4: bool = False, formats=(), cutaway: bool = False,
-               water_range: tuple[float, float] | None = None, fps: float = 8.0, surface=None, fresh=None, withered=None,
+               water_range: tuple[float, float] | str | None = None, fps: float = 8.0, surface=None, fresh=None, withered=None,
                height=None, texture_size: int | None = None, look: SkinLook | None = None, overwrite: bool = False,
                log=None) -> dict:
     """Render a run folder written by ``wither simulate``: stills, contact sheet, time-lapse, turntable, cut-away.
@@ -162,9 +162,12 @@ def render_run(run_dir: str | Path, out_dir: str | Path, *, size: int = 512, vie
         turntable: also render the last row from ``turntable_frames`` azimuths.
         gif, mp4, formats: movie formats for the time-lapse, turntable and
             cut-away (``formats`` adds names, e.g. ``("gif",)``).
-        cutaway: also render the clipped tet mesh coloured by water.
+        cutaway: also render the fruit sliced by a vertical plane facing the
+            camera, the section and the clipped outer surface coloured by water.
         water_range: (lo, hi) of the cut-away colour scale as fractions of the
-            initial water; default from the run (thesis: ``(0, 1)``).
+            initial water; default the thesis's ``(0, 1)``; ``"auto"``: from the
+            run's driest value up to 1 (`auto_range`). A range other than the
+            thesis's is written on every cut-away frame.
         fps: movie frame rate.
         surface, fresh, withered, height: override the skin and its textures.
         texture_size: baked texture side (default: ``size``, 256..1024).
@@ -177,8 +180,8 @@ def render_run(run_dir: str | Path, out_dir: str | Path, *, size: int = 512, vie
     """
     from .._run_files import load_run
     from .._run_files import atomic_output_dir, check_output_dir
-    from ._cutaway import Cutaway, auto_range, colour_bar
-    from ._media import add_side_bar, check_movie_formats, contact_sheet, write_frames, write_movie, write_png
+    from ._cutaway import THESIS_RANGE, Cutaway, annotate, auto_range, colour_bar, scale_caption
+    from ._media import check_movie_formats, contact_sheet, write_frames, write_movie, write_png
     from ._renderer import Renderer, frame_camera, skin_mesh
 
     movies = check_movie_formats([*(["gif"] if gif else []), *(["mp4"] if mp4 else []), *formats])
@@ -189,6 +192,8 @@ def render_run(run_dir: str | Path, out_dir: str | Path, *, size: int = 512, vie
         raise WitherInputError(f"views must be at most 36, got {views}")
     if not (np.isfinite(fps) and fps > 0):
         raise WitherInputError(f"fps must be positive, got {fps}")
+    if isinstance(water_range, str) and water_range != "auto":
+        raise WitherInputError(f"water_range must be (lo, hi), 'auto' or None, got {water_range!r}")
     out = check_output_dir(out_dir, overwrite)
     run = load_run(run_dir)
     frames = run["frames"]
@@ -258,14 +263,19 @@ def render_run(run_dir: str | Path, out_dir: str | Path, *, size: int = 512, vie
                 towards = np.array([1.0, 0.0, 0.0])
             cut = Cutaway.build(frames["rest_nodes"], frames["tets"], cam.target, towards)
             frac = phi / np.maximum(phi_ref, 1e-12)
-            lo, hi = water_range if water_range is not None else auto_range(frac)
+            if isinstance(water_range, str):
+                lo, hi = auto_range(frac)
+            else:
+                lo, hi = (float(v) for v in (THESIS_RANGE if water_range is None else water_range))
             bar = colour_bar(size, lo, hi)
-            cut_frames = [add_side_bar(renderer.render([cut.mesh(positions[i], frac[i], lo, hi)], cam)[0], bar) for i in range(n_rows)]
+            cut_frames = [annotate(renderer.render([cut.mesh(positions[i], frac[i], lo, hi)], cam)[0], lo, hi, bar)
+                          for i in range(n_rows)]
             write_frames(tmp / "cutaway", cut_frames)
             write_png(tmp / "cutaway_sheet.png", contact_sheet([[cut_frames[c] for c in cols]], [labels[c] for c in cols]))
             for m in movies:
                 write_movie(tmp / f"cutaway.{m}", cut_frames, fps)
             written["cutaway_range"] = [lo, hi]
+            written["cutaway_scale"] = scale_caption(lo, hi)
             files += ["cutaway/", "cutaway_sheet.png"] + [f"cutaway.{m}" for m in movies]
         written["files"] = files
         written["setup_s"] = round(t_setup, 3)
