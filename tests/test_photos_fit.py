@@ -120,7 +120,8 @@ def test_bad_inputs_leave_the_folder_alone(experiment, tmp_path, capsys):
     from PIL import Image
 
     small = tmp_path / "small.jpg"
-    Image.open(first).resize((512, 384)).save(small)
+    with Image.open(first) as im:
+        im.resize((512, 384)).save(small)
     broken = tmp_path / "broken.jpg"
     broken.write_bytes(b"not a jpeg")
     blank = tmp_path / "blank.jpg"

@@ -38,6 +38,7 @@ def test_geodesic_sphere_is_a_closed_outward_surface():
     assert (len(v), len(f)) == (362, 720) and m.is_watertight and m.is_winding_consistent and m.volume > 0
 
 
+@pytest.mark.slow  # make validate (85 s beside another worker)
 def test_sphere_wrinkle_wavelength():
     mat = material()
     th = mat.theory

@@ -37,17 +37,12 @@ def check_layout_flags(args) -> None:
         raise WitherInputError(f"--inner must be 0 or more, got {args.inner}")
     if args.cpu_devices is not None and args.cpu_devices < 0:
         raise WitherInputError(f"--cpu-devices must be 0 or more (0: JAX's default), got {args.cpu_devices}")
-    n, pid, coordinator = args.num_processes, args.process_id, args.coordinator
-    if not n or n == 1:
-        if coordinator is not None or pid not in (None, 0):
-            raise WitherInputError("--coordinator and --process-id need --num-processes > 1")
-        return
-    if n < 1:
-        raise WitherInputError(f"--num-processes must be positive, got {n}")
-    if pid is not None and not 0 <= pid < n:
-        raise WitherInputError(f"--process-id must be in 0..{n - 1}, got {pid}")
-    if coordinator is not None and (":" not in coordinator or not coordinator.rsplit(":", 1)[1].isdigit()):
-        raise WitherInputError(f"--coordinator must be host:port, got {coordinator!r}")
+    from wither_jax.batch._distributed import check_processes
+
+    try:
+        check_processes(args.coordinator, args.num_processes, args.process_id)
+    except WitherInputError as e:
+        raise said_with_flags(e) from None
 
 
 def check_out_flags(args) -> None:
@@ -69,9 +64,11 @@ def check_out_flags(args) -> None:
 
 
 def said_with_flags(e: WitherInputError) -> WitherInputError:
-    """A `run_sweep` message with its argument values said as flags (``use chunk=4 or less``: ``use --chunk 4 or less``)."""
+    """A library message with its arguments said as flags (``use chunk=4 or less``: ``use --chunk 4 or
+    less``; ``num_processes must be positive``: ``--num-processes must be positive``)."""
     flags = {"chunk": "--chunk", "memory_gb": "--memory-gb"}
     text = re.sub(r"(?<![\w./-])(chunk|memory_gb)=(\S+?)(?=[\s,;)]|$)", lambda m: f"{flags[m[1]]} {m[2]}", str(e))
+    text = re.sub(r"(?<![\w./-])(coordinator|num_processes|process_id)\b", lambda m: "--" + m[1].replace("_", "-"), text)
     return WitherInputError(text.replace("resume=True", "--resume"))
 
 

@@ -50,6 +50,29 @@ def set_cpu_devices(n: int | str | None) -> None:
             raise WitherInputError(f"cannot set the number of CPU devices now: {e}") from None
 
 
+def check_processes(coordinator: str | None, num_processes: int | None, process_id: int | None) -> bool:
+    """Check a multi-process layout (the arguments of `initialize`) before any work.
+
+    Returns:
+        True for a multi-process job, False for a single process.
+
+    Raises:
+        WitherInputError: a coordinator or process id without ``num_processes > 1``, a
+            negative count, an id out of range, or a coordinator that is not ``host:port``.
+    """
+    if not num_processes or num_processes == 1:
+        if coordinator is not None or process_id not in (None, 0):
+            raise WitherInputError("coordinator and process_id need num_processes > 1")
+        return False
+    if num_processes < 1:
+        raise WitherInputError(f"num_processes must be positive, got {num_processes}")
+    if process_id is not None and not 0 <= process_id < num_processes:
+        raise WitherInputError(f"process_id must be in 0..{num_processes - 1}, got {process_id}")
+    if coordinator is not None and (":" not in coordinator or not coordinator.rsplit(":", 1)[1].isdigit()):
+        raise WitherInputError(f"coordinator must be host:port, got {coordinator!r}")
+    return True
+
+
 def initialize(coordinator: str | None, num_processes: int | None, process_id: int | None) -> tuple[int, int]:
     """Join a multi-process job (``jax.distributed.initialize``), or stay alone.
 
@@ -65,16 +88,8 @@ def initialize(coordinator: str | None, num_processes: int | None, process_id: i
     """
     import jax
 
-    if not num_processes or num_processes == 1:
-        if coordinator is not None or process_id not in (None, 0):
-            raise WitherInputError("coordinator and process_id need num_processes > 1")
+    if not check_processes(coordinator, num_processes, process_id):
         return 0, 1
-    if num_processes < 1:
-        raise WitherInputError(f"num_processes must be positive, got {num_processes}")
-    if process_id is not None and not 0 <= process_id < num_processes:
-        raise WitherInputError(f"process_id must be in 0..{num_processes - 1}, got {process_id}")
-    if coordinator is not None and (":" not in coordinator or not coordinator.rsplit(":", 1)[1].isdigit()):
-        raise WitherInputError(f"coordinator must be host:port, got {coordinator!r}")
     if not jax.distributed.is_initialized():
         jax.distributed.initialize(coordinator_address=coordinator, num_processes=num_processes, process_id=process_id)
     return jax.process_index(), jax.process_count()
