@@ -40,13 +40,13 @@ demo: $(STAMP)
 
 # make test: everything but the long validations (<= 10 min on 2 cores: two workers, each module's
 # fixtures built once);
-# make validate: the long validations (slow-marked, ~40 min: docs/validation.md);
+# make validate: the long validations (slow-marked, ~10 min with two workers: docs/validation.md);
 # make check: the quick unit tests, for development (<= 2 min).
 test: $(STAMP)
 	$(PY) -m pytest -q -n 2 --dist loadscope -m "not slow"
 
 validate: $(STAMP)
-	$(PY) -m pytest -q -m slow
+	$(PY) -m pytest -q -n 2 --dist loadscope -m slow -rxX
 
 CHECK_TESTS := layering ruff model parameter_table jaxtyping_hook transpiration diffusion crank camera soft_target \
 	uncertainty fit_targets shell_mesh shell_measure tetgen skin_geometry wrinkle_map fruit_presets polar

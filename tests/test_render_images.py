@@ -126,7 +126,7 @@ def test_cutaway_section_is_flat_with_smooth_water_colours(scene):
     assert len(cols_n) > 0.3 * SIZE  # the section spans the fruit's middle
     step_n, step_o = np.abs(np.diff(rgb_n, axis=0)).max(1), np.abs(np.diff(rgb_o, axis=0)).max(1)
     distinct_n, distinct_o = len(np.unique(rgb_n, axis=0)), len(np.unique(rgb_o, axis=0))
-    # Measured (384 px, llvmpipe): sliced max step 3, ~90 distinct colours; staircase max step ~100, ~20 colours.
+    # Measured (384 px, llvmpipe, 175 px of row): sliced max step 2, 92 distinct colours; staircase 62 and 25.
     assert step_n.max() <= 8, step_n.max()
     assert step_o.max() > 3 * step_n.max()
     assert distinct_n > 2 * distinct_o, (distinct_n, distinct_o)
@@ -134,7 +134,7 @@ def test_cutaway_section_is_flat_with_smooth_water_colours(scene):
     def residual(z, cols):
         fit = np.polyfit(cols, 1.0 / z, 1)
         return np.abs(np.polyval(fit, cols) - 1.0 / z).max() / np.abs(1.0 / z).mean()
-    assert residual(z_n, cols_n) < 1e-3
+    assert residual(z_n, cols_n) < 1e-3  # measured 1.4e-7 (float32 depth); the staircase 2.1e-2
     assert residual(z_o, cols_o) > 10 * residual(z_n, cols_n)
 
 

@@ -17,7 +17,7 @@ def register(sub) -> None:
     p.add_argument("--mp4", action="store_true", help="write MP4 movies (needs imageio-ffmpeg)")
     p.add_argument("--format", default="", metavar="LIST", help="movie formats as a comma list (gif,mp4); frames are always PNG")
     p.add_argument("--cutaway", action="store_true", help="also render the tet mesh cut open, coloured by water")
-    p.add_argument("--water-range", default=None, metavar="LO,HI", help="cut-away colour scale in %% of the initial water (default: from the run; thesis: 0,100)")
+    p.add_argument("--water-range", default=None, metavar="LO,HI", help="cut-away colour scale in %% of the initial water (default: 0,100, the thesis's scale; any other range is written on the image)")
     p.add_argument("--fps", type=float, default=8.0, help="movie frame rate (default: 8)")
     p.add_argument("--surface", default=None, help="skin OBJ with UVs (default: the run's surface)")
     p.add_argument("--fresh", default=None, help="fresh skin colour texture (with --withered)")

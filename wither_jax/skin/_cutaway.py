@@ -61,14 +61,24 @@ def colour_bar(height: int, lo: float = 0.0, hi: float = 1.0, width: int | None 
     cmap = ListedColormap(water_colours(grid, lo, hi))
     ax.imshow(grid[::-1, None], aspect="auto", cmap=cmap, extent=(0, 1, 100 * lo, 100 * hi))
     ax.set_xticks([])
-    ax.set_yticks(np.linspace(100 * lo, 100 * hi, 5))
-    ax.set_yticklabels([f"{v:.3g}" for v in np.linspace(100 * lo, 100 * hi, 5)])
+    ax.set_yticks(ticks := _bar_ticks(100 * lo, 100 * hi))
+    ax.set_yticklabels([f"{v:g}" for v in ticks])
     ax.yaxis.tick_right()
     ax.tick_params(labelsize=max(6, height // 60))
     ax.set_title("water %", fontsize=max(6, height // 55))
     fig.canvas.draw()
     img = np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
     return img
+
+
+def _bar_ticks(lo: float, hi: float) -> np.ndarray:
+    """Round tick values between ``lo`` and ``hi`` (percent), both ends included."""
+    from matplotlib.ticker import MaxNLocator
+
+    inner = MaxNLocator(nbins=4, steps=[1, 2, 2.5, 5, 10]).tick_values(lo, hi)
+    step = inner[1] - inner[0] if len(inner) > 1 else hi - lo
+    inner = inner[(inner > lo + 0.4 * step) & (inner < hi - 0.4 * step)]
+    return np.round(np.concatenate([[lo], inner, [hi]]), 6)
 
 
 def auto_range(fractions: np.ndarray) -> tuple[float, float]:
