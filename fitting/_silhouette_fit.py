@@ -887,13 +887,12 @@ def fit_silhouettes(
     offsets, offset_stats = _offset_report(fspace, np.asarray(result.x, np.float64), se, corr)
     poses, pose_stats = _pose_report(fspace, np.asarray(result.x, np.float64), se)
     if "loss_field" in space.names:
-        warnings.append("loss_field intervals leave out the fit mesh's own error: across meshes a planted cut's "
-                        "multiplier fell outside them (benchmarks/RESULTS.md)")
+        warnings.append("loss_field intervals leave out the fit mesh's own error: they do not cover the mesh-to-mesh "
+                        "spread (benchmarks/RESULTS.md, 'Planted cut')")
     if "diffusivity" in space.names:
-        warnings.append("the diffusivity interval leaves out the fit mesh's own error: on the benchmark pear D moved "
-                        "the outline so little (+12 % D: 0.2-0.3 % of its area over 40 days) that fit meshes of the "
-                        "masks' own surface with coarser tets read it 0-8 % low and one sampling the skin more "
-                        "coarsely ~12 % low (benchmarks/RESULTS.md)")
+        warnings.append("the diffusivity interval leaves out the fit mesh's own error: D barely moves the outline, so "
+                        "the fit mesh's resolution biases it by more than the interval (benchmarks/RESULTS.md, "
+                        "'Mesh response of the outline')")
     t_rows, v_rows, m_rows = (np.asarray(a, np.float64) for a in _rows_at(fwd, x))
     n_obs = len(observations)
     stats = {
