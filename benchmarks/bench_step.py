@@ -115,7 +115,7 @@ def bench_solve_scaling(name, reps, warmup, steps=20):
                               dtype="float32")
 
     t0 = time.perf_counter()
-    _shape_solve.amg_hierarchy(model)
+    _shape_solve.solve_constants(model).amg
     setup_s = time.perf_counter() - t0
     cases, iters = {}, {}
     original = _contraction.solve_shape

@@ -29,6 +29,13 @@ from ._simulate_curve import CurveSimulator
 from ._targets import CurveTarget
 
 
+def projected_scale(pred: Float[Array, " n"], values: Float[Array, " n"], weights: Float[Array, " n"]) -> Float[Array, ""]:
+    """The ratio ``a`` minimising ``sum (w (a p - y))^2`` in closed form (variable projection):
+    ``a = sum w^2 y p / sum w^2 p^2``."""
+    w2 = weights**2
+    return jnp.sum(w2 * values * pred) / jnp.sum(w2 * pred * pred)
+
+
 class CurveData(eqx.Module):
     """A target as arrays: times (s), values and weights (1/uncertainty)."""
 
@@ -105,8 +112,7 @@ class CurveObjective(eqx.Module):
         """The size ratio ``a`` for a prediction (1 when not fitted)."""
         if not self.fit_scale:
             return jnp.ones((), pred.dtype)
-        w2 = data.weights**2
-        return jnp.sum(w2 * data.values * pred) / jnp.sum(w2 * pred * pred)
+        return projected_scale(pred, data.values, data.weights)
 
     def residuals(self, x: Float[Array, " p"], data: CurveData) -> Float[Array, " m"]:
         """Weighted residuals (data rows first, then the regulariser rows).

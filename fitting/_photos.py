@@ -33,6 +33,7 @@ from wither_jax import WitherInputError
 from ._calibration import Intrinsics, PhotoPose
 from ._camera import Camera, camera_from_opencv
 from ._manifest import Observation
+from ._silhouette_loss import mask_outline
 
 PHOTO_COLUMNS = ("path", "time_days")
 
@@ -210,12 +211,6 @@ def photo_observations(table: PhotoTable, intrinsics: Intrinsics, poses, masks, 
     return cameras, observations
 
 
-def _outline(mask: np.ndarray) -> np.ndarray:
-    from scipy import ndimage
-
-    return mask & ~ndimage.binary_erosion(mask)
-
-
 def write_fit_overlays(folder, fit, *, scale: int = 3) -> list[Path]:
     """One PNG per observation: the observed mask (grey), its outline (blue) and the fitted
     silhouette's outline (red), at ``scale`` x the fit's pixels; written atomically.
@@ -240,8 +235,8 @@ def write_fit_overlays(folder, fit, *, scale: int = 3) -> list[Path]:
         fitted = np.asarray(s) > 0.5
         rgb = np.full(observed.shape + (3,), 255, np.uint8)
         rgb[observed] = (200, 200, 200)
-        rgb[_outline(observed)] = (40, 90, 255)
-        rgb[_outline(fitted)] = (230, 30, 30)
+        rgb[mask_outline(observed)] = (40, 90, 255)
+        rgb[mask_outline(fitted)] = (230, 30, 30)
         big = np.repeat(np.repeat(rgb, scale, axis=0), scale, axis=1)
         path = folder / f"{o.camera}.png"
         _replace_atomically(path, lambda tmp, im=big: Image.fromarray(im).save(tmp, format="PNG"))

@@ -77,13 +77,18 @@ class Registration:
 
     def frame(self, rest_nodes: np.ndarray) -> np.ndarray:
         """(4, 3) rows ``pivot, e1, e2, axis`` (see the module docstring)."""
-        up = np.asarray(self.axis)
         pivot = np.asarray(rest_nodes, float).mean(axis=0) if self.pivot is None else np.asarray(self.pivot)
-        e1 = np.array([1.0, 0.0, 0.0]) - up[0] * up
-        if np.linalg.norm(e1) < 1e-6:
-            e1 = np.array([0.0, 1.0, 0.0]) - up[1] * up
-        e1 /= np.linalg.norm(e1)
-        return np.stack([pivot, e1, np.cross(up, e1), up])
+        return np.concatenate([pivot[None], axis_frame(self.axis)])
+
+
+def axis_frame(axis) -> np.ndarray:
+    """(3, 3) rows ``e1, e2, axis``: an orthonormal frame whose ``e1`` is board x made perpendicular to the (unit) ``axis``."""
+    up = np.asarray(axis, float) / np.linalg.norm(axis)
+    e1 = np.array([1.0, 0.0, 0.0]) - up[0] * up
+    if np.linalg.norm(e1) < 1e-6:
+        e1 = np.array([0.0, 1.0, 0.0]) - up[1] * up
+    e1 /= np.linalg.norm(e1)
+    return np.stack([e1, np.cross(up, e1), up])
 
 
 def apply_pose(points: Float[Array, "V 3"], pose: Float[Array, "4"], frame: Float[ArrayLike, "4 3"]) -> Float[Array, "V 3"]:
@@ -158,7 +163,7 @@ def initial_registration(cameras: dict, observations, reference_time_s: float | 
         if len(obs) < 2:
             raise WitherInputError(f"only one view at t = {t / 86400:g} d: registering a day needs at least two")
     centre = {t: triangulate_centroid([cameras[o.camera] for o in obs], [o.mask for o in obs]) for t, obs in by_time.items()}
-    frame = Registration((), axis=axis).frame(np.zeros((1, 3)))
+    frame = axis_frame(axis)
     times = sorted(t for t in by_time if t != ref)
-    start = [(0.0, *(1e3 * (centre[t] - centre[ref]) @ frame[1:].T)) for t in times]
+    start = [(0.0, *(1e3 * frame @ (centre[t] - centre[ref]))) for t in times]
     return Registration(tuple(times), tuple(start), axis=axis, pivot=pivot)

@@ -18,10 +18,10 @@ import dataclasses
 import json
 import math
 import os
-import platform
 from pathlib import Path
 
 import numpy as np
+import wither_jax as wj
 
 from ._parameters import PARAMETERS
 from ._targets import TIME_UNITS
@@ -175,15 +175,7 @@ def analyse(objective, data, result, *, jac_mode: str | None = None) -> FitRepor
 
 def versions() -> dict:
     """Versions of Python and the packages a fit depends on."""
-    from importlib.metadata import PackageNotFoundError, version
-
-    out = {"python": platform.python_version()}
-    for pkg in ("wither-jax", "jax", "jaxlib", "equinox", "optimistix", "numpy", "scipy"):
-        try:
-            out[pkg] = version(pkg)
-        except PackageNotFoundError:
-            pass
-    return out
+    return wj.package_versions(("wither-jax", "jax", "jaxlib", "equinox", "optimistix", "numpy", "scipy"))
 
 
 def _clean(v):

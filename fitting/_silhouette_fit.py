@@ -78,13 +78,14 @@ from jaxtyping import Array, Float
 from wither_jax import WitherInputError
 
 from ._camera import Camera
+from ._objective import projected_scale
 from ._parameters import ParameterSpace
 from ._patches import SkinPatches, make_patches, smoothness_residuals
 from ._raster import edge_adjacency, soft_silhouette, tile_pairs
 from ._registration import POSE_COMPONENTS, Registration, apply_pose
 from ._report import FitReport, agg_subplots, parameter_intervals, solver_stats
 from ._uncertainty import Z95, cluster_meat, covariance, gauss_newton_uncertainty, standard_errors
-from ._silhouette_loss import boundary_distance_map, soft_target
+from ._silhouette_loss import boundary_distance_map, mask_outline, soft_target
 
 
 class SilhouetteData(eqx.Module):
@@ -287,7 +288,7 @@ class SilhouetteObjective(eqx.Module):
                                cull_backfaces=self.cull_backfaces, autodiff=autodiff, aggregate=self.aggregate,
                                adjacency=self.adjacency)
 
-    def map_by_camera(self, make_fn, per_obs):
+    def map_by_image_size(self, make_fn, per_obs):
         """``make_fn(max_pairs)(per_obs[i], camera_i)`` for every observation ``i``, traced once per
         image size: a `jax.lax.map` over the observations whose cameras have that size, the
         cameras among its inputs (so 48 photos of one phone compile one rasterisation, not 48;
@@ -319,9 +320,11 @@ class SilhouetteObjective(eqx.Module):
 
     def silhouettes(self, x) -> list:
         """Soft silhouettes at ``x``, one per observation (each moved by its local nuisances in ``x``)."""
-        curve = self._curve(x)
+        return self._silhouettes_of(self._curve(x), x)
+
+    def _silhouettes_of(self, curve, x) -> list:
         make = lambda mp: (lambda a, cam: self._soft(a[0], cam, a[1], self.autodiff, mp))  # noqa: E731
-        return self.map_by_camera(make, self._per_obs(curve, x))
+        return self.map_by_image_size(make, self._per_obs(curve, x))
 
     def _rows(self, i: int, s, data: SilhouetteData):
         """Observation ``i``'s data rows and (contour_weight > 0) contour rows of silhouette ``s``."""
@@ -339,8 +342,7 @@ class SilhouetteObjective(eqx.Module):
         """The mesh-to-fruit mass ratio ``a`` (variable projection, as `CurveObjective.scale`; 1 if not fitted)."""
         if not self.fit_mass_scale:
             return jnp.ones((), pred.dtype)
-        w2 = data.mass_weights ** 2
-        return jnp.sum(w2 * data.mass_kg * pred) / jnp.sum(w2 * pred * pred)
+        return projected_scale(pred, data.mass_kg, data.mass_weights)
 
     def mass_rows(self, pred, data: SilhouetteData):
         """``w_i (a m_i - y_i)`` of the scale readings, or None without readings."""
@@ -359,11 +361,15 @@ class SilhouetteObjective(eqx.Module):
 
     def plain_residuals(self, x: Float[Array, " p"], data: SilhouetteData) -> Float[Array, " m"]:
         """`residuals` without the structured forward-mode rule (plain JAX through everything)."""
+        return self.residuals_and_silhouettes(x, data)[0]
+
+    def residuals_and_silhouettes(self, x: Float[Array, " p"], data: SilhouetteData) -> tuple[Float[Array, " m"], list]:
+        """`plain_residuals` and the soft silhouettes they came from (one rollout)."""
         curve = self._curve(x)
-        make = lambda mp: (lambda a, cam: self._soft(a[0], cam, a[1], self.autodiff, mp))  # noqa: E731
-        sil = self.map_by_camera(make, self._per_obs(curve, x))
-        return self._assemble([self._rows(i, s, data) for i, s in enumerate(sil)], self._prior(x),
-                              self.mass_rows(self.mass_predicted(curve, data), data))
+        sil = self._silhouettes_of(curve, x)
+        r = self._assemble([self._rows(i, s, data) for i, s in enumerate(sil)], self._prior(x),
+                           self.mass_rows(self.mass_predicted(curve, data), data))
+        return r, sil
 
     def residuals(self, x: Float[Array, " p"], data: SilhouetteData) -> Float[Array, " m"]:
         """Per-pixel residuals of every observation (then contour, scale-reading and regulariser rows).
@@ -384,7 +390,7 @@ class SilhouetteObjective(eqx.Module):
         """(m, space.n_nuisance) derivative of the residuals w.r.t. the offsets and poses (dense; for reports)."""
         curve = self._curve(x)
         make = lambda mp: (lambda a, cam: jax.jacfwd(lambda loc: self._soft(a[0], cam, loc, "forward", mp))(a[1]))  # noqa: E731
-        jacs = self.map_by_camera(make, self._per_obs(curve, x))
+        jacs = self.map_by_image_size(make, self._per_obs(curve, x))
         n, p = self.space.n_nuisance, self.space.n_physics
         per_obs = []
         for i in range(len(self.cam_index)):
@@ -531,7 +537,7 @@ def _structured_residuals_jvp(primals, tangents, *, objective, data):
             return pos[lo], dpos[:, lo], loc
         return (1.0 - w) * pos[lo] + w * pos[hi], (1.0 - w) * dpos[:, lo] + w * dpos[:, hi], loc
 
-    sils = objective.map_by_camera(make, [at(i) for i in range(len(objective.cam_index))])
+    sils = objective.map_by_image_size(make, [at(i) for i in range(len(objective.cam_index))])
     per_obs = []
     for i in range(len(objective.cam_index)):
         s, ds = sils[i]
@@ -583,6 +589,11 @@ def silhouette_data(cameras: dict, observations, dtype, *, sigma: float | None =
 @eqx.filter_jit
 def _soft_all(objective, x):
     return objective.silhouettes(x)
+
+
+@eqx.filter_jit
+def _residuals_and_silhouettes(objective, x, data):
+    return objective.residuals_and_silhouettes(x, data)
 
 
 @eqx.filter_jit
@@ -831,10 +842,9 @@ def fit_silhouettes(
     mass_stats = {"fitted": False}
     if mass is not None:
         # The silhouettes' noise from the masks-alone fit, then the joint fit from there.
-        x1 = jnp.asarray(result.x, dtype)
-        r1 = np.asarray(evaluate(dataclasses.replace(objective, autodiff="forward"), x1, data, "fwd")["residuals"], np.float64)
-        n_inf = _informative_pixels(_soft_all(dataclasses.replace(objective, autodiff="forward"), x1), data)
-        r1 = r1[: len(r1) - objective.n_extra]
+        r1, sil1 = _residuals_and_silhouettes(dataclasses.replace(objective, autodiff="forward"), jnp.asarray(result.x, dtype), data)
+        r1 = np.asarray(r1, np.float64)[: r1.shape[0] - objective.n_extra]
+        n_inf = _informative_pixels([np.asarray(s) for s in sil1], data)
         sigma_s = math.sqrt(float(r1 @ r1) / max(n_inf - fspace.size, 1))
         sigma_m = (np.asarray(mass.sigma, np.float64) if mass.sigma is not None
                    else np.full(mass.n, 5e-4 if mass_sigma_kg is None else float(mass_sigma_kg)))
@@ -934,12 +944,10 @@ def fit_silhouettes(
 
 def _informative_pixels(silhouettes, data: SilhouetteData) -> int:
     """Pixels that carry information: the soft prediction or the mask's outline within the boundary band."""
-    from scipy import ndimage
-
     n = 0
     for s, m in zip(silhouettes, data.masks):
-        s, m = np.asarray(s), np.asarray(m) > 0.5
-        n += int((((s > 0.01) & (s < 0.99)) | (m ^ ndimage.binary_erosion(m))).sum())
+        s = np.asarray(s)
+        n += int((((s > 0.01) & (s < 0.99)) | mask_outline(np.asarray(m) > 0.5)).sum())
     return n
 
 

@@ -55,6 +55,12 @@ def soft_iou_loss(pred: Float[ArrayLike, "H W"], target: Float[ArrayLike, "H W"]
     return jnp.where(ok, 1.0 - inter / jnp.where(ok, union, 1.0), 0.0)
 
 
+def mask_outline(mask: Bool[ArrayLike, "H W"]) -> Bool[np.ndarray, "H W"]:
+    """The mask's boundary pixels: on the mask, with a 4-neighbour off it (NumPy)."""
+    m = np.asarray(mask).astype(bool)
+    return m & ~ndimage.binary_erosion(m)
+
+
 def boundary_distance_map(target: Bool[ArrayLike, "H W"]) -> Float[np.ndarray, "H W"]:
     """Distance to the target, outside it, normalised by the image diagonal (NumPy, call outside jit).
 

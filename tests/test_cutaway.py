@@ -7,7 +7,8 @@ import pytest
 from scipy.spatial import ConvexHull
 
 from _meshes import orient_positive, sphere_mesh
-from wither_jax.skin._cutaway import Cutaway, annotate, node_values, scale_caption, water_colours
+from wither_jax.skin._cutaway import Cutaway, annotate, scale_caption, water_colours
+from wither_jax.skin._skin_water import tet_to_node_matrix
 
 _EDGES = list(itertools.combinations(range(4), 2))
 
@@ -141,8 +142,8 @@ def test_water_is_interpolated_along_the_cut_edges():
     p = x[tets]
     vol = np.abs(np.einsum("ij,ij->i", p[:, 1] - p[:, 0], np.cross(p[:, 2] - p[:, 0], p[:, 3] - p[:, 0]))) / 6
     nv = np.array([np.average(frac[np.any(tets == i, 1)], weights=vol[np.any(tets == i, 1)]) for i in range(len(x))])
-    np.testing.assert_allclose(node_values(tets, cut.volumes, frac, len(x)), nv, rtol=1e-12)
-    w = cut.vertex_water(frac, len(x))
+    np.testing.assert_allclose(tet_to_node_matrix(x, tets) @ frac, nv, rtol=1e-12)
+    w = cut.vertex_water(frac)
     s = (x - point) @ n
     for (a, b), value in zip(cut.edges[np.unique(cut.section)], w[np.unique(cut.section)]):
         if a == b:

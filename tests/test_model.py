@@ -113,9 +113,6 @@ def test_solve_constants_are_built_once_per_model(sphere_1k):
     constants = solve_constants(model)
     assert solve_constants(model) is constants
     assert constants.amg is constants.amg
-    from wither_jax import _shape_solve as ss
-
-    assert ss.stiffness_matrix(model) is constants.stiffness and ss.amg_hierarchy(model) is constants.amg
     assert constants.stiffness.shape == (model.n_nodes,) * 2 and constants.grads.shape == (model.n_tets, 4, 3)
     assert not constants.diag.flags.writeable
     # the constants take no part in the content hash

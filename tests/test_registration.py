@@ -134,7 +134,8 @@ def test_recovers_planted_poses_and_rate_jointly_with_scale_readings(case):
         got = fit.poses[t]
         entry = next(e for e in fit.report.stats["poses"]["times"] if e["time_s"] == t)
         print("day", t / DAY, "fitted", np.round(got, 3), "planted", planted, "yaw ci95", entry["ci95"]["yaw_deg"])
-        # A turn of the 64^2 oval moves its outline by ~0.1 px a degree: measured errors up to 0.61 deg.
+        # The bound (1 deg). A turn of the 64^2 oval moves its outline by ~0.1 px a degree:
+        # measured errors up to 0.61 deg over two runs of this fit.
         assert abs(got[0] - planted[0]) < 1.0
         np.testing.assert_allclose(got[1:], planted[1:], atol=0.3)
         lo, hi = entry["ci95"]["yaw_deg"]

@@ -77,7 +77,8 @@ def run(args) -> int:
         mass = fitting.load_curve(args.mass)
         if mass.quantity != "mass_kg":
             raise WitherInputError(f"{args.mass}: the scale readings need a mass column (mass_g or mass_kg), not a volume")
-    size_m = _fruit_size(args, fruit_from_flags(args))
+    preset = fruit_from_flags(args)  # before any compute: an unknown fruit is refused here
+    size_m = _fruit_size(args, preset)
 
     t0 = time.perf_counter()
     n = len(table.paths)
@@ -99,7 +100,7 @@ def run(args) -> int:
     hull = fitting.visual_hull([masks[k] for k in rest], i, [cal.photos[k] for k in rest], names=[str(table.paths[k]) for k in rest])
     say(f"rest mesh: visual hull of {len(rest)} views, {hull.volume * 1e6:.1f} ml")
     if mass is not None:  # before the meshing: wrong units are refused at once
-        fitting.check_mass_units(float(mass.values[0]), float(hull.volume), float(fruit_from_flags(args).density), str(args.mass))
+        fitting.check_mass_units(float(mass.values[0]), float(hull.volume), float(preset.density), str(args.mass))
 
     with atomic_output_dir(out, args.overwrite) as tmp:
         (tmp / "rest_mesh").mkdir()

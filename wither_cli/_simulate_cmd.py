@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import math
-import platform
 import time
 from pathlib import Path
 
 from wither_jax._errors import WitherInputError
 from wither_jax._parameter_table import PARAMETERS, ParameterError, check_parameters
+from wither_jax._run_files import package_versions
 from ._output import atomic_output_dir, check_output_dir
 
 # wither_jax.CONTRACTIONS, spelled out so that parsing flags does not import jax.
@@ -219,18 +219,6 @@ def echo_inputs(args, params) -> dict:
     return out
 
 
-def _versions() -> dict:
-    from importlib.metadata import PackageNotFoundError, version
-
-    out = {"python": platform.python_version()}
-    for pkg in ("wither-jax", "jax", "jaxlib", "equinox", "numpy", "trimesh", "pytetwild"):
-        try:
-            out[pkg] = version(pkg)
-        except PackageNotFoundError:
-            pass
-    return out
-
-
 def run(args) -> int:
     import numpy as np
 
@@ -319,7 +307,7 @@ def run(args) -> int:
         "skin": shell.summary if shell is not None else {"model": "texture"},
         "ms_per_step": timing.get("ms_per_step"),
         "wall_s": wall,
-        "versions": _versions(),
+        "versions": package_versions(("wither-jax", "jax", "jaxlib", "equinox", "numpy", "trimesh", "pytetwild")),
     }
     with atomic_output_dir(out, args.overwrite) as tmp:
         write_run(tmp, model, curve, summary, shell=shell)

@@ -11,6 +11,7 @@ Five lines from mesh to curve::
 
 from ._errors import WitherInputError as WitherInputError
 from ._fruits import Fruit as Fruit, builtin_fruits as builtin_fruits, load_fruit as load_fruit
+from ._run_files import package_versions as package_versions
 from ._loading import default_apple_path as default_apple_path, load_default_apple as load_default_apple, load_model as load_model
 from ._geometry import face_areas as face_areas, tet_volumes as tet_volumes
 from ._observables import Observables as Observables, observe as observe

@@ -19,6 +19,20 @@ from ._errors import WitherInputError
 from ._rollout import Curve
 from ._topology import Model
 
+def package_versions(packages) -> dict:
+    """``{"python": ..., package: version}`` for the installed ones of ``packages`` (for summaries and fit.json)."""
+    import platform
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = {"python": platform.python_version()}
+    for pkg in packages:
+        try:
+            out[pkg] = version(pkg)
+        except PackageNotFoundError:
+            pass
+    return out
+
+
 def check_output_dir(out: str | Path, overwrite: bool) -> Path:
     """Refuse an existing output folder unless ``overwrite`` (call it before any work)."""
     out = Path(out)

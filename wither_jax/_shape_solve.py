@@ -191,7 +191,6 @@ class SolveConstants:
         return levels, 0.5 * (inv + inv.T), (c, total)
 
 
-
 def solve_constants(model: Model) -> SolveConstants:
     """The `SolveConstants` of ``model``: built on first use, then kept on the instance.
 
@@ -204,20 +203,6 @@ def solve_constants(model: Model) -> SolveConstants:
         constants = SolveConstants(model)
         object.__setattr__(model, "_solve_constants", constants)  # a cache, not a field: Model stays frozen
     return constants
-
-def stiffness_matrix(model: Model) -> sp.csr_matrix:
-    """The scalar P1 Laplacian ``sum_t V0_t grad N_a . grad N_b`` (N, N), SciPy CSR, float64 (built once per model)."""
-    return solve_constants(model).stiffness
-
-
-def amg_hierarchy(model: Model):
-    """``model``'s AMG hierarchy (`SolveConstants.amg`), set up once per model."""
-    return solve_constants(model).amg
-
-
-def _stiffness_ell(model: Model):
-    """``model``'s Laplacian as `_ell` padded rows (`SolveConstants.stiffness_ell`)."""
-    return solve_constants(model).stiffness_ell
 
 
 def _spmv(ell, x, dtype):

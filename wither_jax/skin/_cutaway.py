@@ -21,9 +21,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse as sp
 
-# Faces of a positively oriented tet, wound outward (as in the core's _topology).
-_TET_FACES = np.array([[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]])
+from .._topology import face_table
+from ._skin_water import tet_to_node_matrix
 
 THESIS_RANGE = (0.0, 1.0)
 
@@ -135,33 +136,10 @@ def annotate(image: np.ndarray, lo: float = 0.0, hi: float = 1.0, bar: np.ndarra
     return np.concatenate([out, strip[:, : out.shape[1]]], axis=0)
 
 
-def node_values(tets: np.ndarray, volumes: np.ndarray, values: np.ndarray, n_nodes: int) -> np.ndarray:
-    """Per-tet values averaged onto the nodes, weighted by the tets' (rest) volumes.
-
-    Arguments:
-        tets: (T, 4). volumes: (T,). values: (T,). n_nodes: N.
-
-    Returns:
-        (N,) float64 (0 at a node in no tet).
-    """
-    idx = np.asarray(tets).ravel()
-    w = np.repeat(np.asarray(volumes, np.float64), 4)
-    num = np.bincount(idx, weights=w * np.repeat(np.asarray(values, np.float64), 4), minlength=n_nodes)
-    den = np.bincount(idx, weights=w, minlength=n_nodes)
-    return num / np.maximum(den, 1e-300)
-
-
-def _triangle_area2(x: np.ndarray, tris: np.ndarray) -> np.ndarray:
-    """Twice the areas (and the normals, unnormalised) of triangles ``tris`` over points ``x``."""
+def _face_normals(x: np.ndarray, tris: np.ndarray) -> np.ndarray:
+    """Unnormalised normals of triangles ``tris`` over points ``x`` (their lengths: twice the areas)."""
     p = x[tris]
-    c = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
-    return c
-
-
-def _boundary_faces(tets: np.ndarray) -> np.ndarray:
-    faces = tets[:, _TET_FACES].reshape(-1, 3)
-    _, inverse, counts = np.unique(np.sort(faces, axis=1), axis=0, return_inverse=True, return_counts=True)
-    return faces[counts[inverse.ravel()] == 1]
+    return np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
 
 
 @dataclass(frozen=True)
@@ -178,7 +156,9 @@ class Cutaway:
         section: (S, 3) vertex ids of the section's triangles, wound towards the removed side.
         surface: (K, 3) vertex ids of the clipped outer surface's triangles, wound outward.
         kept: (T,) bool, tets with some volume on the kept side.
-        tets: (T, 4) the tet mesh. volumes: (T,) rest volumes (to average water onto the nodes).
+        water_matrix: sparse (M, T): vertex water = ``water_matrix @`` tet water (tet values
+            averaged onto the nodes by rest volume, `tet_to_node_matrix`, then interpolated
+            along the edges).
     """
 
     edges: np.ndarray
@@ -186,8 +166,7 @@ class Cutaway:
     section: np.ndarray
     surface: np.ndarray
     kept: np.ndarray
-    tets: np.ndarray
-    volumes: np.ndarray
+    water_matrix: object
 
     @classmethod
     def build(cls, rest_nodes, tets, point, normal) -> "Cutaway":
@@ -230,7 +209,7 @@ class Cutaway:
         section_keys = np.concatenate(polys) if polys else np.zeros((0, 3, 2), np.int64)
 
         # The outer surface clipped to the kept side, its winding kept.
-        bf = _boundary_faces(tets)
+        bf = face_table(tets)[0]
         gb = gone[bf]
         cb = gb.sum(1)
         surf = [np.stack([np.stack([bf[cb == 0][:, i]] * 2, -1) for i in range(3)], 1)]
@@ -273,7 +252,7 @@ class Cutaway:
 
         def keep_good(tris, toward=None):
             tris = tris[(tris[:, 0] != tris[:, 1]) & (tris[:, 1] != tris[:, 2]) & (tris[:, 0] != tris[:, 2])]
-            c = _triangle_area2(pos, tris)
+            c = _face_normals(pos, tris)
             ok = np.linalg.norm(c, axis=1) > tiny
             tris, c = tris[ok], c[ok]
             if toward is not None:
@@ -281,11 +260,10 @@ class Cutaway:
                 tris[flip] = tris[flip][:, [0, 2, 1]]
             return tris
 
-        from .._topology import signed_volumes
-
-        volumes = np.abs(np.asarray(signed_volumes(x, tets), np.float64))
-        return cls(uniq2, t2, keep_good(section, n), keep_good(surface), (d[tets] < 0).any(1),
-                   tets, volumes)
+        m = len(uniq2)
+        along = sp.csr_matrix((np.concatenate([1 - t2, t2]), (np.tile(np.arange(m), 2), uniq2.T.ravel())), shape=(m, len(x)))
+        water = sp.csr_matrix(along @ tet_to_node_matrix(x, tets))
+        return cls(uniq2, t2, keep_good(section, n), keep_good(surface), (d[tets] < 0).any(1), water)
 
     def vertices(self, positions: np.ndarray) -> np.ndarray:
         """(M, 3) vertex positions for node positions (N, 3)."""
@@ -293,11 +271,9 @@ class Cutaway:
         a, b = self.edges.T
         return (1 - self.t)[:, None] * x[a] + self.t[:, None] * x[b]
 
-    def vertex_water(self, fraction: np.ndarray, n_nodes: int) -> np.ndarray:
-        """(M,) water at the vertices: tet values averaged onto the nodes, then interpolated along the edges."""
-        nv = node_values(self.tets, self.volumes, fraction, n_nodes)
-        a, b = self.edges.T
-        return (1 - self.t) * nv[a] + self.t * nv[b]
+    def vertex_water(self, fraction: np.ndarray) -> np.ndarray:
+        """(M,) water at the vertices (`water_matrix` @ the (T,) tet water)."""
+        return self.water_matrix @ np.asarray(fraction, np.float64)
 
     def mesh(self, positions: np.ndarray, fraction: np.ndarray, lo: float = 0.0, hi: float = 1.0):
         """A water-coloured pyrender mesh for one frame: the flat section and the clipped surface.
@@ -311,19 +287,19 @@ class Cutaway:
         import pyrender
 
         x = self.vertices(positions)
-        srgb = water_colours(self.vertex_water(fraction, len(positions)), lo, hi)
+        srgb = water_colours(self.vertex_water(fraction), lo, hi)
         linear = np.concatenate([np.asarray(colour.models.eotf_sRGB(srgb)), np.ones((len(x), 1))], 1)  # pyrender: linear
         material = pyrender.MetallicRoughnessMaterial(baseColorFactor=np.ones(4), metallicFactor=0.0, roughnessFactor=0.9)
         prims = []
         # The section: one normal per face (flat, as it is at rest); the surface: smooth vertex normals.
         if len(self.section):
-            fn = _triangle_area2(x, self.section)
+            fn = _face_normals(x, self.section)
             fn /= np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-300)
             corners = self.section.ravel()
             prims.append(pyrender.Primitive(positions=x[corners].astype(np.float32), normals=np.repeat(fn, 3, 0).astype(np.float32),
                                             color_0=linear[corners].astype(np.float32), material=material))
         if len(self.surface):
-            fn = _triangle_area2(x, self.surface)  # area-weighted
+            fn = _face_normals(x, self.surface)  # area-weighted
             vn = np.zeros_like(x)
             for k in range(3):
                 np.add.at(vn, self.surface[:, k], fn)

@@ -115,11 +115,25 @@ def tet_to_vertex_matrix(rest_nodes: np.ndarray, tets: np.ndarray, embedding) ->
     """
     import scipy.sparse as sp
 
+    return sp.csr_matrix(embedding.node_weights(tets, len(rest_nodes)) @ tet_to_node_matrix(rest_nodes, tets))
+
+
+def tet_to_node_matrix(rest_nodes: np.ndarray, tets: np.ndarray) -> "object":
+    """Sparse (N, T) matrix of the rest-volume-weighted mean of the tets at each node.
+
+    Arguments:
+        rest_nodes: (N, 3).
+        tets: (T, 4).
+
+    Returns:
+        ``scipy.sparse.csr_matrix`` A, node values = A @ tet values (rows sum to 1; a node in no tet: 0).
+    """
+    import scipy.sparse as sp
+
     from .._topology import signed_volumes
 
     tets = np.asarray(tets)
     vol = np.abs(signed_volumes(np.asarray(rest_nodes, np.float64), tets))
     n = len(rest_nodes)
     a = sp.csr_matrix((np.repeat(vol, 4), (tets.ravel(), np.repeat(np.arange(len(tets)), 4))), shape=(n, len(tets)))
-    a = sp.diags(1.0 / np.maximum(np.asarray(a.sum(1)).ravel(), 1e-300)) @ a
-    return sp.csr_matrix(embedding.node_weights(tets, n) @ a)
+    return sp.csr_matrix(sp.diags(1.0 / np.maximum(np.asarray(a.sum(1)).ravel(), 1e-300)) @ a)
