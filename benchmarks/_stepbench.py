@@ -5,16 +5,13 @@ from __future__ import annotations
 import os
 import platform
 import statistics
-import sys
 import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 CACHE = Path(__file__).resolve().parent / ".cache"  # gitignored (its own .gitignore)
-sys.path.insert(0, str(ROOT / "tests"))
-sys.path.insert(0, str(Path(__file__).resolve().parent / "peers"))
 
-from _meshes import replicate, sphere_mesh  # noqa: E402
+from data_synthetic.sphere_meshes import replicate, sphere_mesh  # noqa: E402
 
 RADIUS = 0.035
 # (icosphere subdivisions, fTetWild edge_length_fac) -> approximate tet count

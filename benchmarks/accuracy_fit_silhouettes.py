@@ -15,7 +15,6 @@ where the masks' noise no longer hides each fit mesh's own offset.
 """
 
 import argparse
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -29,8 +28,7 @@ import numpy as np  # noqa: E402
 import fitting  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "data_synthetic"))
-import make_silhouette_targets as mst  # noqa: E402
+from data_synthetic import make_silhouette_targets as mst  # noqa: E402
 
 DAY = 86400.0
 

@@ -18,7 +18,6 @@ standard error each claims (1.0 = honest). Minutes on 2 cores:
 import argparse
 import dataclasses
 import json
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -34,8 +33,7 @@ import fitting  # noqa: E402
 from fitting._uncertainty import Z95, cluster_meat, covariance, standard_errors  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "data_synthetic"))
-import make_silhouette_targets as mst  # noqa: E402
+from data_synthetic import make_silhouette_targets as mst  # noqa: E402
 
 DAY = 86400.0
 SEEDS = "11,12,13,14,15,16,17,18,19,20"  # fixed before the first fit

@@ -15,7 +15,6 @@ the change of each view's hard-silhouette area (pixels at ``--size``²):
 """
 
 import argparse
-import sys
 from pathlib import Path
 
 import jax
@@ -32,8 +31,7 @@ import wither_jax as wj  # noqa: E402
 from wither_jax._contraction import contract  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "data_synthetic"))
-import make_silhouette_targets as mst  # noqa: E402
+from data_synthetic import make_silhouette_targets as mst  # noqa: E402
 
 
 def areas(model, positions, cams):

@@ -18,7 +18,6 @@ the re-sampled 24 x 32 one; RESULTS.md has both.
 """
 
 import argparse
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -34,8 +33,7 @@ import numpy as np  # noqa: E402
 import fitting  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "data_synthetic"))
-import make_silhouette_targets as mst  # noqa: E402
+from data_synthetic import make_silhouette_targets as mst  # noqa: E402
 
 DAY = 86400.0
 

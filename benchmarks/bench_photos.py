@@ -4,7 +4,7 @@
     python benchmarks/bench_photos.py --views 6 --days 0,4,8 --seeds 3,4,5
     python benchmarks/bench_photos.py --quick              # 6 views x 3 days
 
-The experiment is `tests/_board_photos.drying_experiment` (the oval apple withering under a
+The experiment is `data_synthetic.board_photos.drying_experiment` (the oval apple withering under a
 known Ks, photographed on the ChArUco board each day, moved and turned between days, weighed
 to the gram); the pipeline is the command a person runs, on the files alone. Printed per seed:
 the time of calibration and segmentation per photo, of the rest mesh (visual hull and fTetWild)
@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -27,9 +26,8 @@ import numpy as np
 
 jax.config.update("jax_enable_x64", True)  # the truth runs in float64, as `wither photos --float64` fits
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests"))
 
-from _board_photos import EXPERIMENT_CLIMATE, drying_experiment  # noqa: E402
+from data_synthetic.board_photos import EXPERIMENT_CLIMATE, drying_experiment  # noqa: E402
 
 
 def run_one(folder: Path, days, views: int, seed: int, fit_px: int, edge: float, fit_names: str) -> dict:

@@ -13,7 +13,6 @@ from __future__ import annotations
 import argparse
 import os
 import platform
-import sys
 import time
 
 import jax
@@ -21,7 +20,6 @@ import jax.numpy as jnp
 import numpy as np
 import trimesh
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # run from a checkout
 from fitting import camera_from_description, soft_iou_loss, soft_silhouette, tile_occupancy, tile_pairs  # noqa: E402
 from fitting._raster import _soft_silhouette_dense  # noqa: E402
 

@@ -51,8 +51,8 @@ def cg_iterations(nodes, tets):
     The JAX core does not expose its count; this is the same system, rule and
     dtype (the core starts from b/diag instead of phi, so it may differ by one or two).
     """
-    from numpy_step import jacobi_pcg
-    from _reference_numpy import build_topology, diffusion_operator, water_loss
+    from data_synthetic.peers.numpy_step import jacobi_pcg
+    from data_synthetic.peers.reference_numpy import build_topology, diffusion_operator, water_loss
 
     topo = build_topology(nodes, tets)
     phi = water_loss(topo, np.ones(len(tets)), k=K, dt=DT).astype(np.float32)

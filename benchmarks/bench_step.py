@@ -28,7 +28,7 @@ from _stepbench import DT, K, D, jax_stepper, machine, median_ms, sphere, time_c
 
 
 def bench(nodes, tets, contraction, reps, warmup, use_warp):
-    from numpy_step import NumpyStep
+    from data_synthetic.peers.numpy_step import NumpyStep
 
     jstep, params, state = jax_stepper(nodes, tets, contraction)
     box = {"s": state}
@@ -40,7 +40,7 @@ def bench(nodes, tets, contraction, reps, warmup, use_warp):
     peers = {"JAX": run_jax}
     cg = {}
     if use_warp:
-        from warp_step import WarpStep
+        from data_synthetic.peers.warp_step import WarpStep
 
         wsim = WarpStep(nodes, tets, k=K, D=D, dt=DT, contraction=contraction)
         peers["Warp"] = wsim.step
@@ -92,7 +92,7 @@ SOLVE_VARIANTS = (("jacobi, matrix-free (before)", "jacobi", False), ("jacobi", 
 def _scaling_model(name):
     import wither_jax as wj
     from _stepbench import CACHE, ROOT, RADIUS
-    from _meshes import sphere_mesh
+    from data_synthetic.sphere_meshes import sphere_mesh
 
     spec = SCALING_MESHES[name]
     if isinstance(spec, str):

@@ -27,7 +27,6 @@ from __future__ import annotations
 import argparse
 import os
 import shutil
-import sys
 import tempfile
 from pathlib import Path
 
@@ -38,7 +37,6 @@ import trimesh
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
-sys.path.insert(0, str(ROOT))
 
 from wither_jax._meshing import load_surface, signed_volumes, tetrahedralize  # noqa: E402
 from wither_jax._tetgen import write_tetgen  # noqa: E402

@@ -10,7 +10,7 @@
   fTetWild is not deterministic, so both are committed (``meshes/tests/``, written
   by make_test_meshes.py) and `truth_model` / `fit_model` read them (the stored
   targets were made before that, on a draw of 7.2k tets: ``truth.json``);
-* masks are rendered with **pyrender** (`tests/_pyrender_utils.py`'s
+* masks are rendered with **pyrender** (`data_synthetic/pyrender_masks.py`'s
   coverage-resolved white-on-black render), not with the JAX rasteriser;
 * boundary jitter: every pixel within 1 px of the mask's boundary flips with
   probability `jitter` (seeded), i.e. a random 1 px erosion/dilation.
@@ -26,7 +26,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import sys
 from pathlib import Path
 
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
@@ -37,10 +36,8 @@ from scipy import ndimage  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
-sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(HERE))
 
-import make_fruits as mf  # noqa: E402
+from data_synthetic import make_fruits as mf  # noqa: E402
 import wither_jax as wj  # noqa: E402
 from fitting import Observation, camera_from_description, write_manifest, write_mask  # noqa: E402
 
@@ -154,8 +151,7 @@ def cameras(size: int = 96, n_views: int = 2, distance: float = 0.2, yfov: float
 
 def render_mask(vertices, faces, camera):
     """pyrender's mask of a triangle mesh (coverage >= 1/2)."""
-    sys.path.insert(0, str(ROOT / "tests"))
-    from _pyrender_utils import render_mask as _render
+    from data_synthetic.pyrender_masks import render_mask as _render
 
     return _render(trimesh.Trimesh(np.asarray(vertices, np.float64), np.asarray(faces), process=False), camera)
 

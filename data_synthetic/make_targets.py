@@ -23,14 +23,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
-sys.path.insert(0, str(ROOT))
 
 import jax  # noqa: E402
 
@@ -65,7 +63,7 @@ def fine_apple(n_target: int = 15000):
     """The apple surface tetrahedralised anew at ~``n_target`` tets (cached beside the surface)."""
     surface = HERE / "fruits" / "apple" / "surface.obj"
     if not surface.is_file():
-        from make_fruits import make_fruit  # same directory
+        from data_synthetic.make_fruits import make_fruit  # same directory
 
         make_fruit("apple")
     embedded = wj.load_model(wj.default_apple_path())

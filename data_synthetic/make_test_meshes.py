@@ -14,7 +14,7 @@ settings, and mesh (as before) otherwise:
   procedural pear re-sampled at lat x lon, fTetWild at that edge length);
 * ``pear_surface_e<edge>mm``: `make_silhouette_targets.truth_model` (the
   committed ``fruits/pear/surface.obj``);
-* ``sphere_r<radius>mm_ico<subdivisions>_f<edge_length_fac>``: tests/_meshes.py's
+* ``sphere_r<radius>mm_ico<subdivisions>_f<edge_length_fac>``: data_synthetic/sphere_meshes.py's
   `sphere_mesh` (pytetwild on a trimesh icosphere; ``p`` for a decimal point).
 
 Running this re-meshes (a new draw: tests whose numbers depend on the mesh may
@@ -25,21 +25,17 @@ meshing tests (tests/test_meshing.py, tests/test_tetgen.py, `wither mesh`) mesh.
 from __future__ import annotations
 
 import argparse
-import sys
 import tempfile
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 OUT = HERE / "meshes" / "tests"
-sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(HERE))
-sys.path.insert(0, str(ROOT / "tests"))
 
 import numpy as np  # noqa: E402
 
-import make_silhouette_targets as mst  # noqa: E402
-from _meshes import sphere_mesh, sphere_mesh_name  # noqa: E402
+from data_synthetic import make_silhouette_targets as mst  # noqa: E402
+from data_synthetic.sphere_meshes import sphere_mesh, sphere_mesh_name  # noqa: E402
 from wither_jax._meshing import tetrahedralize_cached  # noqa: E402
 from wither_jax._tetgen import write_tetgen  # noqa: E402
 

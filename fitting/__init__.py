@@ -39,6 +39,7 @@ from ._calibration import MIN_CORNERS, MIN_PHOTOS, Calibration, Intrinsics, Phot
 # A rest mesh from photos: segmentation on the board, visual hull.
 from ._segment import segment_photo, write_overlay
 from ._visual_hull import MIN_VIEWS, visual_hull
+from ._refine_surface import RefinedSurface, harmonic_basis, refine_surface
 
 # The public API: what these imports are for (and what `from fitting import *` gives). A new export goes
 # here too (ruff's F401 says so).
@@ -65,7 +66,7 @@ __all__ = [
     "MIN_CORNERS", "MIN_PHOTOS", "Calibration", "Intrinsics", "PhotoPose", "calibrate", "detect_board", "read_cameras",
     "read_photo", "undistort", "write_cameras",
     "segment_photo", "write_overlay",
-    "MIN_VIEWS", "visual_hull",
+    "MIN_VIEWS", "visual_hull", "RefinedSurface", "harmonic_basis", "refine_surface",
     "PHOTO_COLUMNS", "PhotoTable", "check_mass_units", "fit_view", "photo_names", "photo_observations", "plot_mass_fit",
     "read_photo_table", "write_fit_overlays",
 ]

@@ -20,8 +20,8 @@ import numpy as np
 import pytest
 
 import wither_jax as wj
-from _meshes import read_tetgen, sphere_mesh
-from _reference_numpy import build_topology, reference_rollout, reference_step, signed_volumes
+from data_synthetic.sphere_meshes import read_tetgen, sphere_mesh
+from data_synthetic.peers.reference_numpy import build_topology, reference_rollout, reference_step, signed_volumes
 
 MESH = Path(__file__).resolve().parents[1] / "data_synthetic" / "meshes" / "sphere_r35mm_1k"
 RTOL = 1e-4

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from _board_photos import one_line_error, render_photos
+from data_synthetic.board_photos import one_line_error, render_photos
 from fitting import (BoardSpec, Intrinsics, calibrate, detect_board, read_board, read_cameras, read_photo, undistort,
                      write_board, board_points)
 from wither_jax import WitherInputError

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from _pyrender_utils import pyrender_camera, render_color, render_mask
+from data_synthetic.pyrender_masks import pyrender_camera, render_color, render_mask
 from fitting import Camera, camera_from_description, look_at, orbit_cameras, project
 from wither_jax._errors import WitherInputError
 

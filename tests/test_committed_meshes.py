@@ -6,7 +6,6 @@ meshes must still be meshes of what their names say (a changed surface or settin
 needs ``python data_synthetic/make_test_meshes.py``).
 """
 
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -14,10 +13,9 @@ import pytest
 import trimesh
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "data_synthetic"))
-import make_silhouette_targets as mst  # noqa: E402
-import make_test_meshes as mtm  # noqa: E402
-from _meshes import sphere_mesh  # noqa: E402
+from data_synthetic import make_silhouette_targets as mst  # noqa: E402
+from data_synthetic import make_test_meshes as mtm  # noqa: E402
+from data_synthetic.sphere_meshes import sphere_mesh  # noqa: E402
 from wither_jax import _meshing  # noqa: E402
 from wither_jax._meshing import load_surface, signed_volumes  # noqa: E402
 from wither_jax._tetgen import read_tetgen  # noqa: E402

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.spatial import ConvexHull
 
-from _meshes import orient_positive, sphere_mesh
+from data_synthetic.sphere_meshes import orient_positive, sphere_mesh
 from wither_jax.skin._cutaway import Cutaway, annotate, scale_caption, water_colours
 from wither_jax.skin._skin_water import tet_to_node_matrix
 

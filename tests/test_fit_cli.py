@@ -118,10 +118,8 @@ def test_fit_silhouettes_from_the_command_line(tmp_path, capsys):
     the pear re-sampled coarsely (12 x 16 surface, 12 mm tets, 1.07k tets: the committed
     mesh of data_synthetic/meshes/tests/, as fTetWild is not deterministic): fit.json with
     Ks near the truth (80), the overlay plot, the fitted curve."""
-    import sys
 
-    sys.path.insert(0, str(ROOT / "data_synthetic"))
-    import make_silhouette_targets as mst
+    from data_synthetic import make_silhouette_targets as mst
 
     mesh = mst.TEST_MESHES / f"{mst.fit_mesh_name(12, 16, 0.012)}.node"
     out = tmp_path / "fit"

@@ -15,8 +15,7 @@ from fitting._uncertainty import Z95
 from wither_jax import WitherInputError
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "data_synthetic"))
-import make_silhouette_targets as mst  # noqa: E402
+from data_synthetic import make_silhouette_targets as mst  # noqa: E402
 
 DAY = 86400.0
 TIMES = [0.0, 10 * DAY, 20 * DAY, 40 * DAY]

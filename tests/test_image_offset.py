@@ -8,7 +8,6 @@ not the mesh's.
 """
 
 import dataclasses
-import sys
 from pathlib import Path
 
 import jax
@@ -23,8 +22,7 @@ from fitting._silhouette_fit import SilhouetteObjective, _jac, silhouette_data
 from wither_jax import WitherInputError
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "data_synthetic"))
-import make_silhouette_targets as mst  # noqa: E402
+from data_synthetic import make_silhouette_targets as mst  # noqa: E402
 
 DAY = 86400.0
 DT = 5 * DAY
@@ -161,7 +159,7 @@ def test_no_shift_leaves_the_physics_alone(case):
 
 
 def _pyrender_depth_mask(mesh, cam):
-    from _pyrender_utils import render_color
+    from data_synthetic.pyrender_masks import render_color
 
     _, depth = render_color([(mesh, np.eye(4))], cam)
     return depth > 0

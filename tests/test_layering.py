@@ -14,6 +14,7 @@ Read from the source with `ast` (function-level imports included), nothing is im
 from __future__ import annotations
 
 import ast
+import json
 from pathlib import Path
 
 import pytest
@@ -199,3 +200,48 @@ def test_the_checks_see_function_level_imports(tmp_path):
     assert upward_imports(g) == ["fitting.silhouettes:2 -> wither_cli._fit_cmd", "fitting.silhouettes:3 -> wither_jax._errors",
                                  "wither_jax.skin:2 -> wither_cli._output"]
     assert sorted(application_code(tmp_path, g)) == ["fitting._report:5 imports argparse", "fitting._report:6 prints", "fitting._report:7 calls sys.exit"]
+
+
+SHARED = "data_synthetic"  # synthetic fruits, meshes, photos and the peers: above the libraries, below tests
+USERS = ("tests", "benchmarks", "notebooks", SHARED)
+
+
+def _sources(root: Path):
+    """(name, source) of every Python file and notebook code cell of the packages and their users."""
+    for top in PACKAGES + USERS:
+        for path in sorted((root / top).rglob("*.py")):
+            yield str(path.relative_to(root)), path.read_text()
+        for path in sorted((root / top).rglob("*.ipynb")):
+            cells = json.loads(path.read_text())["cells"]
+            for i, cell in enumerate(cells):
+                if cell["cell_type"] == "code":
+                    src = "".join(cell["source"])
+                    yield f"{path.relative_to(root)}[{i}]", "\n".join(ln for ln in src.splitlines() if not ln.lstrip().startswith(("%", "!")))
+
+
+def path_edits_and_library_reach(root: Path) -> list[str]:
+    """Edits of ``sys.path`` anywhere, and imports of the tests' data (or of tests/benchmarks) from a library."""
+    bad = []
+    for name, src in _sources(root):
+        tree = ast.parse(src, filename=name)
+        for n in ast.walk(tree):
+            if isinstance(n, ast.Attribute) and n.attr == "path" and isinstance(n.value, ast.Name) and n.value.id == "sys":
+                bad.append(f"{name}:{n.lineno} edits sys.path")
+        if name.split("/")[0] in PACKAGES:
+            for n in ast.walk(tree):
+                mods = [a.name for a in n.names] if isinstance(n, ast.Import) else [n.module or ""] if isinstance(n, ast.ImportFrom) and n.level == 0 else []
+                bad += [f"{name}:{n.lineno} imports {m}" for m in mods if m.split(".")[0] in USERS]
+    return bad
+
+
+def test_nothing_edits_sys_path_and_libraries_import_no_test_data():
+    """Tests, benchmarks and notebooks share code through the installed ``data_synthetic`` package."""
+    assert path_edits_and_library_reach(ROOT) == []
+
+
+def test_the_path_check_sees_an_edit(tmp_path):
+    (tmp_path / "tests").mkdir()
+    (tmp_path / "tests" / "test_x.py").write_text("import sys\nsys.path.insert(0, 'x')\n")
+    (tmp_path / "fitting").mkdir()
+    (tmp_path / "fitting" / "_y.py").write_text("def f():\n    from data_synthetic import meshes\n")
+    assert path_edits_and_library_reach(tmp_path) == ["fitting/_y.py:2 imports data_synthetic", "tests/test_x.py:2 edits sys.path"]

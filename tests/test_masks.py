@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from _pyrender_utils import iou, render_color, render_mask
+from data_synthetic.pyrender_masks import iou, render_color, render_mask
 from fitting import (
     camera_from_description, load_manifest, masks_from_photos, orbit_cameras, photo_to_mask, write_manifest,
     write_mask,

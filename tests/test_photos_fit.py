@@ -1,6 +1,6 @@
 """`wither photos` end to end, on photos nobody hand-tuned (issue 14).
 
-The truth (`tests/_board_photos.drying_experiment`): the embedded apple mesh (an independent
+The truth (`data_synthetic.board_photos.drying_experiment`): the embedded apple mesh (an independent
 TetGen mesh, ~5k tets) made oval (x 1.15), withering in ``physical`` mode under a known Ks for 8
 days (the ``solve`` contraction, as `wither photos`' default, whose volume does not depend on the
 mesh; 6-hour steps, the fit 1-day ones); its skin on days 0, 4 and 8 rendered by pyrender
@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 import wither_cli
-from _board_photos import EXPERIMENT_CLIMATE, EXPERIMENT_KS, drying_experiment
+from data_synthetic.board_photos import EXPERIMENT_CLIMATE, EXPERIMENT_KS, drying_experiment
 
 DAY = 86400.0
 DAYS = (0, 4, 8)

@@ -2,7 +2,7 @@
 segmentation (`fitting.segment_photo`) against the true silhouettes, the visual hull
 (`fitting.visual_hull`) against the true volume, and the refusals.
 
-The photos (tests/_board_photos.py): the textured apple of data_synthetic/fruits/apple, shaded by
+The photos (data_synthetic/board_photos.py): the textured apple of data_synthetic/fruits/apple, shaded by
 a lamp, standing 5 mm off the board's centre and turned 30 degrees, 8 hand-held views (0.40-0.55 m,
 25-60 degrees elevation), a distorting lens, light falloff, noise, JPEG. Run with ``-s`` to see
 the measured errors.
@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from _board_photos import fruit_on_board, one_line_error, render_fruit_photos, render_photos
+from data_synthetic.board_photos import fruit_on_board, one_line_error, render_fruit_photos, render_photos
 from fitting import BoardSpec, MIN_VIEWS, calibrate, read_photo, segment_photo, undistort, visual_hull, write_overlay
 from wither_jax import WitherInputError
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from _pyrender_utils import iou, render_mask
+from data_synthetic.pyrender_masks import iou, render_mask
 from fitting import camera_from_description, hard_silhouette, soft_iou_loss, soft_silhouette, tile_occupancy
 from fitting._raster import AGGREGATES, CUTOFF, _soft_silhouette_dense
 from wither_jax._errors import WitherInputError

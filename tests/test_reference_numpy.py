@@ -1,11 +1,11 @@
-"""Self-checks of the independent NumPy reference (tests/_reference_numpy.py)."""
+"""Self-checks of the independent NumPy reference (data_synthetic/peers/reference_numpy.py)."""
 
 import numpy as np
 import pytest
 import scipy.linalg
 
-from _meshes import sphere_mesh
-from _reference_numpy import (
+from data_synthetic.sphere_meshes import sphere_mesh
+from data_synthetic.peers.reference_numpy import (
     _polar_rotation_svd,
     build_topology,
     reference_rollout,
@@ -182,12 +182,9 @@ def test_strong_drying_shrinks_by_water_lost(sphere):
 
 @pytest.mark.parametrize("contraction", ["thesis", "shape"])
 def test_numpy_bench_peer_matches_reference(sphere, contraction):
-    # benchmarks/peers/numpy_step.py (float32, Jacobi-PCG) is the "NumPy" speed peer
-    import sys
-    from pathlib import Path
+    # data_synthetic/peers/numpy_step.py (float32, Jacobi-PCG) is the "NumPy" speed peer
 
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks" / "peers"))
-    from numpy_step import NumpyStep
+    from data_synthetic.peers.numpy_step import NumpyStep
 
     nodes, tets = sphere
     kw = dict(k=1e-3, D=1e-7, dt=1.0, contraction=contraction)

@@ -8,7 +8,6 @@ measured is the registration, not the mesh. Run with ``-s`` to see the measured 
 """
 
 import dataclasses
-import sys
 from pathlib import Path
 
 import jax
@@ -22,8 +21,7 @@ from fitting._silhouette_fit import SilhouetteObjective, _jac, silhouette_data
 from wither_jax import WitherInputError
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "data_synthetic"))
-import make_silhouette_targets as mst  # noqa: E402
+from data_synthetic import make_silhouette_targets as mst  # noqa: E402
 
 DAY = 86400.0
 DT = 5 * DAY

@@ -1,23 +1,20 @@
-"""The Warp peer step (benchmarks/peers/warp_step.py) against the NumPy reference.
+"""The Warp peer step (data_synthetic/peers/warp_step.py) against the NumPy reference.
 
 Warp is an optional bench dependency: without it this module is skipped.
 The peer runs in float32 with CG stopped at 1e-6 relative residual, so the
 comparison tolerance is float32-sized (1e-4 relative over 200 steps).
 """
 
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 pytest.importorskip("warp", reason="warp-lang (optional bench dependency) is not installed")
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks" / "peers"))
-import warp_step  # noqa: E402
+from data_synthetic.peers import warp_step  # noqa: E402
 
-from _meshes import sphere_mesh  # noqa: E402
-from _reference_numpy import build_topology, reference_rollout  # noqa: E402
+from data_synthetic.sphere_meshes import sphere_mesh  # noqa: E402
+from data_synthetic.peers.reference_numpy import build_topology, reference_rollout  # noqa: E402
 
 
 @pytest.fixture(scope="module")

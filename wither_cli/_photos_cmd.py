@@ -39,6 +39,8 @@ def register(sub) -> None:
     p.add_argument("--solver", default="auto", choices=("auto", "lm", "gauss-newton", "bfgs"), help="optimiser (default auto)")
     p.add_argument("--max-steps", type=int, default=100, help="solver step limit (default 100)")
     p.add_argument("--intervals", default="cluster", choices=("cluster", "gauss-newton"), help="95 %% intervals (default cluster-robust)")
+    p.add_argument("--rest-surface", default="refined", choices=("refined", "hull"),
+                   help="rest mesh: the visual hull refined against every photo (default) or the hull as carved")
     p.add_argument("--quiet", action="store_true", help="print only errors")
     add_simulation_arguments(p, contraction="solve")
     p.set_defaults(run=run)
@@ -98,20 +100,32 @@ def run(args) -> int:
     rest = table.at(table.rest_time_s)
     t_mesh = time.perf_counter()
     hull = fitting.visual_hull([masks[k] for k in rest], i, [cal.photos[k] for k in rest], names=[str(table.paths[k]) for k in rest])
+    hull_s = time.perf_counter() - t_mesh
     say(f"rest mesh: visual hull of {len(rest)} views, {hull.volume * 1e6:.1f} ml")
     if mass is not None:  # before the meshing: wrong units are refused at once
         fitting.check_mass_units(float(mass.values[0]), float(hull.volume), float(preset.density), str(args.mass))
 
+    cameras, observations = fitting.photo_observations(table, i, cal.photos, masks, size=args.fit_px)
+    refined, registration = None, None
+    if args.rest_surface == "refined":
+        say(f"refining the rest surface against all {len(observations)} photos (a smooth surface, a size and pose a day) ...")
+        refined = fitting.refine_surface(hull, cameras, observations)
+        registration = refined.registration
+        say(f"  {refined.volume_m3 * 1e6:.1f} ml ({refined.volume_m3 / hull.volume - 1:+.1%} on the hull), "
+            f"mean IoU {sum(refined.iou_after) / len(refined.iou_after):.3f}; {refined.result} in {refined.num_steps} steps")
+    refine_s = time.perf_counter() - t_mesh
+
     with atomic_output_dir(out, args.overwrite) as tmp:
         (tmp / "rest_mesh").mkdir()
         surface = tmp / "rest_mesh" / "surface.obj"
-        hull.export(surface)
+        hull.export(tmp / "rest_mesh" / "hull.obj")
+        (hull if refined is None else refined.mesh).export(surface)
         args.mesh = str(surface)
         model, fruit, params = setup_run(args)
         mesh_s = time.perf_counter() - t_mesh
         say(f"  {model.n_tets} tets")
-        cameras, observations = fitting.photo_observations(table, i, cal.photos, masks, size=args.fit_px)
-        registration = fitting.initial_registration(cameras, observations)
+        if registration is None:
+            registration = fitting.initial_registration(cameras, observations)
         say(f"fitting {', '.join(names)} to {len(observations)} silhouettes ({args.fit_px} px), "
             f"{len(registration.times_s)} day poses" + (f" and {mass.n} scale readings" if mass is not None else "") + " ...")
         t_fit = time.perf_counter()
@@ -124,10 +138,15 @@ def run(args) -> int:
             "photos": {"table": str(args.photos), "n_photos": n, "days": sorted({t / 86400 for t in table.times_s}),
                        "fit_px": args.fit_px, "iou": dict(zip(cameras, fit.iou))},
             "rest_mesh": {"views": len(rest), "hull_volume_m3": float(hull.volume), "tets": model.n_tets,
+                          "surface": args.rest_surface, "volume_m3": float(hull.volume if refined is None else refined.volume_m3),
+                          "refinement": None if refined is None else {
+                              "photos": len(observations), "degree": refined.degree, "result": refined.result,
+                              "num_steps": refined.num_steps, "mean_iou": sum(refined.iou_after) / len(refined.iou_after),
+                              "scales": {f"{t / 86400:g}": v for t, v in refined.scales.items()}},
                           "limits": "a visual hull cannot see concavities (an apple's stem cavity): its volume is an upper bound"},
             "run": {"fruit": fruit.name, "mode": args.mode, "dt_s": args.dt, "dtype": "float64" if args.float64 else "float32"},
             "timing_s": {"calibration_per_photo": calibration_s / n, "segmentation_per_photo": seg_s / n,
-                         "rest_mesh": mesh_s, "fit": fit_s, "total": time.perf_counter() - t0},
+                         "rest_mesh": mesh_s - (refine_s - hull_s), "refine_surface": refine_s - hull_s, "fit": fit_s, "total": time.perf_counter() - t0},
         }
         fitting.write_cameras(tmp / "cameras.json", cal)
         names_ = fitting.photo_names(table)

@@ -124,7 +124,7 @@ def fruit_on_board(fruit: str = "apple", offset_m=(0.0, 0.0), turn_deg: float = 
     import trimesh
     from PIL import Image
 
-    folder = Path(__file__).resolve().parent.parent / "data_synthetic" / "fruits" / fruit
+    folder = Path(__file__).resolve().parent / "fruits" / fruit
     mesh = trimesh.load(folder / "surface.obj", force="mesh")
     mesh.merge_vertices(merge_tex=True, merge_norm=True)  # the OBJ splits vertices at the texture seam
     uv = mesh.visual.uv

@@ -1,6 +1,6 @@
 """The wither-jax step in NVIDIA Warp (CPU backend), a peer for validation and speed.
 
-Same step as tests/_reference_numpy.py (written from the step spec, not from
+Same step as data_synthetic/peers/reference_numpy.py (written from the step spec, not from
 the JAX core), in float32:
 
 1. ``water_loss``   one thread per tet, product over its boundary faces;
@@ -24,16 +24,12 @@ Warp is an optional (bench) dependency; importing this module needs it.
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
 
 import numpy as np
 import warp as wp
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tests"))
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _reference_numpy import build_topology  # noqa: E402  (topology only, NumPy)
-from numpy_step import record_rollout  # noqa: E402
+from data_synthetic.peers.reference_numpy import build_topology  # noqa: E402  (topology only, NumPy)
+from data_synthetic.peers.numpy_step import record_rollout  # noqa: E402
 
 wp.config.log_level = wp.LOG_WARNING  # no init banner / module-load lines
 wp.config.enable_backward = False  # forward kernels only: faster compile

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-COMMITTED = Path(__file__).resolve().parents[1] / "data_synthetic" / "meshes" / "tests"
+COMMITTED = Path(__file__).resolve().parent / "meshes" / "tests"
 
 
 def orient_positive(nodes: np.ndarray, tets: np.ndarray) -> np.ndarray:

@@ -1,6 +1,6 @@
 """A fast vectorised NumPy step (float32 by default), the "NumPy" column of the benchmarks.
 
-Same step as tests/_reference_numpy.py, arranged for speed rather than
+Same step as data_synthetic/peers/reference_numpy.py, arranged for speed rather than
 clarity: everything that does not change between steps (per-tet water-loss
 factor, diffusion matrix and its Jacobi preconditioner, node-averaging matrix)
 is built once; the diffusion is solved by the same Jacobi-PCG as the Warp peer
@@ -12,14 +12,11 @@ is built once; the diffusion is solved by the same Jacobi-PCG as the Warp peer
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
 
 import numpy as np
 import scipy.sparse as sp
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tests"))
-from _reference_numpy import build_topology, diffusion_operator, signed_volumes  # noqa: E402
+from data_synthetic.peers.reference_numpy import build_topology, diffusion_operator, signed_volumes  # noqa: E402
 
 CG_RTOL = 1e-6
 CG_MAXITER = 100

@@ -1,0 +1,255 @@
+"""A rest surface refined against its silhouettes: a smooth star-shaped surface fitted to masks.
+
+The visual hull (`fitting.visual_hull`) is the *largest* shape its masks allow: between the
+views it keeps the wedges of the cones that no camera carved away, so with 6-8 views its volume
+is well above the fruit's. A fruit's surface is smooth, which the hull does not know. Here the
+surface is a radius about a centre, written in spherical harmonics up to a degree (so no wedge
+narrower than ~180°/degree can be held), started from a least-squares fit to the hull's vertices
+and then fitted to the same masks by the differentiable rasteriser (`fitting.soft_silhouette`)
+with Levenberg-Marquardt (optimistix), the higher degrees damped by their Laplace-Beltrami
+eigenvalue l(l + 1). What the masks do not constrain, the smoothness fills in: the hull's wedges
+go, its foot on the board stays roughly flat. A concavity no silhouette shows (a stem cavity)
+stays filled, as in the hull.
+
+The basis is built without special functions: the monomials of the unit direction of degree d,
+made orthogonal (area-weighted, over the sphere's vertices) to all lower degrees and among
+themselves, span exactly the harmonics of degree d.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+from wither_jax import WitherInputError
+
+from ._camera import Camera
+from ._raster import edge_adjacency, hard_silhouette, soft_silhouette, tile_pairs
+from ._registration import POSE_COMPONENTS, Registration, apply_pose, initial_registration
+from ._silhouette_loss import soft_target
+
+#: Per registered time: the log of the fruit's linear scale about the pivot, then the pose.
+LOCAL_COMPONENTS = ("log_scale",) + POSE_COMPONENTS
+
+
+@dataclasses.dataclass(frozen=True)
+class RefinedSurface:
+    """What `refine_surface` reached.
+
+    Attributes:
+        mesh: the refined surface, a watertight ``trimesh.Trimesh`` (world frame, metres).
+        initial_volume_m3, volume_m3: the volume before (the harmonic fit to the given surface)
+            and after fitting the silhouettes.
+        registration: the fitted pose of every later time (a `Registration` whose ``start`` is
+            the fit and whose ``pivot`` is the one used: pass it on to `fit_silhouettes`).
+        scales: per registered time, the fruit's fitted linear size against the reference time's.
+        iou_before, iou_after: the hard silhouettes' IoU with each observation, before and after.
+        converged, result, num_steps: the solver's report.
+        degree: the harmonics' degree.
+    """
+
+    mesh: object
+    initial_volume_m3: float
+    volume_m3: float
+    registration: Registration | None
+    scales: dict
+    iou_before: tuple
+    iou_after: tuple
+    converged: bool
+    result: str
+    num_steps: int
+    degree: int
+
+
+def _monomials(d: np.ndarray, degree: int) -> np.ndarray:
+    x, y, z = d.T
+    return np.stack([x**i * y**j * z ** (degree - i - j) for i in range(degree + 1) for j in range(degree + 1 - i)], axis=1)
+
+
+def harmonic_basis(directions: np.ndarray, weights: np.ndarray, degree: int) -> tuple[np.ndarray, np.ndarray]:
+    """An orthonormal basis of the spherical harmonics up to ``degree`` on a set of unit directions.
+
+    Arguments:
+        directions: (N, 3) unit vectors.
+        weights: (N,) quadrature weights (e.g. the vertices' areas), positive.
+        degree: the largest degree l.
+
+    Returns:
+        ``(B, l)``: (N, (degree + 1)^2) basis values, orthonormal under ``weights`` (summing to
+        4 pi), and each column's degree.
+    """
+    w = np.sqrt(weights * (4 * np.pi / weights.sum()))[:, None]
+    cols, degs = [], []
+    for n in range(degree + 1):
+        m = _monomials(directions, n) * w
+        if cols:
+            q = np.concatenate(cols, axis=1)
+            m = m - q @ (q.T @ m)
+            m = m - q @ (q.T @ m)  # twice: orthogonal to float precision
+        u, s, _ = np.linalg.svd(m, full_matrices=False)
+        keep = u[:, : 2 * n + 1]  # the harmonics of degree n: 2n + 1 of them
+        if s.size < 2 * n + 1 or s[2 * n] < 1e-8 * s[0]:
+            raise WitherInputError(f"the {len(directions)} directions cannot carry harmonics of degree {n}; use fewer degrees or a finer sphere")
+        cols.append(keep)
+        degs += [n] * (2 * n + 1)
+    return np.concatenate(cols, axis=1) / w, np.array(degs)
+
+
+def _vertex_areas(vertices, faces) -> np.ndarray:
+    a = np.linalg.norm(np.cross(vertices[faces[:, 1]] - vertices[faces[:, 0]], vertices[faces[:, 2]] - vertices[faces[:, 0]]), axis=1) / 2
+    out = np.zeros(len(vertices))
+    np.add.at(out, faces.ravel(), np.repeat(a / 3, 3))
+    return out
+
+
+def _hard_iou(per_view_vertices, faces, cameras, masks) -> tuple:
+    out = []
+    for v, cam, m in zip(per_view_vertices, cameras, masks):
+        h = np.asarray(hard_silhouette(v, faces, cam, cull_backfaces=True))
+        out.append(float((h & m).sum() / max((h | m).sum(), 1)))
+    return tuple(out)
+
+
+def refine_surface(surface, cameras: dict, observations: Sequence, *, registration: Registration | None = None,
+                   degree: int = 6, sigma: float = 1.0, smoothness: float = 1e-3, subdivisions: int = 3,
+                   max_steps: int = 50) -> RefinedSurface:
+    """Fit a smooth star-shaped surface to the silhouettes of every observation, from ``surface``.
+
+    The reference time's observations (the earliest, where the surface was carved) see the
+    surface as it is; every later time's see it scaled about the pivot (the fruit has dried
+    a little) and posed (put back on the board differently): 5 nuisances a time, fitted beside
+    the surface's coefficients. Many days' views constrain the shape where one day's cones
+    leave wedges; the per-time scale keeps their shrinkage out of the shape.
+
+    Arguments:
+        surface: a closed ``trimesh.Trimesh`` (e.g. the visual hull), star-shaped about its
+            centroid (every ray from there leaves it once: true of apples, pears, plums).
+        cameras: `fitting.Camera`s by name, all of one image size (e.g. `photo_observations`'
+            crops), world frame = the surface's.
+        observations: `fitting.Observation`s (their masks at their cameras' sizes).
+        registration: the times to pose and where they start; default `initial_registration`
+            (every time but the earliest), its pivot set to the surface's centroid.
+        degree: the harmonics' largest degree (6: 49 coefficients).
+        sigma: the rasteriser's sharpness, squared pixels (as `fit_silhouettes`).
+        smoothness: weight of the Laplace-Beltrami penalty ``l(l+1) a_lm^2`` on the radius's
+            coefficients (radius in units of the mean radius), against the per-pixel residuals.
+        subdivisions: the icosphere's subdivisions carrying the surface (3: 642 vertices, whose
+            outline is within ~0.05 px of the smooth surface's at 128 px).
+        max_steps: Levenberg-Marquardt's step limit.
+
+    Returns:
+        A `RefinedSurface`.
+
+    Raises:
+        WitherInputError: no observations, a camera missing or of another size, a mask not of
+            its camera's size, or a fit that folds the surface through its centre.
+    """
+    import trimesh
+
+    obs = list(observations)
+    if not obs:
+        raise WitherInputError("no observations to refine the surface against")
+    for o in obs:
+        if o.camera not in cameras:
+            raise WitherInputError(f"observation at t = {o.time_s:g} s names camera {o.camera!r}, which is not given")
+        cam = cameras[o.camera]
+        if np.shape(o.mask) != (cam.height, cam.width):
+            raise WitherInputError(f"{o.mask_path}: mask is {np.shape(o.mask)[1]}x{np.shape(o.mask)[0]} but camera {o.camera!r} is {cam.width}x{cam.height}")
+    sizes = {(cameras[o.camera].width, cameras[o.camera].height) for o in obs}
+    if len(sizes) > 1:
+        raise WitherInputError(f"the cameras have {len(sizes)} image sizes; refine_surface needs one (crop with fitting.fit_view)")
+    dtype = jnp.zeros(()).dtype
+    centre = np.asarray(surface.centroid, np.float64)
+    if registration is None and len({float(o.time_s) for o in obs}) > 1:
+        registration = initial_registration(cameras, obs, pivot=tuple(centre))
+    times = registration.times_s if registration is not None else ()
+    if registration is not None and registration.pivot is None:
+        registration = dataclasses.replace(registration, pivot=tuple(centre))
+    frame = registration.frame(np.asarray(surface.vertices)) if registration is not None else np.zeros((4, 3))
+
+    rel = np.asarray(surface.vertices, np.float64) - centre
+    radius = np.linalg.norm(rel, axis=1)
+    scale = float(radius.mean())
+    sphere = trimesh.creation.icosphere(subdivisions=int(subdivisions))
+    dirs = np.asarray(sphere.vertices, np.float64)
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    faces = np.asarray(sphere.faces, np.int32)
+    basis, degs = harmonic_basis(dirs, _vertex_areas(dirs, faces), degree)
+    # Start: the harmonics' least-squares fit to the given surface's radii (area-weighted), in
+    # units of the mean radius, through the same basis at the surface's own directions.
+    src_basis, _ = harmonic_basis(rel / radius[:, None], _vertex_areas(rel, np.asarray(surface.faces)), degree)
+    a0 = np.linalg.lstsq(src_basis, radius / scale, rcond=None)[0]
+    n_a, n_local = basis.shape[1], len(LOCAL_COMPONENTS)
+    local0 = np.array([[0.0, *registration.start[k]] for k in range(len(times))]).reshape(-1) if times else np.zeros(0)
+    z0 = np.concatenate([a0, local0])
+
+    slot = np.array([times.index(float(o.time_s)) if float(o.time_s) in times else -1 for o in obs])
+    B, D = jnp.asarray(basis, dtype), jnp.asarray(dirs, dtype)
+    c, F = jnp.asarray(centre, dtype), jnp.asarray(frame, dtype)
+    pivot = F[0]
+    penalty = jnp.asarray(np.sqrt(smoothness * degs * (degs + 1.0)), dtype)
+
+    def shape(a):
+        return c + scale * (B @ a)[:, None] * D
+
+    def placed(z, k):
+        """The vertices seen by observation ``k``'s camera."""
+        v = shape(z[:n_a])
+        if slot[k] < 0:
+            return v
+        loc = z[n_a + n_local * slot[k]: n_a + n_local * (slot[k] + 1)]
+        return apply_pose(pivot + jnp.exp(loc[0]) * (v - pivot), loc[1:], F)
+
+    adjacency = edge_adjacency(faces)
+    v0 = [np.asarray(placed(jnp.asarray(z0, dtype), k)) for k in range(len(obs))]
+    pairs = max(int(1.5 * tile_pairs(v, faces, cameras[o.camera], sigma=sigma, cull_backfaces=True)) + 64 for v, o in zip(v0, obs))
+    plain = [Camera("view", cameras[o.camera].width, cameras[o.camera].height, cameras[o.camera].yfov, cameras[o.camera].pose,
+                    cameras[o.camera].znear, cameras[o.camera].zfar, cameras[o.camera].principal_offset) for o in obs]
+    stacked = jax.tree.map(lambda *x: jnp.stack(x), *plain)
+    targets = jnp.asarray(np.stack([soft_target(o.mask, sigma) for o in obs]), dtype)
+    slots = jnp.asarray(np.maximum(slot, 0))
+    is_ref = jnp.asarray(slot < 0)
+
+    def residuals(z, _):
+        v = shape(z[:n_a])
+        locs = z[n_a:].reshape(max(len(times), 1), n_local) if times else jnp.zeros((1, n_local), z.dtype)
+
+        def one(args):
+            cam, target, k, ref = args
+            loc = locs[k]
+            moved = apply_pose(pivot + jnp.exp(loc[0]) * (v - pivot), loc[1:], F)
+            s = soft_silhouette(jnp.where(ref, v, moved), faces, cam, sigma=sigma, max_pairs=pairs, cull_backfaces=True,
+                                autodiff="forward", adjacency=adjacency)
+            return (s - target).reshape(-1)
+
+        rows = jax.lax.map(one, (stacked, targets, slots, is_ref))
+        return jnp.concatenate([rows.reshape(-1), penalty * z[:n_a]])
+
+    @jax.jit
+    def run(z):
+        sol = optx.least_squares(residuals, optx.LevenbergMarquardt(rtol=1e-6, atol=1e-6), z, options={"jac": "fwd"},
+                                 max_steps=int(max_steps), throw=False)
+        return sol.value, sol.result, sol.stats["num_steps"]
+
+    z, code, steps = run(jnp.asarray(z0, dtype))
+    z = np.asarray(z, np.float64)
+    result = "successful" if code == optx.RESULTS.successful else ("max_steps" if code == optx.RESULTS.nonlinear_max_steps_reached else str(code))
+    if not np.all(basis @ z[:n_a] > 0):
+        raise WitherInputError("the refined surface folded through its centre (the masks disagree with the start: wrong cameras?)")
+    v1 = [np.asarray(placed(jnp.asarray(z, dtype), k)) for k in range(len(obs))]
+    ref_vertices = np.asarray(shape(jnp.asarray(z[:n_a], dtype)), np.float64)
+    locs = z[n_a:].reshape(-1, n_local)
+    fitted = None if registration is None else Registration(times, tuple(tuple(float(x) for x in l[1:]) for l in locs),
+                                                           axis=registration.axis, pivot=registration.pivot)
+    masks = [np.asarray(o.mask, bool) for o in obs]
+    cams = [cameras[o.camera] for o in obs]
+    return RefinedSurface(mesh=trimesh.Trimesh(ref_vertices, faces, process=False),
+                          initial_volume_m3=float(trimesh.Trimesh(np.asarray(shape(jnp.asarray(a0, dtype))), faces, process=False).volume),
+                          volume_m3=float(trimesh.Trimesh(ref_vertices, faces, process=False).volume), registration=fitted,
+                          scales={t: float(np.exp(l[0])) for t, l in zip(times, locs)},
+                          iou_before=_hard_iou(v0, faces, cams, masks), iou_after=_hard_iou(v1, faces, cams, masks),
+                          converged=result == "successful", result=result, num_steps=int(steps), degree=int(degree))

@@ -1,0 +1,108 @@
+"""`fitting.refine_surface`: a smooth surface fitted to silhouettes that pyrender drew.
+
+The truth is an ellipsoid (semi-axes 40, 34, 30 mm) whose masks pyrender renders (an
+independent renderer; its masks sit ~0.4 px off the analytic ones, which the fit must absorb
+as shape error, not more): eight views on day 0 and eight more on day 1, where it has shrunk
+to 0.97 of its size, turned 8 degrees about the vertical and moved (2, -1.5, -0.9) mm. The fit
+starts from a sphere too large by 5 mm (a visual hull is too large) and must recover the
+volume, the day's scale and turn.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+
+import fitting
+from data_synthetic.pyrender_masks import render_mask
+from wither_jax import WitherInputError
+
+AXES = np.array([0.040, 0.034, 0.030])
+CENTRE = np.array([0.0, 0.0, 0.032])
+SCALE, TURN_DEG, MOVE_MM = 0.97, 8.0, np.array([2.0, -1.5, -0.9])
+
+
+def _ellipsoid(scale=1.0, turn_deg=0.0, move_mm=(0.0, 0.0, 0.0)):
+    m = trimesh.creation.icosphere(subdivisions=5)
+    th = np.deg2rad(turn_deg)
+    R = np.array([[np.cos(th), -np.sin(th), 0], [np.sin(th), np.cos(th), 0], [0, 0, 1]])
+    m.vertices = CENTRE + (scale * m.vertices * AXES) @ R.T + 1e-3 * np.asarray(move_mm)
+    return m
+
+
+def _views(day: int, size: int = 96):
+    return [fitting.camera_from_description(0.30, (12.0, 38.0)[i % 2], 45.0 * i + 17.0 * day + 5.0, 0.35, size, size,
+                                            target=CENTRE, name=f"d{day}v{i}", up=(0.0, 0.0, 1.0)) for i in range(8)]
+
+
+@pytest.fixture(scope="module")
+def scene():  # ~45 s: the fits are in make validate
+
+    cameras, observations = {}, []
+    for day, mesh in ((0, _ellipsoid()), (1, _ellipsoid(SCALE, TURN_DEG, MOVE_MM))):
+        for cam in _views(day):
+            cameras[cam.name] = cam
+            observations.append(fitting.Observation(day * 86400.0, cam.name, render_mask(mesh, cam), cam.name))
+    start = trimesh.creation.icosphere(subdivisions=3, radius=0.045)
+    start.vertices += CENTRE + [0.001, -0.001, 0.0]
+    refined = fitting.refine_surface(start, cameras, observations, degree=4)
+    return dict(cameras=cameras, observations=observations, refined=refined, truth=_ellipsoid())
+
+
+@pytest.mark.slow
+def test_recovers_volume_scale_and_turn(scene):
+    """Measured (degree 4, 96 px, 642-vertex sphere): volume -0.2 %, scale error 0.02 %, turn 0.05 deg."""
+    r, truth = scene["refined"], scene["truth"]
+    assert r.converged, r.result
+    vol_err = r.volume_m3 / truth.volume - 1
+    print(f"start {r.initial_volume_m3 / truth.volume - 1:+.2%} -> refined {vol_err:+.3%}; "
+          f"scale {r.scales[86400.0]:.5f}; pose {r.registration.start[0]}; IoU {min(r.iou_after):.4f}..{max(r.iou_after):.4f}")
+    assert r.initial_volume_m3 / truth.volume - 1 > 0.5  # the start really was far off
+    assert abs(vol_err) < 0.01
+    assert abs(r.scales[86400.0] / SCALE - 1) < 0.002
+    assert abs(r.registration.start[0][0] - TURN_DEG) < 0.5
+    assert min(r.iou_after) > 0.98
+
+
+@pytest.mark.slow
+def test_the_refined_surface_lies_on_the_ellipsoid(scene):
+    """Every refined vertex within 0.4 mm of the truth (a 96-px pixel is ~0.9 mm there)."""
+    v = np.asarray(scene["refined"].mesh.vertices) - CENTRE
+    # The ellipsoid's radial distance along each vertex's direction.
+    d = v / np.linalg.norm(v, axis=1, keepdims=True)
+    r_true = 1.0 / np.sqrt(((d / AXES) ** 2).sum(axis=1))
+    err = np.linalg.norm(v, axis=1) - r_true
+    print(f"radial error: mean {1e3 * err.mean():+.3f} mm, max |{1e3 * np.abs(err).max():.3f}| mm")
+    assert np.abs(err).max() < 4e-4
+    assert scene["refined"].mesh.is_watertight
+
+
+def test_harmonic_basis_is_orthonormal_and_complete():
+    s = trimesh.creation.icosphere(subdivisions=4)
+    d = s.vertices / np.linalg.norm(s.vertices, axis=1, keepdims=True)
+    w = np.asarray(s.area_faces)
+    area = np.zeros(len(d))
+    np.add.at(area, s.faces.ravel(), np.repeat(w / 3, 3))
+    B, deg = fitting.harmonic_basis(d, area, 3)
+    assert B.shape == (len(d), 16) and list(np.bincount(deg)) == [1, 3, 5, 7]
+    gram = (B * (area * 4 * np.pi / area.sum())[:, None]).T @ B
+    np.testing.assert_allclose(gram, np.eye(16), atol=1e-10)
+    # x^2 y is of degree 3: the basis spans it exactly.
+    f = d[:, 0] ** 2 * d[:, 1]
+    coef = np.linalg.lstsq(B, f, rcond=None)[0]
+    np.testing.assert_allclose(B @ coef, f, atol=1e-10)
+
+
+def test_bad_inputs_are_refused():
+    start = trimesh.creation.icosphere(subdivisions=2, radius=0.04)
+    cams = {c.name: c for c in _views(0, size=32)[:2]} | {"big": _views(1, size=48)[0]}
+    obs = [fitting.Observation(0.0, name, np.zeros((32, 32), bool), f"{name}.png") for name in list(cams)[:2]]
+    with pytest.raises(WitherInputError, match="not given"):
+        fitting.refine_surface(start, {}, obs)
+    with pytest.raises(WitherInputError, match="no observations"):
+        fitting.refine_surface(start, cams, [])
+    with pytest.raises(WitherInputError, match="cut.png"):
+        fitting.refine_surface(start, cams, [fitting.Observation(0.0, obs[0].camera, obs[0].mask[:20], "cut.png")])
+    with pytest.raises(WitherInputError, match="image sizes"):
+        fitting.refine_surface(start, cams, obs + [fitting.Observation(0.0, "big", np.zeros((48, 48), bool), "big.png")])
