@@ -30,7 +30,7 @@ ROOT = Path(__file__).resolve().parents[1]
 from data_synthetic.board_photos import EXPERIMENT_CLIMATE, drying_experiment  # noqa: E402
 
 
-def run_one(folder: Path, days, views: int, seed: int, fit_px: int, edge: float, fit_names: str) -> dict:
+def run_one(folder: Path, days, views: int, seed: int, fit_px: int, edge: float, fit_names: str, rest_surface: str = "refined") -> dict:
     import wither_cli
 
     t0 = time.perf_counter()
@@ -39,7 +39,7 @@ def run_one(folder: Path, days, views: int, seed: int, fit_px: int, edge: float,
     out = folder / "fit"
     argv = ["photos", "--photos", str(folder / "photos.csv"), "--board", str(folder / "board" / "board.json"),
             "--mass", str(folder / "mass.csv"), "--out", str(out), "--fit", fit_names, "--fruit", "apple", "--dt", "86400",
-            "--float64", "--edge-length", str(edge), "--fit-px", str(fit_px), "--quiet",
+            "--float64", "--edge-length", str(edge), "--fit-px", str(fit_px), "--rest-surface", rest_surface, "--quiet",
             "--temperature", str(EXPERIMENT_CLIMATE["temperature"]), "--rh", str(EXPERIMENT_CLIMATE["rh"])]
     status = wither_cli.main(argv)
     if status != 0:
@@ -61,6 +61,7 @@ def run_one(folder: Path, days, views: int, seed: int, fit_px: int, edge: float,
     return {"seed": seed, "photos": len(cams["photos"]), "masks_alone": mass.get("masks_alone_values"), "render_s": render_s, "timing_s": fit["timing_s"],
             "intrinsics_rel_err": intr_err, "camera_centre_err_mm_max": float(1e3 * np.linalg.norm(centres - true_centres, axis=1).max()),
             "hull_volume_rel_err": fit["rest_mesh"]["hull_volume_m3"] / truth["volume_m3"] - 1, "tets": fit["rest_mesh"]["tets"],
+            "rest_volume_rel_err": fit["rest_mesh"]["volume_m3"] / truth["volume_m3"] - 1, "refinement": fit["rest_mesh"]["refinement"],
             "poses": poses, "ks": fit["params"]["ks"]["value"], "ks_ci95": [lo, hi], "ks_rel_err": fit["params"]["ks"]["value"] / truth["ks"] - 1,
             "covered": bool(lo < truth["ks"] < hi), "params": {k: v["value"] for k, v in fit["params"].items()}, "converged": fit["converged"], "mean_iou": fit["stats"]["mean_iou"]}
 
@@ -73,6 +74,7 @@ def main(argv=None):
     ap.add_argument("--fit-px", type=int, default=128)
     ap.add_argument("--edge", type=float, default=0.025, help="rest mesh tet edge length, m")
     ap.add_argument("--fit", default="ks", help="parameters fitted (default ks, as wither photos)")
+    ap.add_argument("--rest-surface", default="refined", choices=("refined", "hull"), help="as wither photos (default refined)")
     ap.add_argument("--quick", action="store_true", help="6 views x 3 days (0, 4, 8)")
     ap.add_argument("--json", default=None, help="also write the results here")
     ap.add_argument("--keep", default=None, metavar="DIR", help="keep each seed's experiment and outputs in DIR/seed_<n>")
@@ -84,17 +86,20 @@ def main(argv=None):
         if args.keep:
             folder = Path(args.keep) / f"seed_{seed}"
             folder.mkdir(parents=True, exist_ok=False)
-            r = run_one(folder, days, views, seed, args.fit_px, args.edge, args.fit)
+            r = run_one(folder, days, views, seed, args.fit_px, args.edge, args.fit, args.rest_surface)
         else:
             with tempfile.TemporaryDirectory() as tmp:
-                r = run_one(Path(tmp), days, views, seed, args.fit_px, args.edge, args.fit)
+                r = run_one(Path(tmp), days, views, seed, args.fit_px, args.edge, args.fit, args.rest_surface)
         rows.append(r)
         ts = r["timing_s"]
         print(f"seed {seed}: {r['photos']} photos; calibration {ts['calibration_per_photo']:.2f} s/photo, segmentation "
-              f"{ts['segmentation_per_photo']:.2f} s/photo, rest mesh {ts['rest_mesh']:.0f} s ({r['tets']} tets), fit {ts['fit']:.0f} s, "
+              f"{ts['segmentation_per_photo']:.2f} s/photo, rest mesh {ts['rest_mesh']:.0f} s ({r['tets']} tets), refined surface "
+              f"{ts.get('refine_surface', 0.0):.0f} s, fit {ts['fit']:.0f} s, "
               f"total {ts['total']:.0f} s (+ {r['render_s']:.0f} s rendering)")
         print(f"  intrinsics {', '.join(f'{k} {v:+.2%}' for k, v in r['intrinsics_rel_err'].items())}; camera centres <= "
-              f"{r['camera_centre_err_mm_max']:.2f} mm; hull volume {r['hull_volume_rel_err']:+.1%}")
+              f"{r['camera_centre_err_mm_max']:.2f} mm; hull volume {r['hull_volume_rel_err']:+.1%}, fitted rest surface "
+              f"{r['rest_volume_rel_err']:+.1%}" + (f" (refinement: {r['refinement']['result']} in {r['refinement']['num_steps']} steps, "
+                                                    f"mean IoU {r['refinement']['mean_iou']:.3f})" if r["refinement"] else ""))
         print("  poses: " + "; ".join(f"day {p['day']:g} turn {p['turn_err_deg']:+.2f} deg, move <= {p['move_err_mm']:.2f} mm" for p in r["poses"]))
         print(f"  Ks {r['ks']:.2f} ({r['ks_rel_err']:+.2%}), 95 % CI {r['ks_ci95'][0]:.2f} .. {r['ks_ci95'][1]:.2f} "
               f"({'covers' if r['covered'] else 'MISSES'} the truth); mean IoU {r['mean_iou']:.4f}; fitted {r['params']}; masks alone {r['masks_alone']}")

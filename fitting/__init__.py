@@ -30,7 +30,7 @@ from ._silhouette_fit import (
     silhouette_data,
     silhouette_smoothness,
 )
-from ._registration import POSE_COMPONENTS, Registration, apply_pose, initial_registration, triangulate_centroid
+from ._registration import POSE_COMPONENTS, SCALED_POSE_COMPONENTS, Registration, apply_pose, initial_registration, triangulate_centroid
 
 # Camera calibration from photos of a printed ChArUco board.
 from ._board import BOARD_DPI, BoardSpec, board_image, board_points, read_board, write_board
@@ -61,7 +61,7 @@ __all__ = [
     "fit_curve",
     "SILHOUETTE_SMOOTHNESS", "FitSpace", "SilhouetteData", "SilhouetteFit", "SilhouetteObjective", "fit_silhouettes",
     "jacobian_by_columns", "plot_overlays", "silhouette_data", "silhouette_smoothness",
-    "POSE_COMPONENTS", "Registration", "apply_pose", "initial_registration", "triangulate_centroid",
+    "POSE_COMPONENTS", "SCALED_POSE_COMPONENTS", "Registration", "apply_pose", "initial_registration", "triangulate_centroid",
     "BOARD_DPI", "BoardSpec", "board_image", "board_points", "read_board", "write_board",
     "MIN_CORNERS", "MIN_PHOTOS", "Calibration", "Intrinsics", "PhotoPose", "calibrate", "detect_board", "read_cameras",
     "read_photo", "undistort", "write_cameras",

@@ -21,7 +21,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 import wither_jax as wj
-from jaxtyping import Array, Float
+from jaxtyping import Array, ArrayLike, Float
 
 from ._parameters import ParameterSpace
 from ._patches import smoothness_residuals
@@ -29,7 +29,7 @@ from ._simulate_curve import CurveSimulator
 from ._targets import CurveTarget
 
 
-def projected_scale(pred: Float[Array, " n"], values: Float[Array, " n"], weights: Float[Array, " n"]) -> Float[Array, ""]:
+def projected_scale(pred: Float[ArrayLike, " n"], values: Float[ArrayLike, " n"], weights: Float[ArrayLike, " n"]) -> Float[Array, ""]:
     """The ratio ``a`` minimising ``sum (w (a p - y))^2`` in closed form (variable projection):
     ``a = sum w^2 y p / sum w^2 p^2``."""
     w2 = weights**2

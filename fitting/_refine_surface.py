@@ -34,6 +34,8 @@ from ._silhouette_loss import soft_target
 
 #: Per registered time: the log of the fruit's linear scale about the pivot, then the pose.
 LOCAL_COMPONENTS = ("log_scale",) + POSE_COMPONENTS
+#: Levenberg-Marquardt's rtol and atol (on the coefficients, in mean radii, and on the summed squared residuals).
+TOLERANCE = 1e-5
 
 
 @dataclasses.dataclass(frozen=True)
@@ -231,7 +233,7 @@ def refine_surface(surface, cameras: dict, observations: Sequence, *, registrati
 
     @jax.jit
     def run(z):
-        sol = optx.least_squares(residuals, optx.LevenbergMarquardt(rtol=1e-6, atol=1e-6), z, options={"jac": "fwd"},
+        sol = optx.least_squares(residuals, optx.LevenbergMarquardt(rtol=TOLERANCE, atol=TOLERANCE), z, options={"jac": "fwd"},
                                  max_steps=int(max_steps), throw=False)
         return sol.value, sol.result, sol.stats["num_steps"]
 

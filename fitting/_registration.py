@@ -34,6 +34,8 @@ from ._camera import Camera
 
 #: The components of one pose, in the solver's order (and units).
 POSE_COMPONENTS = ("yaw_deg", "x_mm", "y_mm", "z_mm")
+#: With ``Registration(scale=True)``: the log of the time's linear size about the pivot first.
+SCALED_POSE_COMPONENTS = ("log_scale",) + POSE_COMPONENTS
 
 
 @dataclasses.dataclass(frozen=True)
@@ -46,20 +48,26 @@ class Registration:
         start: per time, ``(yaw_deg, x_mm, y_mm, z_mm)`` to start from (default all 0).
         axis: the vertical axis (world frame; the board's normal, +z in the board frame).
         pivot: the point the turn is about (world frame, metres); default the rest mesh's centroid.
+        scale: also fit each time's size, a factor ``exp(log_scale)`` about the pivot applied
+            before the pose (`SCALED_POSE_COMPONENTS`): for silhouettes whose overall size is not
+            to be trusted from day to day (a segmentation that changes with each day's light),
+            so that the size comes from scale readings instead.
     """
 
     times_s: tuple
     start: tuple = ()
     axis: tuple = (0.0, 0.0, 1.0)
     pivot: tuple | None = None
+    scale: bool = False
 
     def __post_init__(self):
         times = tuple(float(t) for t in self.times_s)
         if not all(math.isfinite(t) and t >= 0 for t in times) or len(set(times)) != len(times):
             raise WitherInputError(f"registration times must be distinct finite times >= 0 s, got {self.times_s!r}")
-        start = tuple(tuple(float(v) for v in s) for s in self.start) if self.start else tuple((0.0,) * 4 for _ in times)
-        if len(start) != len(times) or any(len(s) != 4 or not all(math.isfinite(v) for v in s) for s in start):
-            raise WitherInputError(f"registration start must give (yaw_deg, x_mm, y_mm, z_mm) for each of the {len(times)} times")
+        k = len(self.components)
+        start = tuple(tuple(float(v) for v in s) for s in self.start) if self.start else tuple((0.0,) * k for _ in times)
+        if len(start) != len(times) or any(len(s) != k or not all(math.isfinite(v) for v in s) for s in start):
+            raise WitherInputError(f"registration start must give ({', '.join(self.components)}) for each of the {len(times)} times")
         axis = np.asarray(self.axis, float)
         if axis.shape != (3,) or not np.all(np.isfinite(axis)) or np.linalg.norm(axis) == 0:
             raise WitherInputError(f"registration axis must be a non-zero 3-vector, got {self.axis!r}")
@@ -71,9 +79,20 @@ class Registration:
         if self.pivot is not None:
             object.__setattr__(self, "pivot", tuple(float(p) for p in self.pivot))
 
+    @property
+    def components(self) -> tuple:
+        """The components fitted per time: `POSE_COMPONENTS`, or `SCALED_POSE_COMPONENTS` with ``scale``."""
+        return SCALED_POSE_COMPONENTS if self.scale else POSE_COMPONENTS
+
+    def with_scale(self) -> Registration:
+        """The same poses with each time's size fitted too (starting at 1)."""
+        if self.scale:
+            return self
+        return Registration(self.times_s, tuple((0.0, *s) for s in self.start), axis=self.axis, pivot=self.pivot, scale=True)
+
     def labels(self) -> list[str]:
         """``pose[t=DAYS d].COMPONENT`` for every fitted component, in the solver's order."""
-        return [f"pose[t={t / 86400:g} d].{c}" for t in self.times_s for c in POSE_COMPONENTS]
+        return [f"pose[t={t / 86400:g} d].{c}" for t in self.times_s for c in self.components]
 
     def frame(self, rest_nodes: np.ndarray) -> np.ndarray:
         """(4, 3) rows ``pivot, e1, e2, axis`` (see the module docstring)."""
@@ -91,10 +110,16 @@ def axis_frame(axis) -> np.ndarray:
     return np.stack([e1, np.cross(up, e1), up])
 
 
-def apply_pose(points: Float[Array, "V 3"], pose: Float[Array, "4"], frame: Float[ArrayLike, "4 3"]) -> Float[Array, "V 3"]:
-    """``points`` moved by ``pose = (yaw_deg, x_mm, y_mm, z_mm)`` in ``frame`` (`Registration.frame`)."""
+def apply_pose(points: Float[Array, "V 3"], pose: Float[Array, " k"], frame: Float[ArrayLike, "4 3"]) -> Float[Array, "V 3"]:
+    """``points`` moved by ``pose = (yaw_deg, x_mm, y_mm, z_mm)`` in ``frame`` (`Registration.frame`);
+    a 5-vector ``(log_scale, yaw_deg, ...)`` first scales them by ``exp(log_scale)`` about the pivot."""
     frame = jnp.asarray(frame, points.dtype)
     pivot, e1, e2, up = frame[0], frame[1], frame[2], frame[3]
+    if pose.shape[0] == len(SCALED_POSE_COMPONENTS):
+        points = pivot + jnp.exp(pose[0]) * (points - pivot)
+        pose = pose[1:]
+    elif pose.shape[0] != len(POSE_COMPONENTS):
+        raise WitherInputError(f"a pose has {len(POSE_COMPONENTS)} or {len(SCALED_POSE_COMPONENTS)} components, got {pose.shape[0]}")
     d = points - pivot
     a, b = d @ e1, d @ e2
     th = jnp.deg2rad(pose[0])

@@ -129,7 +129,7 @@ class FitSpace(eqx.Module):
             and ``+ 1`` (dy) are offset ``k``'s, in pixels (a camera's name, or ``"shared"``
             for one offset of every camera).
         registration: the `fitting.Registration` whose poses follow the offsets
-            (`POSE_COMPONENTS` per time), or None.
+            (its ``components`` per time), or None.
     """
 
     physics: ParameterSpace
@@ -157,7 +157,7 @@ class FitSpace(eqx.Module):
     @property
     def n_pose(self) -> int:
         """Number of pose components (4 per registered time)."""
-        return 0 if self.registration is None else len(POSE_COMPONENTS) * len(self.registration.times_s)
+        return 0 if self.registration is None else len(self.registration.components) * len(self.registration.times_s)
 
     @property
     def n_nuisance(self) -> int:
@@ -250,7 +250,7 @@ class SilhouetteObjective(eqx.Module):
     @property
     def n_local(self) -> int:
         """Length of every observation's local nuisance vector (`local_index`)."""
-        return (2 if self.space.n_offset else 0) + (len(POSE_COMPONENTS) if self.space.n_pose else 0)
+        return (2 if self.space.n_offset else 0) + (len(self.space.registration.components) if self.space.n_pose else 0)
 
     def local_index(self, i: int) -> np.ndarray:
         """(n_local,) where observation ``i``'s local nuisances are in ``x`` (-1: held at 0)."""
@@ -259,9 +259,9 @@ class SilhouetteObjective(eqx.Module):
             k = self.offset_slots[self.cam_index[i]]
             idx += [p + 2 * k, p + 2 * k + 1] if k >= 0 else [-1, -1]
         if self.space.n_pose:
-            k = self.pose_slots[i]
-            j0 = p + self.space.n_offset + len(POSE_COMPONENTS) * k
-            idx += list(range(j0, j0 + len(POSE_COMPONENTS))) if k >= 0 else [-1] * len(POSE_COMPONENTS)
+            k, n = self.pose_slots[i], len(self.space.registration.components)
+            j0 = p + self.space.n_offset + n * k
+            idx += list(range(j0, j0 + n)) if k >= 0 else [-1] * n
         return np.asarray(idx, np.int64)
 
     def local_values(self, v, i: int):
@@ -283,7 +283,7 @@ class SilhouetteObjective(eqx.Module):
         if self.space.n_offset:
             camera = eqx.tree_at(lambda k: k.principal_offset, camera, camera.principal_offset + local[:2].astype(camera.principal_offset.dtype))
         if self.space.n_pose:
-            positions = apply_pose(positions, local[-len(POSE_COMPONENTS):].astype(positions.dtype), self.pose_frame)
+            positions = apply_pose(positions, local[-len(self.space.registration.components):].astype(positions.dtype), self.pose_frame)
         return soft_silhouette(positions, self.faces, camera, sigma=self.sigma, max_pairs=max_pairs,
                                cull_backfaces=self.cull_backfaces, autodiff=autodiff, aggregate=self.aggregate,
                                adjacency=self.adjacency)
@@ -775,7 +775,9 @@ def fit_silhouettes(
             translation) per listed time, fitted as a nuisance beside the physics (the fruit
             put back on the board differently each day; `fitting.initial_registration`
             starts it from the masks). Values and intervals in ``report.stats["poses"]``
-            and ``SilhouetteFit.poses``.
+            and ``SilhouetteFit.poses``. With ``registration.scale`` each time's size is a
+            nuisance too, so that the physics is measured by the readings (``mass`` is then
+            required) and the silhouettes give the shape, the poses and the deformation.
         mass: an optional `fitting.CurveTarget` of scale readings (``mass_kg``) fitted with
             the masks. Each block is weighted by its noise: a first fit of the masks alone
             gives the silhouettes' residual noise sigma_s; the readings' rows are then
@@ -816,6 +818,9 @@ def fit_silhouettes(
         raise WitherInputError(f"image_offset must be True, False, 'camera' or 'shared', got {image_offset!r}")
     if registration is not None and not isinstance(registration, Registration):
         raise WitherInputError("registration must be a fitting.Registration (see fitting.initial_registration)")
+    if registration is not None and registration.scale and mass is None:
+        raise WitherInputError("a registration with scale=True frees each day's size, which is what the silhouettes measure "
+                               "the physics by: it needs scale readings (mass=...)")
     if mass is not None and getattr(mass, "quantity", None) != "mass_kg":
         raise WitherInputError("mass must be a fitting.CurveTarget of mass (a curve with a mass column, e.g. time,mass_g)")
     if mass_sigma_kg is not None and not (math.isfinite(mass_sigma_kg) and mass_sigma_kg > 0):
@@ -957,18 +962,22 @@ def _pose_report(space: FitSpace, x, se):
     if reg is None:
         return {}, {"fitted": False}
     j0 = space.n_physics + space.n_offset
-    k = len(POSE_COMPONENTS)
+    comps = reg.components
+    k = len(comps)
     poses, entries = {}, []
     for n, t in enumerate(reg.times_s):
         j = slice(j0 + k * n, j0 + k * (n + 1))
         v, s_ = x[j], se[j]
-        poses[t] = v.copy()
-        entries.append({"time_s": t, "time_days": t / 86400, **{c: float(a) for c, a in zip(POSE_COMPONENTS, v)},
-                        "ci95": {c: [float(a - Z95 * b), float(a + Z95 * b)] for c, a, b in zip(POSE_COMPONENTS, v, s_)},
-                        "stderr": {c: float(b) for c, b in zip(POSE_COMPONENTS, s_)}})
+        poses[t] = v[-len(POSE_COMPONENTS):].copy()  # the rigid pose; a fitted size is in the entries
+        entries.append({"time_s": t, "time_days": t / 86400, **{c: float(a) for c, a in zip(comps, v)},
+                        **({"scale": float(np.exp(v[0]))} if reg.scale else {}),
+                        "ci95": {c: [float(a - Z95 * b), float(a + Z95 * b)] for c, a, b in zip(comps, v, s_)},
+                        "stderr": {c: float(b) for c, b in zip(comps, s_)}})
+    size = (" The silhouettes' size at each time was fitted too (log_scale, scale: a factor about the pivot, before "
+            "the turn): it is not used to measure the physics." if reg.scale else "")
     return poses, {"fitted": True, "convention": "the fruit at each time moved from the reference frame: a turn of "
                    "yaw_deg about the vertical axis through the pivot, then a translation (x_mm, y_mm, z_mm) along "
-                   "(e1, e2, axis)", "axis": list(reg.axis), "times": entries}
+                   "(e1, e2, axis)." + size, "axis": list(reg.axis), "scale": bool(reg.scale), "times": entries}
 
 
 def _offset_report(space: FitSpace, x, se, corr):

@@ -7,6 +7,7 @@ fitted on ``sphere_r35mm_1k`` (1k tets) with dt = 1 day (60 steps), float64.
 import json
 from pathlib import Path
 
+import jax.numpy as jnp
 import numpy as np
 import pytest
 import wither_jax as wj
@@ -108,3 +109,14 @@ def test_loss_field_by_bfgs_with_smoothness(coarse):
     assert lf.shape == (16,) and np.ptp(lf) < 1e-3 * lf.mean()
     mean = float((lf * patches.area).sum() / patches.area.sum())
     assert abs(mean / (TRUTH["sphere_mass_physical"]["ks"] / fruit.ks) - 1) < 0.01
+
+
+def test_projected_scale_is_the_least_squares_ratio_of_numpy_or_jax_inputs():
+    """The report calls it on NumPy predictions (the slow photo fit met this through the type checker)."""
+    from fitting._objective import projected_scale
+
+    p, w = np.array([1.0, 2.0, 4.0]), np.array([1.0, 0.5, 2.0])
+    y = 1.7 * p + np.array([0.01, -0.02, 0.005])
+    a_ref = np.sum(w**2 * y * p) / np.sum(w**2 * p**2)
+    for args in ((p, y, w), (jnp.asarray(p), jnp.asarray(y), jnp.asarray(w))):
+        assert float(projected_scale(*args)) == pytest.approx(a_ref, rel=1e-6)

@@ -2,9 +2,12 @@
 
 import re
 
+import pytest
+
 from _notebooks import images, run_notebook
 
 
+@pytest.mark.slow  # ~50 s; make test fits the same masks through the CLI (tests/test_fit_cli.py)
 def test_fit_silhouettes_notebook_runs(tmp_path):
     outputs = run_notebook("03_fit_silhouettes.ipynb", tmp_path, timeout=600)
     assert images(outputs) >= 3

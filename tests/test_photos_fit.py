@@ -137,4 +137,5 @@ def test_bad_inputs_leave_the_folder_alone(experiment, tmp_path, capsys):
     grams_as_kg = tmp_path / "mass_kg.csv"
     grams_as_kg.write_text("time_days,mass_g\n0,0.16\n4,0.15\n8,0.14\n")
     assert "wrong units" in run("--mass", str(grams_as_kg), "--fruit", "apple", "--edge-length", "0.012")
+    assert "--day-size free needs --mass" in run("--day-size", "free")
     assert sorted(p.name for p in out.iterdir()) == ["precious.txt"]

@@ -73,29 +73,35 @@ def test_pose_moves_points_rigidly():
     np.testing.assert_allclose(np.asarray(fitting.apply_pose(probe, jnp.zeros(4), frame)), probe, atol=0)
 
 
-def test_structured_jacobian_with_poses_offsets_and_mass(case):
-    """d residual / d (log rate, shared offset, poses) in float64: the structured forward rule
-    equals plain jacfwd and central differences, with contour rows and scale-reading rows on."""
+@pytest.mark.parametrize("scale", [False, True], ids=["pose", "pose+size"])
+def test_structured_jacobian_with_poses_offsets_and_mass(case, scale):
+    """d residual / d (log rate, shared offset, poses (and sizes)) in float64: the structured
+    forward rule equals plain jacfwd and central differences, with contour rows and
+    scale-reading rows on."""
     model, cams, obs, mass = case
     p = _params(model)
     space = fitting.ParameterSpace.create(("rate",), p)
-    reg = fitting.Registration((10 * DAY,), ((1.0, 0.5, -0.5, 0.2),))
+    start = ((0.02, 1.0, 0.5, -0.5, 0.2),) if scale else ((1.0, 0.5, -0.5, 0.2),)
+    reg = fitting.Registration((10 * DAY,), start, scale=scale)
     sub = [o for o in obs if o.time_s in (0.0, 10 * DAY)][:5]
     small = {n: dataclasses.replace(c, width=40, height=40) for n, c in cams.items()}
     sub = [fitting.Observation(o.time_s, o.camera, o.mask[12:52, 12:52], "") for o in sub]
     obj = SilhouetteObjective.create(model, p, space, small, sub, contour_weight=0.05, image_offset="shared", registration=reg)
-    assert obj.space.size == 1 + 2 + 4 and obj.n_local == 6
-    assert obj.space.labels()[1:4] == ["image_offset[shared].x", "image_offset[shared].y", "pose[t=10 d].yaw_deg"]
+    k_pose = 5 if scale else 4
+    assert obj.space.size == 1 + 2 + k_pose and obj.n_local == 2 + k_pose
+    assert obj.space.labels()[1:4] == ["image_offset[shared].x", "image_offset[shared].y",
+                                       "pose[t=10 d].log_scale" if scale else "pose[t=10 d].yaw_deg"]
     data = silhouette_data(small, sub, jnp.float64, sigma=1.0)
     data = dataclasses.replace(data, mass_times_s=jnp.asarray(TIMES), mass_kg=jnp.asarray(mass * 1.1),
                                mass_weights=jnp.asarray([3.0, 2.0, 1.0]))
-    x = jnp.asarray([0.2, 0.13, -0.21, 1.5, 0.4, -0.7, 0.3])
+    x = jnp.asarray([0.2, 0.13, -0.21] + ([0.015] if scale else []) + [1.5, 0.4, -0.7, 0.3])
     r, jac = (np.asarray(a) for a in _jac(obj, x, data))
     plain = np.asarray(jax.jit(jax.jacfwd(lambda z: obj.plain_residuals(z, data)))(x))
     np.testing.assert_allclose(jac, plain, rtol=0, atol=1e-12 * np.abs(plain).max())
     f = jax.jit(lambda z: obj.plain_residuals(z, data))
-    h = 1e-5
-    for k in (0, 3, 4, 5, 6):  # the rate and the pose (the offsets' columns: tests/test_image_offset.py)
+    for k in [0] + list(range(3, 3 + k_pose)):  # the rate and the pose (the offsets' columns: tests/test_image_offset.py)
+        # A step of similar geometric size: 1e-5 in log size moves the outline ~50x what 1e-5 deg or mm do.
+        h = 1e-7 if scale and k == 3 else 1e-5
         e = np.zeros(len(x))
         e[k] = h
         fd = (np.asarray(f(x + e)) - np.asarray(f(x - e))) / (2 * h)
@@ -110,6 +116,23 @@ def test_structured_jacobian_with_poses_offsets_and_mass(case):
     # The same columns from the column-by-column path (used for the loss field).
     r2, jac2 = fitting.jacobian_by_columns(obj, x, data)
     np.testing.assert_allclose(jac2, plain, rtol=0, atol=1e-12 * np.abs(plain).max())
+
+
+def test_a_scaled_pose_scales_about_the_pivot_before_turning():
+    frame = fitting.Registration((1.0,), pivot=(0.01, 0.0, 0.02)).frame(np.zeros((1, 3)))
+    pts = jnp.asarray([[0.03, 0.0, 0.02], [0.01, 0.0, 0.05]])
+    out = np.asarray(fitting.apply_pose(pts, jnp.asarray([np.log(0.9), 90.0, 1.0, 0.0, 0.0]), frame))
+    # Scaled by 0.9 about the pivot, turned a quarter about z, moved 1 mm along x.
+    np.testing.assert_allclose(out, [[0.011, 0.018, 0.02], [0.011, 0.0, 0.047]], atol=1e-12)
+    with pytest.raises(WitherInputError, match="4 or 5 components"):
+        fitting.apply_pose(pts, jnp.zeros(3), frame)
+
+
+def test_free_sizes_need_scale_readings(case):
+    model, cams, obs, _ = case
+    reg = fitting.Registration((10 * DAY,), scale=True)
+    with pytest.raises(WitherInputError, match="needs scale readings"):
+        fitting.fit_silhouettes(model, _params(model), cams, obs, ["rate"], registration=reg)
 
 
 def test_recovers_planted_poses_and_rate_jointly_with_scale_readings(case):

@@ -1,12 +1,13 @@
 """``wither photos``: from photos of a fruit on the printed board (and scale readings) to fitted parameters.
 
 The chain (each step is also a function of `fitting`): calibrate every photo against the
-board (one camera), undistort and segment each, carve the rest mesh from the earliest day's
-masks, tetrahedralise it, and fit the physics to every photo's silhouette with a rigid pose
-per later day (the fruit put back differently) and one shared sub-pixel image offset,
-jointly with the scale readings if given. Writes, atomically, ``DIR/fit.json``,
+board (one camera), undistort and segment each, carve the visual hull from the earliest day's
+masks, refine it into a smooth surface against every photo (a size and pose per later day),
+tetrahedralise it, and fit the physics to every photo's silhouette with a rigid pose per later
+day (the fruit put back differently, started from the refinement's) and one shared sub-pixel
+image offset, jointly with the scale readings if given. Writes, atomically, ``DIR/fit.json``,
 ``DIR/cameras.json``, ``DIR/masks/`` (each photo's mask and its outline on the photo),
-``DIR/rest_mesh/surface.obj``, ``DIR/fit_overlays/`` (fitted over observed silhouette, per
+``DIR/rest_mesh/surface.obj`` (and ``hull.obj``), ``DIR/fit_overlays/`` (fitted over observed silhouette, per
 photo), ``DIR/fitted_curve.csv`` and, with ``--mass``, ``DIR/mass_fit.png``. Exit status as
 ``wither fit``: 0 converged, 2 bad input, 3 not converged.
 """
@@ -41,6 +42,9 @@ def register(sub) -> None:
     p.add_argument("--intervals", default="cluster", choices=("cluster", "gauss-newton"), help="95 %% intervals (default cluster-robust)")
     p.add_argument("--rest-surface", default="refined", choices=("refined", "hull"),
                    help="rest mesh: the visual hull refined against every photo (default) or the hull as carved")
+    p.add_argument("--day-size", default="auto", choices=("auto", "free", "physics"),
+                   help="each later day's silhouette size: free (a nuisance; the physics from the scale readings) or "
+                        "from the physics; auto (default): free with --mass (see docs/photos.md)")
     p.add_argument("--quiet", action="store_true", help="print only errors")
     add_simulation_arguments(p, contraction="solve")
     p.set_defaults(run=run)
@@ -79,6 +83,9 @@ def run(args) -> int:
         mass = fitting.load_curve(args.mass)
         if mass.quantity != "mass_kg":
             raise WitherInputError(f"{args.mass}: the scale readings need a mass column (mass_g or mass_kg), not a volume")
+    free_size = args.day_size == "free" or (args.day_size == "auto" and mass is not None)
+    if free_size and mass is None:
+        raise WitherInputError("--day-size free needs --mass: with each day's size free, the scale readings measure the physics")
     preset = fruit_from_flags(args)  # before any compute: an unknown fruit is refused here
     size_m = _fruit_size(args, preset)
 
@@ -126,6 +133,8 @@ def run(args) -> int:
         say(f"  {model.n_tets} tets")
         if registration is None:
             registration = fitting.initial_registration(cameras, observations)
+        if free_size:
+            registration = registration.with_scale()
         say(f"fitting {', '.join(names)} to {len(observations)} silhouettes ({args.fit_px} px), "
             f"{len(registration.times_s)} day poses" + (f" and {mass.n} scale readings" if mass is not None else "") + " ...")
         t_fit = time.perf_counter()
@@ -144,6 +153,7 @@ def run(args) -> int:
                               "num_steps": refined.num_steps, "mean_iou": sum(refined.iou_after) / len(refined.iou_after),
                               "scales": {f"{t / 86400:g}": v for t, v in refined.scales.items()}},
                           "limits": "a visual hull cannot see concavities (an apple's stem cavity): its volume is an upper bound"},
+            "day_size": "free (a nuisance per later day)" if free_size else "from the physics",
             "run": {"fruit": fruit.name, "mode": args.mode, "dt_s": args.dt, "dtype": "float64" if args.float64 else "float32"},
             "timing_s": {"calibration_per_photo": calibration_s / n, "segmentation_per_photo": seg_s / n,
                          "rest_mesh": mesh_s - (refine_s - hull_s), "refine_surface": refine_s - hull_s, "fit": fit_s, "total": time.perf_counter() - t0},
