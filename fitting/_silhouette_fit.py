@@ -842,7 +842,9 @@ def fit_silhouettes(
                                            registration=registration)
     fspace = objective.space
     t0 = time.perf_counter()
-    result = solve(objective, data, method=method, max_steps=max_steps, multistart=multistart, seed=seed,
+    # The physics from its given values (0 in the solver's units), the offsets and poses from their start.
+    x_start = np.concatenate([np.zeros(space.size), fspace.nuisance_start()])
+    result = solve(objective, data, method=method, x0=x_start, max_steps=max_steps, multistart=multistart, seed=seed,
                    rtol=rtol, atol=atol, scale_columns=method != "bfgs")
     mass_stats = {"fitted": False}
     if mass is not None:
@@ -856,12 +858,17 @@ def fit_silhouettes(
         data = dataclasses.replace(data, mass_times_s=jnp.asarray(mass.times_s, dtype), mass_kg=jnp.asarray(mass.values, dtype),
                                    mass_weights=jnp.asarray(sigma_s / sigma_m, dtype))
         first = result
-        result = solve(objective, data, method=method, x0=np.asarray(first.x), max_steps=max_steps, seed=seed,
+        x0 = np.array(first.x)
+        if registration is not None and registration.scale:
+            x0[: space.size] = 0.0  # the masks alone hardly measure the physics here: restart it from the given values
+        result = solve(objective, data, method=method, x0=x0, max_steps=max_steps, seed=seed,
                        rtol=rtol, atol=atol, scale_columns=method != "bfgs")
         mass_stats = {"fitted": True, "n_readings": mass.n, "source": mass.source, "sigma_kg": sigma_m.tolist(),
                       "sigma_from": "the curve's uncertainty column" if mass.sigma is not None else "mass_sigma_kg",
                       "silhouette_noise": sigma_s, "masks_alone_steps": first.num_steps,
-                      "masks_alone_values": dict(zip(space.labels(), np.asarray(space.values(jnp.asarray(first.x[: space.size], dtype)), np.float64).tolist()))}
+                      "masks_alone_values": dict(zip(space.labels(), np.asarray(space.values(jnp.asarray(first.x[: space.size], dtype)), np.float64).tolist())),
+                      **({"masks_alone_note": "each later day's size was free: the masks alone hardly measure the physics, "
+                          "the joint fit started the physics from the given values"} if registration is not None and registration.scale else {})}
     x = jnp.asarray(result.x, dtype)
     fwd = dataclasses.replace(objective, autodiff="forward")
     sil = [np.asarray(s, np.float64) for s in _soft_all(fwd, x)]

@@ -9,8 +9,9 @@ noise, JPEG), put back on the board each day somewhere else and turned. Scale re
 truth's mass, rounded to whole grams.
 
 From the files alone (PHOTOS.csv, board.json, MASS.csv), `wither photos` calibrates, segments,
-carves the rest mesh (fTetWild on the hull: a mesh the truth never saw), and fits Ks with a pose
-per later day, jointly with the readings. Measured values print with ``-s``."""
+carves the visual hull and refines it against every photo (fTetWild on the refined surface: a
+mesh the truth never saw), and fits Ks with a pose and a free size per later day, jointly with
+the readings. Measured values print with ``-s``."""
 
 import csv
 import json
@@ -70,6 +71,7 @@ def test_outputs_and_day_translations(experiment, photo_fit):
     hull = fit["rest_mesh"]["hull_volume_m3"]
     print(f"rest volume: hull {hull * 1e6:.1f} ml, truth {experiment['volume_m3'] * 1e6:.1f} ml ({hull / experiment['volume_m3'] - 1:+.1%})")
     assert hull > experiment["volume_m3"]
+    assert (out / "rest_mesh" / "hull.obj").is_file() and experiment["volume_m3"] < fit["rest_mesh"]["volume_m3"] < hull
     placed = experiment["placed"]
     poses = fit["stats"]["poses"]["times"]
     assert [p["time_days"] for p in poses] == list(DAYS[1:])
@@ -84,18 +86,26 @@ def test_outputs_and_day_translations(experiment, photo_fit):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="issue 14 open: the 6-view visual hull's shape error from the later days' viewpoints "
-                   "(IoU 0.91-0.95 at the fitted poses) outweighs the 2-4 % shrink of the silhouettes: Ks -17 %, turns up "
-                   "to 4.6 deg off (benchmarks/RESULTS.md, 'Photos to a fit')")
-def test_ks_and_turns(experiment, photo_fit):
-    """The issue's goals: Ks within 5 % with its interval covering the truth, each day's turn within 1 deg."""
+def test_ks_within_5_percent_and_covered(experiment, photo_fit):
+    """The issue's goal: Ks within 5 % with its 95 % interval covering the truth. Measured (-s):
+    +1.4 %, CI 48.85 ... 51.61 (the refined rest surface, each later day's size free, the 9
+    readings; on the visual hull alone it was -18.6 %, CI 37.7 ... 43.0)."""
     fit, _, _ = photo_fit
-    for p, (turn, _, _) in zip(fit["stats"]["poses"]["times"], PLACEMENTS[1:]):
-        print(f"day {p['time_days']:g}: turn {p['yaw_deg']:+.2f} (planted {turn - PLACEMENTS[0][0]:+.2f}) deg")
     ks = fit["params"]["ks"]["value"]
     lo, hi = fit["params"]["ks"]["ci95"]
     print(f"Ks {ks:.3f} (truth {TRUE_KS}; {ks / TRUE_KS - 1:+.2%}), 95 % CI {lo:.3f} .. {hi:.3f}")
+    assert fit["rest_mesh"]["surface"] == "refined" and fit["stats"]["poses"]["scale"]
     assert abs(ks / TRUE_KS - 1) < 0.05 and lo < TRUE_KS < hi
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="issue 14: on 6 views x 3 days the day-8 turn comes out 2.8 deg off (day 4: 0.6 deg); "
+                   "on 8 views x 6 days 0.5-1.6 deg (benchmarks/RESULTS.md, 'Photos to a fit')")
+def test_turns_within_1_degree(experiment, photo_fit):
+    """The issue's goal: each day's turn within 1 deg of the planted one."""
+    fit, _, _ = photo_fit
+    for p, (turn, _, _) in zip(fit["stats"]["poses"]["times"], PLACEMENTS[1:]):
+        print(f"day {p['time_days']:g}: turn {p['yaw_deg']:+.2f} (planted {turn - PLACEMENTS[0][0]:+.2f}) deg")
     for p, (turn, _, _) in zip(fit["stats"]["poses"]["times"], PLACEMENTS[1:]):
         assert abs(p["yaw_deg"] - (turn - PLACEMENTS[0][0])) < 1.0
 
