@@ -82,3 +82,17 @@ def _release_compiled_programs():
     test files), at which point LLVM segfaults mid-compilation."""
     yield
     jax.clear_caches()
+
+
+# The longest modules first (measured durations, ~50-250 s each on the CI machine): with
+# `--dist loadscope` each module runs on one worker, in collection order, so a long module
+# collected last runs alone at the end while the other worker idles (measured: the last 3 %
+# of the tests took ~2 of 10 minutes). Longest-first keeps both workers busy to the end.
+LONGEST_FIRST = ("test_gradients.py", "test_registration.py", "test_shell_flat.py", "test_fit_curve.py",
+                 "test_image_offset.py", "test_raster.py", "test_fit_cli.py", "test_shell_cli.py", "test_readme.py",
+                 "test_contraction.py", "test_photos_fit.py", "test_batch_sharded.py", "test_shape_preconditioner.py")
+
+
+def pytest_collection_modifyitems(session, config, items):
+    rank = {name: k for k, name in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: the rest keep their order
