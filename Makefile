@@ -43,10 +43,10 @@ demo: $(STAMP)
 # make validate: the long validations (slow-marked, ~10 min with two workers: docs/validation.md);
 # make check: the quick unit tests, for development (<= 2 min).
 test: $(STAMP)
-	$(PY) -m pytest -q -n 2 --dist loadscope -m "not slow"
+	$(PY) -m pytest -q -n 2 --dist loadscope --no-loadscope-reorder -m "not slow"
 
 validate: $(STAMP)
-	$(PY) -m pytest -q -n 2 --dist loadscope -m slow -rxX
+	$(PY) -m pytest -q -n 2 --dist loadscope --no-loadscope-reorder -m slow -rxX
 
 CHECK_TESTS := layering ruff model parameter_table jaxtyping_hook transpiration diffusion crank camera soft_target \
 	uncertainty fit_targets shell_mesh shell_measure tetgen skin_geometry wrinkle_map fruit_presets polar

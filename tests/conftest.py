@@ -85,9 +85,11 @@ def _release_compiled_programs():
 
 
 # The longest modules first (measured durations, ~50-250 s each on the CI machine): with
-# `--dist loadscope` each module runs on one worker, in collection order, so a long module
-# collected last runs alone at the end while the other worker idles (measured: the last 3 %
-# of the tests took ~2 of 10 minutes). Longest-first keeps both workers busy to the end.
+# `--dist loadscope --no-loadscope-reorder` (the Makefile's) each module runs on one worker,
+# handed out in collection order as workers come free, so a long module handed out last runs
+# alone at the end while the other worker idles (measured: the last 3 % of the tests took ~2
+# of 10 minutes; xdist's own reordering sorts by test count, not time). Longest first keeps
+# both workers busy to the end.
 LONGEST_FIRST = ("test_gradients.py", "test_registration.py", "test_shell_flat.py", "test_fit_curve.py",
                  "test_image_offset.py", "test_raster.py", "test_fit_cli.py", "test_shell_cli.py", "test_readme.py",
                  "test_contraction.py", "test_photos_fit.py", "test_batch_sharded.py", "test_shape_preconditioner.py")
