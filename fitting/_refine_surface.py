@@ -29,11 +29,9 @@ from wither_jax import WitherInputError
 
 from ._camera import Camera
 from ._raster import edge_adjacency, hard_silhouette, soft_silhouette, tile_pairs
-from ._registration import POSE_COMPONENTS, Registration, apply_pose, initial_registration
+from ._registration import SCALED_POSE_COMPONENTS, Registration, apply_pose, initial_registration
 from ._silhouette_loss import soft_target
-
-#: Per registered time: the log of the fruit's linear scale about the pivot, then the pose.
-LOCAL_COMPONENTS = ("log_scale",) + POSE_COMPONENTS
+from ._solve import _result_message
 #: Levenberg-Marquardt's rtol and atol (on the coefficients, in mean radii, and on the summed squared residuals).
 TOLERANCE = 1e-5
 
@@ -181,18 +179,19 @@ def refine_surface(surface, cameras: dict, observations: Sequence, *, registrati
     dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
     faces = np.asarray(sphere.faces, np.int32)
     basis, degs = harmonic_basis(dirs, _vertex_areas(dirs, faces), degree)
-    # Start: the harmonics' least-squares fit to the given surface's radii (area-weighted), in
-    # units of the mean radius, through the same basis at the surface's own directions.
-    src_basis, _ = harmonic_basis(rel / radius[:, None], _vertex_areas(rel, np.asarray(surface.faces)), degree)
-    a0 = np.linalg.lstsq(src_basis, radius / scale, rcond=None)[0]
-    n_a, n_local = basis.shape[1], len(LOCAL_COMPONENTS)
-    local0 = np.array([[0.0, *registration.start[k]] for k in range(len(times))]).reshape(-1) if times else np.zeros(0)
+    # Start: the harmonics' least-squares fit to the given surface's radius along each sphere
+    # direction (its nearest vertex's, by direction), in units of the mean radius.
+    from scipy.spatial import cKDTree
+
+    _, nearest = cKDTree(rel / radius[:, None]).query(dirs)
+    a0 = np.linalg.lstsq(basis, radius[nearest] / scale, rcond=None)[0]
+    n_a, n_local = basis.shape[1], len(SCALED_POSE_COMPONENTS)
+    local0 = np.asarray(registration.with_scale().start, np.float64).reshape(-1) if times else np.zeros(0)
     z0 = np.concatenate([a0, local0])
 
     slot = np.array([times.index(float(o.time_s)) if float(o.time_s) in times else -1 for o in obs])
     B, D = jnp.asarray(basis, dtype), jnp.asarray(dirs, dtype)
     c, F = jnp.asarray(centre, dtype), jnp.asarray(frame, dtype)
-    pivot = F[0]
     penalty = jnp.asarray(np.sqrt(smoothness * degs * (degs + 1.0)), dtype)
 
     def shape(a):
@@ -203,8 +202,7 @@ def refine_surface(surface, cameras: dict, observations: Sequence, *, registrati
         v = shape(z[:n_a])
         if slot[k] < 0:
             return v
-        loc = z[n_a + n_local * slot[k]: n_a + n_local * (slot[k] + 1)]
-        return apply_pose(pivot + jnp.exp(loc[0]) * (v - pivot), loc[1:], F)
+        return apply_pose(v, z[n_a + n_local * slot[k]: n_a + n_local * (slot[k] + 1)], F)
 
     adjacency = edge_adjacency(faces)
     v0 = [np.asarray(placed(jnp.asarray(z0, dtype), k)) for k in range(len(obs))]
@@ -222,9 +220,7 @@ def refine_surface(surface, cameras: dict, observations: Sequence, *, registrati
 
         def one(args):
             cam, target, k, ref = args
-            loc = locs[k]
-            moved = apply_pose(pivot + jnp.exp(loc[0]) * (v - pivot), loc[1:], F)
-            s = soft_silhouette(jnp.where(ref, v, moved), faces, cam, sigma=sigma, max_pairs=pairs, cull_backfaces=True,
+            s = soft_silhouette(jnp.where(ref, v, apply_pose(v, locs[k], F)), faces, cam, sigma=sigma, max_pairs=pairs, cull_backfaces=True,
                                 autodiff="forward", adjacency=adjacency)
             return (s - target).reshape(-1)
 
@@ -239,7 +235,7 @@ def refine_surface(surface, cameras: dict, observations: Sequence, *, registrati
 
     z, code, steps = run(jnp.asarray(z0, dtype))
     z = np.asarray(z, np.float64)
-    result = "successful" if code == optx.RESULTS.successful else ("max_steps" if code == optx.RESULTS.nonlinear_max_steps_reached else str(code))
+    result = _result_message(code)
     if not np.all(basis @ z[:n_a] > 0):
         raise WitherInputError("the refined surface folded through its centre (the masks disagree with the start: wrong cameras?)")
     v1 = [np.asarray(placed(jnp.asarray(z, dtype), k)) for k in range(len(obs))]

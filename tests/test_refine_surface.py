@@ -52,7 +52,7 @@ def scene():  # ~45 s: the fits are in make validate
 
 @pytest.mark.slow
 def test_recovers_volume_scale_and_turn(scene):
-    """Measured (degree 4, 96 px, 642-vertex sphere): volume -0.2 %, scale error 0.02 %, turn 0.05 deg."""
+    """Measured (degree 4, 96 px, 642-vertex sphere): volume -0.04 %, scale error 0.02 %, turn 0.34 deg off."""
     r, truth = scene["refined"], scene["truth"]
     assert r.converged, r.result
     vol_err = r.volume_m3 / truth.volume - 1
@@ -67,7 +67,7 @@ def test_recovers_volume_scale_and_turn(scene):
 
 @pytest.mark.slow
 def test_the_refined_surface_lies_on_the_ellipsoid(scene):
-    """Every refined vertex within 0.4 mm of the truth (a 96-px pixel is ~0.9 mm there)."""
+    """Every refined vertex within 0.4 mm of the truth (a 96-px pixel is ~0.9 mm there; measured max 0.19 mm)."""
     v = np.asarray(scene["refined"].mesh.vertices) - CENTRE
     # The ellipsoid's radial distance along each vertex's direction.
     d = v / np.linalg.norm(v, axis=1, keepdims=True)
