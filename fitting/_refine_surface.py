@@ -43,7 +43,8 @@ class RefinedSurface:
     Attributes:
         mesh: the refined surface, a watertight ``trimesh.Trimesh`` (world frame, metres).
         initial_volume_m3, volume_m3: the volume before (the harmonic fit to the given surface)
-            and after fitting the silhouettes.
+            and after fitting the silhouettes (and the floor).
+        below_floor_m3: the volume the fit had below ``floor_z``, moved onto it (0 without a floor).
         registration: the fitted pose of every later time (a `Registration` whose ``start`` is
             the fit and whose ``pivot`` is the one used: pass it on to `fit_silhouettes`).
         scales: per registered time, the fruit's fitted linear size against the reference time's.
@@ -55,6 +56,7 @@ class RefinedSurface:
     mesh: object
     initial_volume_m3: float
     volume_m3: float
+    below_floor_m3: float
     registration: Registration | None
     scales: dict
     iou_before: tuple
@@ -116,7 +118,7 @@ def _hard_iou(per_view_vertices, faces, cameras, masks) -> tuple:
 
 def refine_surface(surface, cameras: dict, observations: Sequence, *, registration: Registration | None = None,
                    degree: int = 6, sigma: float = 1.0, smoothness: float = 1e-3, subdivisions: int = 3,
-                   max_steps: int = 50) -> RefinedSurface:
+                   max_steps: int = 50, floor_z: float | None = None) -> RefinedSurface:
     """Fit a smooth star-shaped surface to the silhouettes of every observation, from ``surface``.
 
     The reference time's observations (the earliest, where the surface was carved) see the
@@ -140,6 +142,10 @@ def refine_surface(surface, cameras: dict, observations: Sequence, *, registrati
         subdivisions: the icosphere's subdivisions carrying the surface (3: 642 vertices, whose
             outline is within ~0.05 px of the smooth surface's at 128 px).
         max_steps: Levenberg-Marquardt's step limit.
+        floor_z: the height of the plane the fruit stands on (world z; the board's 0 for photos):
+            after the fit, vertices below it are moved onto it. No camera above the board sees
+            there, and the fruit cannot be there (on the test photos the fit's smooth surface
+            sagged 3 mm through the board). None: left as fitted.
 
     Returns:
         A `RefinedSurface`.
@@ -238,16 +244,23 @@ def refine_surface(surface, cameras: dict, observations: Sequence, *, registrati
     result = _result_message(code)
     if not np.all(basis @ z[:n_a] > 0):
         raise WitherInputError("the refined surface folded through its centre (the masks disagree with the start: wrong cameras?)")
-    v1 = [np.asarray(placed(jnp.asarray(z, dtype), k)) for k in range(len(obs))]
-    ref_vertices = np.asarray(shape(jnp.asarray(z[:n_a], dtype)), np.float64)
+    fitted_vertices = np.asarray(shape(jnp.asarray(z[:n_a], dtype)), np.float64)
+    ref_vertices = fitted_vertices.copy()
+    if floor_z is not None:
+        ref_vertices[:, 2] = np.maximum(ref_vertices[:, 2], float(floor_z))
     locs = z[n_a:].reshape(-1, n_local)
+    v1 = [ref_vertices if slot[k] < 0 else np.asarray(apply_pose(jnp.asarray(ref_vertices, dtype), jnp.asarray(locs[slot[k]], dtype), F))
+          for k in range(len(obs))]
     fitted = None if registration is None else Registration(times, tuple(tuple(float(x) for x in l[1:]) for l in locs),
                                                            axis=registration.axis, pivot=registration.pivot)
     masks = [np.asarray(o.mask, bool) for o in obs]
     cams = [cameras[o.camera] for o in obs]
     return RefinedSurface(mesh=trimesh.Trimesh(ref_vertices, faces, process=False),
                           initial_volume_m3=float(trimesh.Trimesh(np.asarray(shape(jnp.asarray(a0, dtype))), faces, process=False).volume),
-                          volume_m3=float(trimesh.Trimesh(ref_vertices, faces, process=False).volume), registration=fitted,
+                          volume_m3=float(trimesh.Trimesh(ref_vertices, faces, process=False).volume),
+                          below_floor_m3=float(trimesh.Trimesh(fitted_vertices, faces, process=False).volume
+                                               - trimesh.Trimesh(ref_vertices, faces, process=False).volume),
+                          registration=fitted,
                           scales={t: float(np.exp(l[0])) for t, l in zip(times, locs)},
                           iou_before=_hard_iou(v0, faces, cams, masks), iou_after=_hard_iou(v1, faces, cams, masks),
                           converged=result == "successful", result=result, num_steps=int(steps), degree=int(degree))

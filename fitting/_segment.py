@@ -35,6 +35,14 @@ MIN_DISTINCT = 0.5
 
 #: How much `segment_photo` stretches the chroma against the lightness (see `_features`).
 CHROMA_GAIN = 3.0
+#: `_rim_alpha`: the rings (distance from the outline, px) whose colours are the pure fruit's and
+#: the pure background's beside each rim pixel (the fruit's far enough in to lie past GrabCut's
+#: overshoot, up to ~5 px on the test photos), the Gaussian window (px) averaging them, and the
+#: least colour difference (RGB units of 0-255) for a pixel's coverage to be read from its colour.
+RIM_FRUIT_PX = (6.0, 10.0)
+RIM_BACKGROUND_PX = (1.5, 12.0)
+RIM_WINDOW_PX = (3.0, 8.0)  # the fruit's, the background's (wide: a thin dark strip may lie wholly under the overshoot)
+RIM_MIN_CONTRAST = 24.0
 
 
 def _cv2():
@@ -97,7 +105,8 @@ def _distinct_fraction(image, fg, bg) -> float:
 
 
 def segment_photo(image, intrinsics: Intrinsics, pose: PhotoPose, spec: BoardSpec, fruit_size_m, *,
-                  placement_m: float = PLACEMENT_M, iterations: int = 1, refine_px: int = 3, name: str = "photo") -> np.ndarray:
+                  placement_m: float = PLACEMENT_M, iterations: int = 1, refine_px: int = 3, rim_alpha: bool = True,
+                  name: str = "photo") -> np.ndarray:
     """The fruit's mask in a calibrated, undistorted photo of it standing on the board.
 
     Seeds: the vertical cylinder of the fruit's diameter and height, both grown by
@@ -112,9 +121,10 @@ def segment_photo(image, intrinsics: Intrinsics, pose: PhotoPose, spec: BoardSpe
     seed most is kept. Then a second GrabCut round in a band of ``refine_px`` either side of that
     outline, with colour models learned from the band's surroundings alone, moves the outline to
     where the fruit's rim and the board beside it differ (on the test photos it halved the masks'
-    outward bias), and the holes and components are dealt with again. The masks still run ~1 px
-    wide of the true outline (GrabCut gives the rim's mixed pixels to the fruit;
-    tests/test_photos_pipeline.py).
+    outward bias), and the holes and components are dealt with again. GrabCut's outline still runs
+    ~1 px wide (it gives the rim's mixed pixels to the fruit), so last each rim pixel's coverage is
+    read from its colour against the pure fruit's and background's beside it (`_rim_alpha`), twice
+    (tests/test_photos_pipeline.py measures both).
 
     The result is refused when it is empty, misses the seed, or looks like the scene rather than
     a fruit: when fewer than `MIN_DISTINCT` of its pixels have colours rarer in the certain
@@ -133,6 +143,8 @@ def segment_photo(image, intrinsics: Intrinsics, pose: PhotoPose, spec: BoardSpe
             test photos more rounds let the fruit model drift towards the black squares it touches:
             one gave the best masks, tests/test_photos_pipeline.py).
         refine_px: half-width of the refining band, pixels (0: no refinement).
+        rim_alpha: read the rim pixels' coverage from their colours (`_rim_alpha`); False: keep
+            GrabCut's outline.
         name: what to call the photo in errors (e.g. its file name).
 
     Returns:
@@ -180,6 +192,11 @@ def segment_photo(image, intrinsics: Intrinsics, pose: PhotoPose, spec: BoardSpe
         mask = _fill_and_pick(_refine(crop, mask, int(refine_px)), seed[y0:y1, x0:x1])
         if not mask.any():
             raise WitherInputError(f"{name}: no fruit found at the board's centre (the segmentation is empty there)")
+    if rim_alpha:
+        for _ in range(2):  # the second pass reads from the first's outline, nearer the true one
+            mask = _fill_and_pick(_rim_alpha(crop, mask), seed[y0:y1, x0:x1])
+        if not mask.any():
+            raise WitherInputError(f"{name}: no fruit found at the board's centre (the segmentation is empty there)")
     certain_bg = gc == cv2.GC_BGD
     distinct = _distinct_fraction(crop, mask, certain_bg)
     if distinct < MIN_DISTINCT:
@@ -205,6 +222,57 @@ def _refine(image, mask, r) -> np.ndarray:
     bgd, fgd = np.zeros((1, 65)), np.zeros((1, 65))
     cv2.grabCut(_features(image), gc, None, bgd, fgd, 1, cv2.GC_INIT_WITH_MASK)
     return ((gc == cv2.GC_FGD) | (gc == cv2.GC_PR_FGD)).astype(np.uint8)
+
+
+def _rim_alpha(image, mask) -> np.ndarray:
+    """``mask`` with each pixel near its outline set by its coverage read from its colour.
+
+    A rim pixel's colour is a mix ``c = a f + (1 - a) b`` of the fruit's ``f`` and the colour
+    ``b`` of the background beside it (a camera mixes in linear light, a renderer in its output's
+    values: for a gamma-encoded photo the read ``a`` is off by the curve's bend across one pixel).
+    ``f`` is the mean colour of the mask's pixels `RIM_FRUIT_PX` inside the outline, in a Gaussian
+    window (`RIM_WINDOW_PX`); the background beside a rim may be either of two colours (the
+    board's black and white squares, or a square and the backdrop), so ``b`` is whichever of the
+    two local means of the pixels `RIM_BACKGROUND_PX` outside, split at the background's median
+    lightness, explains ``c`` better as a mix with ``f``. The pixel is the fruit's where
+    ``a >= 1/2``: an outline unbiased at the photo's resolution, where GrabCut's runs a pixel or
+    more wide. Pixels where ``|f - b|`` is under `RIM_MIN_CONTRAST` keep their label.
+
+    Returns:
+        (H, W) uint8 mask.
+    """
+    cv2 = _cv2()
+    m8 = np.asarray(mask, np.uint8)
+    d_in = cv2.distanceTransform(m8, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    d_out = cv2.distanceTransform(1 - m8, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    img = np.asarray(image, np.float32)
+
+    def local_mean(ring, window):
+        w = ring.astype(np.float32)
+        num = cv2.GaussianBlur(img * w[..., None], (0, 0), window)
+        den = cv2.GaussianBlur(w, (0, 0), window)
+        return num / np.maximum(den, 1e-6)[..., None], den > 0.01
+
+    lo, hi = RIM_FRUIT_PX
+    f, seen_f = local_mean((d_in >= lo) & (d_in <= hi), RIM_WINDOW_PX[0])
+    outside = (d_out >= RIM_BACKGROUND_PX[0]) & (d_out <= RIM_BACKGROUND_PX[1])
+    lightness = img.mean(axis=-1)
+    dark = lightness <= np.median(lightness[outside]) if outside.any() else np.zeros(outside.shape, bool)
+    band = ((m8 > 0) & (d_in < lo)) | ((m8 == 0) & (d_out < RIM_BACKGROUND_PX[0]))
+    best_alpha = np.full(m8.shape, np.nan, np.float32)
+    best_residual = np.full(m8.shape, np.inf, np.float32)
+    for side in (outside & dark, outside & ~dark):
+        b, seen_b = local_mean(side, RIM_WINDOW_PX[1])
+        fb = f - b
+        contrast2 = np.sum(fb * fb, axis=-1)
+        alpha = np.clip(np.sum((img - b) * fb, axis=-1) / np.maximum(contrast2, 1e-6), 0.0, 1.0)
+        residual = np.linalg.norm(img - (b + alpha[..., None] * fb), axis=-1)
+        ok = band & seen_f & seen_b & (contrast2 >= RIM_MIN_CONTRAST**2) & (residual < best_residual)
+        best_alpha[ok], best_residual[ok] = alpha[ok], residual[ok]
+    read = np.isfinite(best_alpha)
+    out = m8.copy()
+    out[read] = best_alpha[read] >= 0.5
+    return out
 
 
 def _features(rgb: np.ndarray) -> np.ndarray:

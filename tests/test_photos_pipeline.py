@@ -51,11 +51,12 @@ def _outline(mask):
 
 def test_segmentation_matches_the_true_silhouettes(scene, tmp_path):
     """IoU and outline distance of each mask against the true silhouette. Measured (seed 0): IoU
-    0.958-0.985, mean outline distance 0.5-1.7 px, the worst pixel 5-18 px (where the fruit's
-    shaded rim meets a black square). The masks run ~1 px wide of the truth (area +1 to +4 %):
-    GrabCut gives the rim's mixed pixels to the fruit. The bounds below leave room over those
-    numbers (the masks moved by up to 0.02 in IoU when the stated fruit size changed by 0.3 mm);
-    the segmentation is not tuned to them."""
+    0.993-0.996, mean outline distance 0.15-0.43 px, area +0.12 to +0.33 %; GrabCut's outline
+    alone (``rim_alpha=False``) ran ~1 px wide (IoU 0.958-0.985, mean 0.5-1.7 px, area +1.1 to
+    +5.7 %: it gives the rim's mixed pixels, and thin dark strips of the board beside them, to the
+    fruit). The rim step was developed on these photos; on two other seeds' photos (not tested
+    here) it took the area bias from +3.6 / +3.2 % to +0.9 / +0.5 %, the mean outline distance
+    from 1.5 / 1.2 px to 0.6 / 0.4 px. Asserted with room over seed 0's numbers."""
     ious, mean_px, worst_px = [], [], []
     for p, m, t in zip(scene["paths"], scene["masks"], scene["true_masks"]):
         iou = (m & t).sum() / (m | t).sum()
@@ -67,8 +68,8 @@ def test_segmentation_matches_the_true_silhouettes(scene, tmp_path):
         print(f"{p.name}: IoU {iou:.4f}, outline distance mean {d.mean():.2f} px, 95 % {np.percentile(d, 95):.1f} px, "
               f"max {d.max():.1f} px, area {m.sum() / t.sum() - 1:+.1%}")
     print(f"segmentation: {scene['seg_seconds']:.2f} s a photo ({scene['images'][0].shape[1]}x{scene['images'][0].shape[0]})")
-    assert min(ious) > 0.93
-    assert max(mean_px) < 2.5
+    assert min(ious) > 0.98
+    assert max(mean_px) < 0.8
     assert max(worst_px) < 20
 
     overlay = write_overlay(tmp_path / "masks" / "photo_00.png", scene["images"][0], scene["masks"][0])
@@ -81,21 +82,64 @@ def test_segmentation_matches_the_true_silhouettes(scene, tmp_path):
     assert np.array_equal(drawn[away], scene["images"][0][away])  # ... and the photo away from it left as it is
 
 
+def _disc_on_board(limb, seed, overshoot, r=50.0, centre=(101.3, 98.6), n=200, ss=8, square=16):
+    """A disc of radius ``r`` px (olive, its brightness falling to ``1 - limb`` at the rim as a lit
+    sphere's does) on 16-px black and white squares, its pixels the mean of 8x8 samples (colours
+    mixed in the image's values, as a renderer mixes them), noise 2/255; and GrabCut's kind of
+    start, the true pixel mask grown by ``overshoot`` px."""
+    yy, xx = (np.mgrid[0:n * ss, 0:n * ss] + 0.5) / ss
+    rho = np.hypot(xx - centre[0], yy - centre[1])
+    inside = rho < r
+    shade = 1 - limb + limb * np.sqrt(np.clip(1 - (rho / r) ** 2, 0, 1))
+    board = np.where(((xx // square + yy // square) % 2)[..., None] == 0, 200.0, 25.0) * np.ones(3)
+    fine = np.where(inside[..., None], np.array([70.0, 65.0, 38.0]) * shade[..., None], board)
+    image = fine.reshape(n, ss, n, ss, 3).mean(axis=(1, 3)) + np.random.default_rng(seed).normal(0, 2.0, (n, n, 3))
+    cover = inside.reshape(n, ss, n, ss).mean(axis=(1, 3))
+    grow = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * overshoot + 1,) * 2)
+    start = cv2.dilate((cover >= 0.5).astype(np.uint8), grow)
+    return np.clip(np.rint(image), 0, 255).astype(np.uint8), start, np.pi * r**2, centre
+
+
+def test_rim_coverage_from_colour_against_the_analytic_disc():
+    """`_rim_alpha` (the rim pixels' coverage read from their colours, segment_photo's last step)
+    on a disc of known area across black and white squares, from a start 4 px wide (+17 % in
+    area; GrabCut's outline ran 1-5 px wide on the test photos; from the true pixels the
+    result is the same to 0.01 %): flat-coloured, the outline
+    comes back within 0.1 % in area (measured -0.08 / -0.09 % over two noise seeds, 0.02 px in
+    radius) and 0.05 px in centroid (measured <= 0.023). With the brightness falling to 0.55 at the rim, the fruit's
+    colour read 6-10 px inside is brighter than the rim's, so rim pixels before the dark squares
+    read low: measured -0.68 / -0.76 % in area (0.2 px of radius, inwards; centroid <= 0.065 px);
+    asserted as that offset."""
+    from fitting._segment import _rim_alpha
+
+    for limb, bounds, off_px in ((0.0, (-0.002, 0.002), 0.05), (0.45, (-0.010, -0.004), 0.1)):
+        for seed in (0, 1):
+            image, mask, area, (cx, cy) = _disc_on_board(limb, seed, overshoot=4)
+            assert mask.sum() / area - 1 > 0.15
+            for _ in range(2):
+                mask = _rim_alpha(image, mask)
+            err = mask.sum() / area - 1
+            v, u = np.nonzero(mask)
+            print(f"limb {limb}, seed {seed}: area {err:+.3%}, centroid {u.mean() + 0.5 - cx:+.3f}, {v.mean() + 0.5 - cy:+.3f} px")
+            assert bounds[0] < err < bounds[1]
+            assert abs(u.mean() + 0.5 - cx) < off_px and abs(v.mean() + 0.5 - cy) < off_px
+
+
 def test_visual_hull_volume(scene):
     """The hull from the segmented masks and calibrated cameras against the true apple's volume.
 
-    The issue asks for 3 %; this does not reach it, and the test says what it reaches instead.
-    Measured (seed 0, 8 views): carved from the *true* silhouettes (same calibrated cameras) the
-    hull is +5.7 % over the apple before smoothing, at 1.3, 1.0 and 0.7 mm voxels alike (the
-    field is sub-voxel: resolution is not the limit); that is the visual hull's own excess with
-    these views. Of it, 1.3 % is the apple's concavities (stem cavity, calyx: its convex hull is
-    +1.3 %), which no silhouette shows; the rest are the wedges 8 cones leave, mostly on top (the
-    highest camera is 60 degrees up: the hull stands 8 mm taller than the apple) and at the
-    foot, where no camera sees under the fruit. Taubin smoothing (10 passes) rounds the cones'
-    creases and takes off 0.8 % at the default ~1.3 mm voxels (0.5 % at 1 mm, 0.25 % at 0.7 mm):
-    +4.6 to +4.9 % from the true silhouettes. From the segmented masks +7.5 %: their ~1 px outward
-    bias adds ~3 %. Asserted: the hull holds the apple and the excess stays under 8 % (true
-    masks) and 12 % (segmented)."""
+    The visual hull alone does not reach the issue's 3 % (the refined surface does:
+    benchmarks/RESULTS.md, "Photos to a fit"). Measured (seed 0, 8 views): carved from the
+    *true* silhouettes (same calibrated cameras) the hull is +5.7 % over the apple before
+    smoothing, at 1.3, 1.0 and 0.7 mm voxels alike (the field is sub-voxel: resolution is not
+    the limit); that is the visual hull's own excess with these views. Of it, 1.3 % is the
+    apple's concavities (stem cavity, calyx: its convex hull is +1.3 %), which no silhouette
+    shows; the rest are the wedges 8 cones leave, mostly on top (the highest camera is 60 degrees
+    up: the hull stands 8 mm taller than the apple) and at the foot, where no camera sees under
+    the fruit. Taubin smoothing (10 passes) rounds the cones' creases and takes off 0.8 % at the
+    default ~1.3 mm voxels: +4.6 % from the true silhouettes, +4.8 % from the segmented masks
+    (+7.5 % before the rim step). Asserted: the hull holds the apple, the excess stays under 8 %,
+    and the masks add under 1 % to the true silhouettes' hull."""
     true_volume = scene["fruit"].volume
     cal = scene["cal"]
     t0 = time.perf_counter()
@@ -113,7 +157,8 @@ def test_visual_hull_volume(scene):
         assert np.all(mesh.bounds[0] <= lo + 0.001) and np.all(mesh.bounds[1] >= hi - 0.001)  # it holds the fruit
         assert mesh.bounds[0, 2] > -0.001  # standing on the board, not through it
     assert 0.0 < ideal_excess < 0.08
-    assert 0.0 < excess < 0.12
+    assert 0.0 < excess < 0.08
+    assert abs(excess - ideal_excess) < 0.01
     assert ideal_excess > convex  # the hull cannot recover the concavities the convex hull fills
 
 

@@ -106,3 +106,20 @@ def test_bad_inputs_are_refused():
         fitting.refine_surface(start, cams, [fitting.Observation(0.0, obs[0].camera, obs[0].mask[:20], "cut.png")])
     with pytest.raises(WitherInputError, match="image sizes"):
         fitting.refine_surface(start, cams, obs + [fitting.Observation(0.0, "big", np.zeros((48, 48), bool), "big.png")])
+
+
+@pytest.mark.slow  # one refinement's compilation: ~30 s
+def test_floor_moves_what_sank_below_it_onto_it():
+    """``floor_z`` (the board the fruit stands on): after the fit no vertex lies below the plane
+    and the volume moved is reported: with the floor through the centre, about half of the
+    fitted surface's (one step on two 32-px views of the ellipsoid)."""
+    cams = {c.name: c for c in _views(0, size=32)[:2]}
+    obs = [fitting.Observation(0.0, n, render_mask(_ellipsoid(), c), n) for n, c in cams.items()]
+    start = trimesh.creation.icosphere(subdivisions=3, radius=0.036)
+    start.vertices += CENTRE
+    floored = fitting.refine_surface(start, cams, obs, degree=2, max_steps=1, floor_z=float(CENTRE[2]))
+    z = floored.mesh.vertices[:, 2]
+    assert z.min() == pytest.approx(CENTRE[2], abs=1e-12) and z.max() > CENTRE[2] + 0.02
+    assert floored.mesh.is_watertight
+    below = floored.below_floor_m3 / (floored.volume_m3 + floored.below_floor_m3)
+    assert 0.4 < below < 0.6, below

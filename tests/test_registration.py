@@ -73,7 +73,9 @@ def test_pose_moves_points_rigidly():
     np.testing.assert_allclose(np.asarray(fitting.apply_pose(probe, jnp.zeros(4), frame)), probe, atol=0)
 
 
-@pytest.mark.parametrize("scale", [False, True], ids=["pose", "pose+size"])
+# The rigid pose alone in make validate: pose+size runs the same structured rule with one more
+# local column (and the rigid 4-vector form of apply_pose is fitted in the joint test below).
+@pytest.mark.parametrize("scale", [pytest.param(False, marks=pytest.mark.slow), True], ids=["pose", "pose+size"])
 def test_structured_jacobian_with_poses_offsets_and_mass(case, scale):
     """d residual / d (log rate, shared offset, poses (and sizes)) in float64: the structured
     forward rule equals plain jacfwd and central differences, with contour rows and

@@ -116,7 +116,7 @@ def run(args) -> int:
     refined, registration = None, None
     if args.rest_surface == "refined":
         say(f"refining the rest surface against all {len(observations)} photos (a smooth surface, a size and pose a day) ...")
-        refined = fitting.refine_surface(hull, cameras, observations)
+        refined = fitting.refine_surface(hull, cameras, observations, floor_z=0.0)  # the fruit stands on the board
         registration = refined.registration
         say(f"  {refined.volume_m3 * 1e6:.1f} ml ({refined.volume_m3 / hull.volume - 1:+.1%} on the hull), "
             f"mean IoU {sum(refined.iou_after) / len(refined.iou_after):.3f}; {refined.result} in {refined.num_steps} steps")
@@ -151,6 +151,7 @@ def run(args) -> int:
                           "refinement": None if refined is None else {
                               "photos": len(observations), "degree": refined.degree, "result": refined.result,
                               "num_steps": refined.num_steps, "mean_iou": sum(refined.iou_after) / len(refined.iou_after),
+                              "below_board_m3": refined.below_floor_m3,
                               "scales": {f"{t / 86400:g}": v for t, v in refined.scales.items()}},
                           "limits": "a visual hull cannot see concavities (an apple's stem cavity): its volume is an upper bound"},
             "day_size": "free (a nuisance per later day)" if free_size else "from the physics",
