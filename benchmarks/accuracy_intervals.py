@@ -41,7 +41,8 @@ NAMES = ("ks", "diffusivity")
 
 
 def errors_by_covariance(fit, tiles):
-    """{"gauss-newton": se, "tile N": se, ...} in log coordinates, at the fit."""
+    """{"gauss-newton": se, "tile N": se, ...} of the named parameters (`NAMES`), in log
+    coordinates, at the fit (the image offsets' columns take part in the covariance, then are dropped)."""
     obj = dataclasses.replace(fit.objective, autodiff="forward")
     x = jnp.asarray(fit.report.x)
     r, jac = fitting.jacobian_by_columns(obj, x, fit.data)
@@ -51,7 +52,7 @@ def errors_by_covariance(fit, tiles):
     for t in tiles:
         meat, g = cluster_meat(jac, r, obj.row_clusters(fit.data, t))
         out[f"tile {t}"] = standard_errors(covariance(jtj, 1.0, meat)) if g >= 2 * p else np.full(p, np.nan)
-    return out
+    return {k: v[: len(NAMES)] for k, v in out.items()}
 
 
 def main(argv=None):

@@ -65,8 +65,8 @@ def test_cameras_from_the_files_alone(experiment, photo_fit):
 
 @pytest.mark.slow
 def test_outputs_and_day_translations(experiment, photo_fit):
-    """Every output is written; each later day's move is found within 1 mm (measured <= 0.45 mm);
-    the hull's volume is above the truth's (an upper bound; measured +9.6 % from 6 views)."""
+    """Every output is written; each later day's move is found within 1 mm (measured <= 0.09 mm);
+    the hull's volume is above the truth's (an upper bound; measured +6.5 % from 6 views)."""
     fit, _, out = photo_fit
     hull = fit["rest_mesh"]["hull_volume_m3"]
     print(f"rest volume: hull {hull * 1e6:.1f} ml, truth {experiment['volume_m3'] * 1e6:.1f} ml ({hull / experiment['volume_m3'] - 1:+.1%})")
@@ -86,10 +86,25 @@ def test_outputs_and_day_translations(experiment, photo_fit):
 
 
 @pytest.mark.slow
+def test_rest_volume_within_3_percent(experiment, photo_fit):
+    """The issue's goal: the rest mesh's volume within 3 % of the truth's. Measured (-s): the
+    refined surface +2.5 % (before the segmentation's rim step +7.4 ... +9.4 %), the visual hull
+    +6.5 % (+9.6 %). What is left is what no silhouette shows: the apple's concavities (its
+    convex hull is +1.3 %) and what 6 views a day leave uncarved."""
+    fit, _, _ = photo_fit
+    truth = experiment["volume_m3"]
+    refined, hull = fit["rest_mesh"]["volume_m3"], fit["rest_mesh"]["hull_volume_m3"]
+    print(f"rest volume: refined {refined * 1e6:.1f} ml ({refined / truth - 1:+.2%}), hull {hull * 1e6:.1f} ml "
+          f"({hull / truth - 1:+.2%}), truth {truth * 1e6:.1f} ml; below the board {fit['rest_mesh']['refinement']['below_board_m3'] * 1e6:.2f} ml")
+    assert fit["rest_mesh"]["surface"] == "refined"
+    assert abs(refined / truth - 1) < 0.03
+
+
+@pytest.mark.slow
 def test_ks_within_5_percent_and_covered(experiment, photo_fit):
     """The issue's goal: Ks within 5 % with its 95 % interval covering the truth. Measured (-s):
-    +1.4 %, CI 48.85 ... 51.61 (the refined rest surface, each later day's size free, the 9
-    readings; on the visual hull alone it was -18.6 %, CI 37.7 ... 43.0)."""
+    +0.67 %, CI 48.34 ... 51.37 (the refined rest surface, each later day's size free, the 9
+    readings; +1.4 % before the segmentation's rim step; on the visual hull alone -18.6 %)."""
     fit, _, _ = photo_fit
     ks = fit["params"]["ks"]["value"]
     lo, hi = fit["params"]["ks"]["ci95"]
@@ -99,8 +114,9 @@ def test_ks_within_5_percent_and_covered(experiment, photo_fit):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="issue 14: on 6 views x 3 days the day-8 turn comes out 2.8 deg off (day 4: 0.6 deg); "
-                   "on 8 views x 6 days 0.5-1.6 deg (benchmarks/RESULTS.md, 'Photos to a fit')")
+@pytest.mark.xfail(strict=True, reason="issue 14: on 6 views x 3 days the day-8 turn comes out 1.1 deg off (day 4: 0.4 deg; "
+                   "2.8 and 0.6 before the segmentation's rim step); on 8 views x 6 days 0.5-1.6 deg before it "
+                   "(benchmarks/RESULTS.md, 'Photos to a fit')")
 def test_turns_within_1_degree(experiment, photo_fit):
     """The issue's goal: each day's turn within 1 deg of the planted one."""
     fit, _, _ = photo_fit
