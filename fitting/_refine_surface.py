@@ -203,15 +203,15 @@ def refine_surface(surface, cameras: dict, observations: Sequence, *, registrati
     def shape(a):
         return c + scale * (B @ a)[:, None] * D
 
-    def placed(z, k):
-        """The vertices seen by observation ``k``'s camera."""
-        v = shape(z[:n_a])
+    def placed(v, z, k):
+        """The reference surface's vertices ``v`` as observation ``k``'s camera sees them (posed by ``z``)."""
         if slot[k] < 0:
-            return v
-        return apply_pose(v, z[n_a + n_local * slot[k]: n_a + n_local * (slot[k] + 1)], F)
+            return np.asarray(v)
+        return np.asarray(apply_pose(jnp.asarray(v, dtype), jnp.asarray(z[n_a + n_local * slot[k]: n_a + n_local * (slot[k] + 1)], dtype), F))
 
     adjacency = edge_adjacency(faces)
-    v0 = [np.asarray(placed(jnp.asarray(z0, dtype), k)) for k in range(len(obs))]
+    start_vertices = np.asarray(shape(jnp.asarray(a0, dtype)))
+    v0 = [placed(start_vertices, z0, k) for k in range(len(obs))]
     pairs = max(int(1.5 * tile_pairs(v, faces, cameras[o.camera], sigma=sigma, cull_backfaces=True)) + 64 for v, o in zip(v0, obs))
     plain = [Camera("view", cameras[o.camera].width, cameras[o.camera].height, cameras[o.camera].yfov, cameras[o.camera].pose,
                     cameras[o.camera].znear, cameras[o.camera].zfar, cameras[o.camera].principal_offset) for o in obs]
@@ -244,23 +244,20 @@ def refine_surface(surface, cameras: dict, observations: Sequence, *, registrati
     result = _result_message(code)
     if not np.all(basis @ z[:n_a] > 0):
         raise WitherInputError("the refined surface folded through its centre (the masks disagree with the start: wrong cameras?)")
-    fitted_vertices = np.asarray(shape(jnp.asarray(z[:n_a], dtype)), np.float64)
-    ref_vertices = fitted_vertices.copy()
+    fitted = trimesh.Trimesh(np.asarray(shape(jnp.asarray(z[:n_a], dtype)), np.float64), faces, process=False)
+    mesh = fitted.copy()
     if floor_z is not None:
-        ref_vertices[:, 2] = np.maximum(ref_vertices[:, 2], float(floor_z))
+        mesh.vertices[:, 2] = np.maximum(mesh.vertices[:, 2], float(floor_z))
     locs = z[n_a:].reshape(-1, n_local)
-    v1 = [ref_vertices if slot[k] < 0 else np.asarray(apply_pose(jnp.asarray(ref_vertices, dtype), jnp.asarray(locs[slot[k]], dtype), F))
-          for k in range(len(obs))]
-    fitted = None if registration is None else Registration(times, tuple(tuple(float(x) for x in l[1:]) for l in locs),
-                                                           axis=registration.axis, pivot=registration.pivot)
+    v1 = [placed(mesh.vertices, z, k) for k in range(len(obs))]
+    poses = None if registration is None else Registration(times, tuple(tuple(float(x) for x in l[1:]) for l in locs),
+                                                          axis=registration.axis, pivot=registration.pivot)
     masks = [np.asarray(o.mask, bool) for o in obs]
     cams = [cameras[o.camera] for o in obs]
-    return RefinedSurface(mesh=trimesh.Trimesh(ref_vertices, faces, process=False),
-                          initial_volume_m3=float(trimesh.Trimesh(np.asarray(shape(jnp.asarray(a0, dtype))), faces, process=False).volume),
-                          volume_m3=float(trimesh.Trimesh(ref_vertices, faces, process=False).volume),
-                          below_floor_m3=float(trimesh.Trimesh(fitted_vertices, faces, process=False).volume
-                                               - trimesh.Trimesh(ref_vertices, faces, process=False).volume),
-                          registration=fitted,
+    return RefinedSurface(mesh=mesh,
+                          initial_volume_m3=float(trimesh.Trimesh(start_vertices, faces, process=False).volume),
+                          volume_m3=float(mesh.volume), below_floor_m3=float(fitted.volume - mesh.volume),
+                          registration=poses,
                           scales={t: float(np.exp(l[0])) for t, l in zip(times, locs)},
                           iou_before=_hard_iou(v0, faces, cams, masks), iou_after=_hard_iou(v1, faces, cams, masks),
                           converged=result == "successful", result=result, num_steps=int(steps), degree=int(degree))

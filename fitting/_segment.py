@@ -185,18 +185,19 @@ def segment_photo(image, intrinsics: Intrinsics, pose: PhotoPose, spec: BoardSpe
     cv2.grabCut(_features(crop), gc, None, bgd, fgd, int(iterations), cv2.GC_INIT_WITH_MASK)
     fg = ((gc == cv2.GC_FGD) | (gc == cv2.GC_PR_FGD)).astype(np.uint8)
 
-    mask = _fill_and_pick(fg, seed[y0:y1, x0:x1])
-    if not mask.any():
-        raise WitherInputError(f"{name}: no fruit found at the board's centre (the segmentation is empty there)")
-    if refine_px > 0:
-        mask = _fill_and_pick(_refine(crop, mask, int(refine_px)), seed[y0:y1, x0:x1])
-        if not mask.any():
+    def pick(labels):
+        """Holes filled, the seed's component; refused when that is empty."""
+        picked = _fill_and_pick(labels, seed[y0:y1, x0:x1])
+        if not picked.any():
             raise WitherInputError(f"{name}: no fruit found at the board's centre (the segmentation is empty there)")
+        return picked
+
+    mask = pick(fg)
+    if refine_px > 0:
+        mask = pick(_refine(crop, mask, int(refine_px)))
     if rim_alpha:
         for _ in range(2):  # the second pass reads from the first's outline, nearer the true one
-            mask = _fill_and_pick(_rim_alpha(crop, mask), seed[y0:y1, x0:x1])
-        if not mask.any():
-            raise WitherInputError(f"{name}: no fruit found at the board's centre (the segmentation is empty there)")
+            mask = pick(_rim_alpha(crop, mask))
     certain_bg = gc == cv2.GC_BGD
     distinct = _distinct_fraction(crop, mask, certain_bg)
     if distinct < MIN_DISTINCT:
@@ -256,10 +257,12 @@ def _rim_alpha(image, mask) -> np.ndarray:
     lo, hi = RIM_FRUIT_PX
     f, seen_f = local_mean((d_in >= lo) & (d_in <= hi), RIM_WINDOW_PX[0])
     outside = (d_out >= RIM_BACKGROUND_PX[0]) & (d_out <= RIM_BACKGROUND_PX[1])
+    if not outside.any():
+        return m8  # no background in view to read against
     lightness = img.mean(axis=-1)
-    dark = lightness <= np.median(lightness[outside]) if outside.any() else np.zeros(outside.shape, bool)
+    dark = lightness <= np.median(lightness[outside])
     band = ((m8 > 0) & (d_in < lo)) | ((m8 == 0) & (d_out < RIM_BACKGROUND_PX[0]))
-    best_alpha = np.full(m8.shape, np.nan, np.float32)
+    best_alpha = np.zeros(m8.shape, np.float32)
     best_residual = np.full(m8.shape, np.inf, np.float32)
     for side in (outside & dark, outside & ~dark):
         b, seen_b = local_mean(side, RIM_WINDOW_PX[1])
@@ -269,7 +272,7 @@ def _rim_alpha(image, mask) -> np.ndarray:
         residual = np.linalg.norm(img - (b + alpha[..., None] * fb), axis=-1)
         ok = band & seen_f & seen_b & (contrast2 >= RIM_MIN_CONTRAST**2) & (residual < best_residual)
         best_alpha[ok], best_residual[ok] = alpha[ok], residual[ok]
-    read = np.isfinite(best_alpha)
+    read = np.isfinite(best_residual)
     out = m8.copy()
     out[read] = best_alpha[read] >= 0.5
     return out

@@ -108,7 +108,7 @@ def test_bad_inputs_are_refused():
         fitting.refine_surface(start, cams, obs + [fitting.Observation(0.0, "big", np.zeros((48, 48), bool), "big.png")])
 
 
-@pytest.mark.slow  # one refinement's compilation: ~30 s
+@pytest.mark.slow  # one refinement's compilation: 80 s under load
 def test_floor_moves_what_sank_below_it_onto_it():
     """``floor_z`` (the board the fruit stands on): after the fit no vertex lies below the plane
     and the volume moved is reported: with the floor through the centre, about half of the
