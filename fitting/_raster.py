@@ -302,34 +302,62 @@ def _tile_grid(width: int, height: int, tile: int, dtype):
     return nty, ntx, jnp.asarray(px), jnp.asarray(py)
 
 
-def _overlap(tri, valid, radius, nty: int, ntx: int, tile: int):
-    """(n_tiles, F) whether a face's (cutoff-grown) bounding box reaches a tile's pixel centres."""
+def _tile_ranges(tri, valid, radius, nty: int, ntx: int, tile: int):
+    """Per face, the tiles its (cutoff-grown) bounding box reaches: ``(x0, y0, w, h)``, the
+    first tile column and row and how many (0 for an invalid face), all (F,) int32.
+
+    A tile is reached when the box holds one of its pixel centres along each axis: its
+    first centre (``k * tile + 0.5``) is at most the box's high end and its last
+    (``tile - 1`` further) at least the low end. Both are counts over the tiles' sorted
+    centres (`jnp.searchsorted`), the same comparisons as a (tiles, faces) test."""
     tri, radius = jax.lax.stop_gradient((tri, radius))
     xs, ys = tri[:, 0::2], tri[:, 1::2]
-    lox, hix = xs.min(1) - radius, xs.max(1) + radius
-    loy, hiy = ys.min(1) - radius, ys.max(1) + radius
-    # First pixel centre of each tile along each axis; the last is tile - 1 further.
-    cx0 = jnp.arange(ntx) * tile + 0.5
-    cy0 = jnp.arange(nty) * tile + 0.5
-    ox = (hix[None, :] >= cx0[:, None]) & (lox[None, :] <= cx0[:, None] + (tile - 1))
-    oy = (hiy[None, :] >= cy0[:, None]) & (loy[None, :] <= cy0[:, None] + (tile - 1))
-    return (oy[:, None, :] & ox[None, :, :] & valid).reshape(nty * ntx, -1)
+    lo = jnp.stack([xs.min(1), ys.min(1)]) - radius
+    hi = jnp.stack([xs.max(1), ys.max(1)]) + radius
+    first, count = [], []
+    for axis, n in enumerate((ntx, nty)):
+        c0 = jnp.arange(n) * tile + 0.5
+        k0 = jnp.searchsorted(c0 + (tile - 1), lo[axis], side="left")  # tiles wholly below the box
+        k1 = jnp.searchsorted(c0, hi[axis], side="right")  # tiles starting at or below its top
+        first.append(k0.astype(jnp.int32))
+        count.append(jnp.where(valid, jnp.maximum(k1 - k0, 0), 0).astype(jnp.int32))
+    return first[0], first[1], count[0], count[1]
+
+
+def _overlap(tri, valid, radius, nty: int, ntx: int, tile: int):
+    """(n_tiles, F) whether a face reaches a tile (`_tile_ranges`, as a dense matrix)."""
+    x0, y0, w, h = _tile_ranges(tri, valid, radius, nty, ntx, tile)
+    tx, ty = jnp.arange(ntx)[:, None], jnp.arange(nty)[:, None]
+    ox = (tx >= x0) & (tx < x0 + w)
+    oy = (ty >= y0) & (ty < y0 + h)
+    return (oy[:, None, :] & ox[None, :, :]).reshape(nty * ntx, -1)
 
 
 def _bin_pairs(tri, valid, radius, nty: int, ntx: int, tile: int, max_pairs: int):
     """A flat list of candidate (tile, face) pairs, sorted by tile (stop_gradient'ed).
 
-    Row-major order of the (tile, face) overlap matrix is tile-sorted, so the
-    per-tile aggregation is a sorted segment sum. The list is padded to
-    `max_pairs` with (last tile, dummy face F), which contributes nothing.
-    Returns (tile_id, face_id, total pairs, largest per-tile count)."""
-    over = _overlap(tri, valid, radius, nty, ntx, tile)
-    n_faces = over.shape[1]
-    counts = jnp.sum(over, axis=1, dtype=jnp.int32)
-    flat = jnp.nonzero(over.reshape(-1), size=max_pairs, fill_value=over.size)[0]
-    tile_id = jnp.minimum(flat // n_faces, nty * ntx - 1).astype(jnp.int32)
-    face_id = jnp.where(flat < over.size, flat % n_faces, n_faces).astype(jnp.int32)
-    return tile_id, face_id, jnp.sum(counts), jnp.max(counts)
+    Each face's pairs are its `_tile_ranges` rectangle, laid out face after face
+    (slot ``j`` belongs to the face whose running count first exceeds ``j``), then
+    stably sorted by tile: within a tile the faces stay in ascending order, so the
+    per-tile aggregation is a sorted segment sum. Work is O(max_pairs log), not
+    O(tiles x faces) (a dense overlap test and its `nonzero` took ~4x the whole
+    rasterisation's time at 512^2). The list is padded to `max_pairs` with (last
+    tile, dummy face F), which contributes nothing.
+    Returns (tile_id, face_id, total pairs)."""
+    x0, y0, w, h = _tile_ranges(tri, valid, radius, nty, ntx, tile)
+    n_faces, n_tiles = w.shape[0], nty * ntx
+    counts = w * h
+    ends = jnp.cumsum(counts)
+    slot = jnp.arange(max_pairs, dtype=jnp.int32)
+    real = slot < ends[-1]
+    face = jnp.minimum(jnp.searchsorted(ends, slot, side="right"), n_faces - 1).astype(jnp.int32)
+    local = slot - (ends - counts)[face]
+    width = jnp.maximum(w[face], 1)
+    key = jnp.where(real, (y0[face] + local // width) * ntx + x0[face] + local % width, n_tiles)
+    order = jnp.argsort(key, stable=True)
+    tile_id = jnp.minimum(key[order], n_tiles - 1).astype(jnp.int32)
+    face_id = jnp.where(real, face, n_faces)[order].astype(jnp.int32)
+    return tile_id, face_id, ends[-1]
 
 
 def _contour_edges(faces, adjacency, orient, valid):
@@ -369,7 +397,7 @@ def _raster_impl(vertices, faces, adjacency, camera: Camera, sigma, *, capacity:
     if dense:
         out = slow(None)
     else:
-        tile_id, face_id, total, _ = _bin_pairs(tri, valid, radius, nty, ntx, tile, capacity)
+        tile_id, face_id, total = _bin_pairs(tri, valid, radius, nty, ntx, tile, capacity)
 
         def fast(_):
             t, o, v = (a[face_id] for a in _pad_dummy(tri, orient, valid))

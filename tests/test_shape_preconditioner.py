@@ -36,7 +36,7 @@ def _inputs(model, fruit, steps=3):
 
 def test_assembled_operator_is_the_matrix_free_one(sphere_1k):
     u = jnp.asarray(np.random.default_rng(0).standard_normal((sphere_1k.n_nodes, 3)))
-    a = ss._spmv(ss.solve_constants(sphere_1k).stiffness_ell, u, u.dtype)
+    a = ss._spmv(ss.solve_constants(sphere_1k).stiffness_coo, u, u.dtype)
     b = ss._stiffness_apply(sphere_1k, u)
     np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=0, atol=1e-12 * float(jnp.abs(b).max()))
 

@@ -56,52 +56,31 @@ CG_MAX_ITER = 500
 # "amg" the fastest step on every mesh (43k: 5.9x a `shape` step, Jacobi 17-21x).
 PRECONDITIONERS = ("amg", "amg-v", "jacobi")
 PRECONDITIONER = "amg"
-# CG's operator: the assembled Laplacian as padded rows (a gather and a row sum, ~2x
+# CG's operator: the assembled Laplacian (`_coo`, a gather and a sorted segment sum: ~2x
 # faster on CPU than `_stiffness_apply`'s per-tet gathers and scatter-adds), or matrix-free.
 ASSEMBLED = True
-# The hierarchy stops at this many coarse nodes (solved exactly, by a dense inverse).
-AMG_MAX_COARSE = 300
+# The hierarchy stops at this many coarse nodes (solved exactly, by a dense inverse). At
+# 43k tets (8346 nodes) 1000 leaves one level of 434 aggregates, whose dense solve measured
+# faster than the V-cycle of two more levels that 300 gave (a step 40 against 63 ms, float32,
+# the same 29-30 CG iterations); a dense inverse of <= 1000 nodes takes at most 8 MB.
+AMG_MAX_COARSE = 1000
 
 
-# Row groups of `_ell`: 1 (plain ELLPACK) measured fastest at 43k tets (2, 4, 8 groups: 1.2-1.5x slower).
-ELL_SLICES = 1
+def _coo(a: sp.sparray | sp.spmatrix):
+    """A sparse matrix as (rows, cols, values, n_rows), rows sorted, for `_spmv`.
 
-
-def _ell(a: sp.sparray | sp.spmatrix, slices: int | None = None):
-    """A sparse matrix as padded rows in slices (sliced ELLPACK), for `_spmv`.
-
-    Rows are sorted by their number of entries and cut into ``slices`` groups of
-    equal size, each padded to its own longest row (zeros pointing at column 0):
-    a gather and a row sum (an einsum) per group, then one permutation back. On
-    CPU even one group (half of it padding: P1 stencil rows hold 6 to 25
-    entries) is ~2x faster than a scatter-add or the per-tet gathers of
-    `_stiffness_apply`.
-
-    Returns:
-        ``(groups, inverse)``: per group (cols (r, k) int32, values (r, k)
-        float64); ``inverse`` (n,) takes the concatenated groups back to row
-        order (None for one group: rows in order).
+    On XLA's CPU backend a gather of the entries' columns and a segment sum over
+    sorted rows measured ~2x faster than padded rows (ELLPACK, whose reduction
+    over the row's slots XLA does not fuse well; 43k-tet Laplacian: 0.6 against
+    1.2 ms) and than per-tet scatters.
     """
     a = sp.csr_matrix(a)
     a.sum_duplicates()
-    n = a.shape[0]
-    counts = np.diff(a.indptr)
-    order = np.argsort(counts, kind="stable") if (slices or ELL_SLICES) > 1 else np.arange(n)
-    groups = []
-    for chunk in np.array_split(order, min(slices or ELL_SLICES, max(n, 1))):
-        width = max(int(counts[chunk].max()) if chunk.size else 1, 1)
-        cols = np.zeros((chunk.size, width), np.int32)
-        vals = np.zeros((chunk.size, width))
-        for j, row in enumerate(chunk):
-            lo, hi = a.indptr[row], a.indptr[row + 1]
-            cols[j, : hi - lo] = a.indices[lo:hi]
-            vals[j, : hi - lo] = a.data[lo:hi]
-        groups.append((cols, vals))
-    if len(groups) == 1:
-        return tuple(groups), None
-    inverse = np.empty(n, np.int32)
-    inverse[order] = np.arange(n, dtype=np.int32)
-    return tuple(groups), inverse
+    a.eliminate_zeros()
+    a = a.tocoo()
+    order = np.lexsort((a.col, a.row))
+    return (a.row[order].astype(np.int32), a.col[order].astype(np.int32), a.data[order].astype(np.float64),
+            int(a.shape[0]))
 
 
 class SolveConstants:
@@ -122,7 +101,7 @@ class SolveConstants:
             (m = ``node_volume``): the mean of ``diag``.
         stiffness: (N, N) the scalar P1 Laplacian ``sum_t V0_t grad N_a . grad N_b``,
             SciPy CSR.
-        stiffness_ell: ``stiffness`` as `_ell` padded rows, for `_spmv`.
+        stiffness_coo: ``stiffness`` as `_coo` entries, for `_spmv`.
     """
 
     def __init__(self, model: Model):
@@ -142,7 +121,7 @@ class SolveConstants:
         self.node_volume = np.bincount(tets.ravel(), weights=np.repeat(v0 / 4.0, 4), minlength=n)
         self.translation = float(self.diag.mean())
         self.stiffness = a
-        self.stiffness_ell = _ell(a)
+        self.stiffness_coo = _coo(a)
         for value in (self.grads, self.diag, self.node_volume):
             value.setflags(write=False)
 
@@ -159,7 +138,7 @@ class SolveConstants:
         Returns:
             ``(levels, coarse_inverse, (c, sum(m)))``: per level but the last, a
             dict of the level's operator ``A`` and prolongator ``P`` / restriction
-            ``R`` (`_ell` pairs), the smoother's inverse diagonal
+            ``R`` (`_coo` matrices), the smoother's inverse diagonal
             times its weight ``wdinv`` and the translation vector ``q``; and the
             coarsest operator's dense inverse. All NumPy float64.
         """
@@ -181,7 +160,7 @@ class SolveConstants:
                 d = a.diagonal() + c * q * q / total
                 # Damped Jacobi, weight 4 / (3 rho(D^-1 A)): the standard smoothed-aggregation choice.
                 rho = pyamg.util.linalg.approximate_spectral_radius(sp.diags(1.0 / d) @ a)
-                levels.append(dict(A=_ell(a), P=_ell(lvl.P), R=_ell(sp.csr_matrix(lvl.P).T),
+                levels.append(dict(A=_coo(a), P=_coo(lvl.P), R=_coo(sp.csr_matrix(lvl.P).T),
                                    wdinv=(4.0 / (3.0 * rho)) / d, q=q))
                 q = sp.csr_matrix(lvl.P).T @ q
         finally:
@@ -205,11 +184,11 @@ def solve_constants(model: Model) -> SolveConstants:
     return constants
 
 
-def _spmv(ell, x, dtype):
-    """``A @ x`` for an `_ell` matrix and (n, 3) ``x``."""
-    groups, inverse = ell
-    parts = [jnp.einsum("nk,nkc->nc", jnp.asarray(vals, dtype), x[jnp.asarray(cols)]) for cols, vals in groups]
-    return parts[0] if inverse is None else jnp.concatenate(parts)[jnp.asarray(inverse)]
+def _spmv(matrix, x, dtype):
+    """``A @ x`` for a `_coo` matrix and (n, 3) ``x``."""
+    rows, cols, vals, n_rows = matrix
+    products = jnp.asarray(vals, dtype)[:, None] * x[jnp.asarray(cols)]
+    return jax.ops.segment_sum(products, jnp.asarray(rows), num_segments=n_rows, indices_are_sorted=True)
 
 
 def _amg_vcycle(model: Model, dtype, additive_fine: bool = False):
@@ -314,8 +293,8 @@ def _system(model: Model, positions, gradients, targets):
     m_unit = m / jnp.sum(m)
 
     if ASSEMBLED:
-        ell = constants.stiffness_ell
-        stiffness = lambda u: _spmv(ell, u, dtype)  # noqa: E731
+        coo = constants.stiffness_coo
+        stiffness = lambda u: _spmv(coo, u, dtype)  # noqa: E731
     else:
         stiffness = lambda u: _stiffness_apply(model, u)  # noqa: E731
 
