@@ -5,7 +5,7 @@
 A 5120-face deformed icosphere at 128x128 (faces binned into a flat, tile-sorted
 list of (tile, face) pairs sized by `tile_pairs` + 25 %), and a smaller case where the
 brute-force (every face x every pixel) silhouette is affordable, for the
-ratio. Times are medians after compilation, float32 (the library default).
+ratio, and the icosphere at 512x512 (the size of the silhouette fits' benchmark), culled. Times are medians after compilation, float32 (the library default).
 """
 
 from __future__ import annotations
@@ -77,6 +77,7 @@ def main():
         _case(4, 128, args.reps, args.sigma, True, False, args.aggregate),
         _case(4, 128, args.reps, args.sigma, False, True, args.aggregate),
         _case(3, 64, args.reps, args.sigma, True, False, args.aggregate),
+        _case(4, 512, args.reps, args.sigma, False, True, args.aggregate),  # the silhouette fits' size
     ]
     print("| faces | image | cull | pair capacity (pairs; busiest tile) | forward ms | fwd+grad ms | brute fwd ms | brute fwd+grad ms "
           "| speed-up fwd / fwd+grad | max abs diff |")

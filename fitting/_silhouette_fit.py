@@ -434,7 +434,7 @@ class SilhouetteObjective(eqx.Module):
 
     @classmethod
     def create(cls, model, params, space, cameras: dict, observations, *, sigma=1.0, contour_weight=0.0,
-               smoothness=1.0, cull_backfaces=True, autodiff="forward", pair_margin=1.5, aggregate="contour",
+               smoothness=1.0, cull_backfaces=True, autodiff="forward", pair_margin=1.2, aggregate="contour",
                image_offset: bool | str = True, registration: Registration | None = None, fit_mass_scale: bool = True):
         """The objective of fitting ``space`` to ``observations`` seen by ``cameras``.
 
@@ -444,7 +444,10 @@ class SilhouetteObjective(eqx.Module):
             cameras: `Camera`s by name.
             observations: the `fitting.Observation`s.
             sigma, contour_weight, smoothness, cull_backfaces, autodiff, aggregate: as in `fit_silhouettes`.
-            pair_margin: the rasteriser's pair list is this times the rest mesh's pairs.
+            pair_margin: the rasteriser's pair list is this times the rest mesh's pairs (a
+                drying fruit's outline needs fewer; more than the list holds takes the
+                rasteriser's exact, slow path). Padding costs its share of the pair work
+                (benchmarks/RESULTS.md, soft rasteriser).
             image_offset: True (or ``"camera"``): a 2D image offset per observed camera;
                 ``"shared"``: one for all cameras (one lens); False: none (module docstring).
             registration: the `fitting.Registration` of times whose rigid pose is fitted, or None.

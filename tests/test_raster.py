@@ -191,3 +191,41 @@ def test_bad_inputs(kwargs, without_typecheck):
     args = {**base, **kwargs}
     with pytest.raises(WitherInputError):
         soft_silhouette(args.pop("vertices"), args.pop("faces"), args.pop("camera"), **args)
+
+
+def test_pair_binning_matches_the_tile_by_face_rule():
+    """`_bin_pairs` against the rule written out in NumPy: a face reaches a tile when its grown
+    bounding box holds one of the tile's pixel centres along each axis; the pairs are listed
+    tile by tile, faces ascending within a tile, then padded with (last tile, dummy face)."""
+    from fitting._raster import _bin_pairs
+
+    rng = np.random.default_rng(3)
+    n_faces, tile, nty, ntx, radius = 60, 8, 5, 7, 1.3
+    tri = rng.uniform(-10.0, 66.0, (n_faces, 6))
+    tri[:5] = rng.uniform(20.0, 22.0, (5, 6))  # tiny faces inside one tile
+    tri[5] = [-1e6, -1e6, 1e6, -1e6, 0.0, 1e6]  # a face over the whole image
+    tri[6] = [100.0, 100.0, 101.0, 100.0, 100.0, 101.0]  # off screen
+    tri[7, 0] = np.nan  # a NaN vertex reaches nothing
+    tri[8] = [7.5 - radius, 8.5, 7.5 - radius, 9.0, 7.0 - radius, 9.0]  # x reaches the first tile's last centre exactly
+    valid = rng.uniform(size=n_faces) > 0.2
+    valid[:9] = True
+    xs, ys = tri[:, 0::2], tri[:, 1::2]
+    with np.errstate(invalid="ignore"):
+        lox, hix = xs.min(1) - radius, xs.max(1) + radius
+        loy, hiy = ys.min(1) - radius, ys.max(1) + radius
+        expect = []
+        for ty in range(nty):
+            for tx in range(ntx):
+                cx, cy = tx * tile + 0.5, ty * tile + 0.5
+                reach = (hix >= cx) & (lox <= cx + tile - 1) & (hiy >= cy) & (loy <= cy + tile - 1) & valid
+                expect += [(ty * ntx + tx, f) for f in np.flatnonzero(reach)]
+    assert (0, 8) in expect and all(f != 7 and f != 6 for _, f in expect)
+    capacity = len(expect) + 17
+    tile_id, face_id, total = (np.asarray(a) for a in
+                               _bin_pairs(jnp.asarray(tri), jnp.asarray(valid), radius, nty, ntx, tile, capacity))
+    assert int(total) == len(expect)
+    assert list(zip(tile_id[: len(expect)].tolist(), face_id[: len(expect)].tolist())) == expect
+    assert (tile_id[len(expect):] == nty * ntx - 1).all() and (face_id[len(expect):] == n_faces).all()
+    # Too small a list: the total still counts every pair (the caller's overflow test), the list only some.
+    tile_id, face_id, total = _bin_pairs(jnp.asarray(tri), jnp.asarray(valid), radius, nty, ntx, tile, 10)
+    assert int(total) == len(expect) and int(np.sum(np.asarray(face_id) < n_faces)) <= 10

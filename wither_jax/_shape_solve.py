@@ -51,9 +51,9 @@ CG_MAX_ITER = 500
 # (damped Jacobi plus the coarse levels' V-cycle of the restricted residual, no
 # fine-level matvec); "amg-v": the multiplicative V(1,1)-cycle on every level (fewer
 # iterations, two fine matvecs more each); "jacobi": the diagonal.
-# Measured (float32, 2 loaded cores, benchmarks/RESULTS.md): at 5k / 43k / 252k tets
-# "amg" 24 / 29 / 33 iterations, "amg-v" 13 / 19 / ~25, "jacobi" 55 / 117 / >170, and
-# "amg" the fastest step on every mesh (43k: 5.9x a `shape` step, Jacobi 17-21x).
+# Measured (float32, 2 cores, benchmarks/RESULTS.md): at 5k / 43k / 252k tets
+# "amg" 24 / 30 / 34 iterations, "amg-v" 13 / 17 / ~24, "jacobi" 55 / 117 / 176, and
+# "amg" the fastest step on every mesh (43k: 2.8x a `shape` step, Jacobi 6.3x).
 PRECONDITIONERS = ("amg", "amg-v", "jacobi")
 PRECONDITIONER = "amg"
 # CG's operator: the assembled Laplacian (`_coo`, a gather and a sorted segment sum: ~2x
