@@ -154,11 +154,17 @@ def column_scales(jac) -> np.ndarray:
 
     LM's damping ``lambda I`` and BFGS's initial Hessian are not scale-aware;
     with ``z = d * x`` every column of the Jacobian in ``z`` has norm ~1. Columns
-    that are (numerically) zero keep scale 1.
+    that are numerically zero -- below ``sqrt(eps)`` of the largest, eps that of
+    the Jacobian's dtype (float32: 3.5e-4, float64: 1.5e-8) -- keep scale 1:
+    dividing by a norm made of rounding would turn a tiny move of ``z`` into an
+    arbitrary one of ``x`` (an unidentified diffusivity's float32 column, ~1e-8 of
+    the rate's, made every LM step leap in D and the fit stall at its start).
     """
-    norms = np.linalg.norm(np.asarray(jac, np.float64), axis=0)
+    jac = np.asarray(jac)
+    eps = np.finfo(jac.dtype if np.issubdtype(jac.dtype, np.floating) else np.float64).eps
+    norms = np.linalg.norm(jac.astype(np.float64), axis=0)
     big = norms.max() if norms.size and np.isfinite(norms).all() else 0.0
-    return np.where((norms > 1e-8 * big) & np.isfinite(norms) & (norms > 0), norms, 1.0)
+    return np.where((norms > np.sqrt(eps) * big) & np.isfinite(norms) & (norms > 0), norms, 1.0)
 
 
 @eqx.filter_jit

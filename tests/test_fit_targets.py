@@ -122,3 +122,17 @@ def test_patches_seeded_adjacent_and_smooth(model):
     space = fitting.ParameterSpace.create("loss_field", params, a)
     p = space.apply(params, jnp.log(m + 1.0))
     np.testing.assert_allclose(p.loss_multiplier, np.asarray(a.face_patch) + 1.0)
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_column_scales_leave_rounding_sized_columns_alone(dtype):
+    """A column far below the largest (an unidentified parameter's, made of rounding) keeps scale
+    1; a small but real one is scaled. The floor is sqrt(eps) of the Jacobian's dtype."""
+    rng = np.random.default_rng(0)
+    big = rng.standard_normal(31) * 10.0
+    eps = np.finfo(dtype).eps
+    noise = big * 1e-2 * np.sqrt(eps) + 1e-3 * np.sqrt(eps) * rng.standard_normal(31)  # ~1e-2 of the floor
+    real = big * 1e2 * np.sqrt(eps)  # 100x the floor
+    d = fitting.column_scales(np.stack([big, noise, real, np.zeros(31)], axis=1).astype(dtype))
+    norm = lambda v: np.linalg.norm(v.astype(dtype).astype(np.float64))  # noqa: E731
+    np.testing.assert_allclose(d, [norm(big), 1.0, norm(real), 1.0], rtol=1e-6)
