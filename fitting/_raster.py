@@ -340,8 +340,8 @@ def _bin_pairs(tri, valid, radius, nty: int, ntx: int, tile: int, max_pairs: int
     (slot ``j`` belongs to the face whose running count first exceeds ``j``), then
     stably sorted by tile: within a tile the faces stay in ascending order, so the
     per-tile aggregation is a sorted segment sum. Work is O(max_pairs log), not
-    O(tiles x faces) (a dense overlap test and its `nonzero` took ~4x the whole
-    rasterisation's time at 512^2). The list is padded to `max_pairs` with (last
+    O(tiles x faces) (a dense overlap test and its `nonzero`: most of a 512^2
+    silhouette's time, benchmarks/RESULTS.md). The list is padded to `max_pairs` with (last
     tile, dummy face F), which contributes nothing.
     Returns (tile_id, face_id, total pairs)."""
     x0, y0, w, h = _tile_ranges(tri, valid, radius, nty, ntx, tile)

@@ -230,8 +230,11 @@ def write_residuals(path: str | os.PathLike, report: FitReport, target) -> None:
     """Target, fit and weighted residual at every target time, as CSV."""
     col, to_unit = target.value_unit
     lines = [f"time_days,target_{col},fitted_{col},weighted_residual"]
-    for t, y, f, r in zip(target.times_s, target.values, report.predicted, report.residuals):
-        lines.append(f"{t / 86400.0!r},{y * to_unit!r},{f * to_unit!r},{r!r}")
+    # Python floats: repr of a NumPy scalar writes "np.float64(...)" (NumPy >= 2), not a number.
+    columns = (np.asarray(target.times_s, np.float64) / 86400.0, np.asarray(target.values, np.float64) * to_unit,
+               np.asarray(report.predicted, np.float64) * to_unit, np.asarray(report.residuals, np.float64))
+    for t, y, f, r in zip(*(c.tolist() for c in columns)):
+        lines.append(f"{t!r},{y!r},{f!r},{r!r}")
     _atomic_write_text(Path(path), "\n".join(lines) + "\n")
 
 

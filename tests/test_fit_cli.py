@@ -38,6 +38,10 @@ def test_fit_writes_fit_json_plots_and_curve(tmp_path, capsys):
     curve = np.loadtxt(out / "fitted_curve.csv", delimiter=",", skiprows=1)
     assert (out / "fitted_curve.csv").read_text().startswith("time_days,mass_g\n")
     assert curve.shape == (61, 2) and curve[-1, 0] == pytest.approx(60.0)
+    # Plain numbers (repr of NumPy scalars once wrote "np.float64(0.0)" here), one row per reading.
+    res = np.loadtxt(out / "residuals.csv", delimiter=",", skiprows=1)
+    target = np.loadtxt(TARGET, delimiter=",", skiprows=2)
+    assert res.shape == (target.shape[0], 4) and np.allclose(res[:, :2], target[:, :2])
     for name in ("fit_overlay.png", "fit_residuals.png", "residuals.csv"):
         assert (out / name).stat().st_size > 0
     assert not list(tmp_path.glob(".fit.tmp-*"))
