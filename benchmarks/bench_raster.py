@@ -20,7 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 import trimesh
 
-from fitting import camera_from_description, soft_iou_loss, soft_silhouette, tile_occupancy, tile_pairs  # noqa: E402
+from fitting import camera_from_description, pair_capacity, soft_iou_loss, soft_silhouette, tile_occupancy, tile_pairs  # noqa: E402
 from fitting._raster import _soft_silhouette_dense  # noqa: E402
 
 
@@ -47,7 +47,7 @@ def _case(subdivisions, size, reps, sigma, with_dense, cull, aggregate="contour"
     cam = camera_from_description(3.0, 20.0, 30.0, 0.8, size, size)
     occ = tile_occupancy(v, f, cam, sigma=sigma, cull_backfaces=cull)
     pairs = tile_pairs(v, f, cam, sigma=sigma, cull_backfaces=cull)
-    cap = -(-int(pairs * 1.25) // 256) * 256  # a margin for vertices that move during a fit
+    cap = pair_capacity(pairs, 1.25)  # a margin for vertices that move during a fit
     target = np.asarray(soft_silhouette(v * 0.9, f, cam, sigma=sigma)) > 0.5
     kw = dict(sigma=sigma, max_pairs=cap, cull_backfaces=cull, aggregate=aggregate)
     fwd = jax.jit(lambda x: soft_silhouette(x, f, cam, **kw))

@@ -4,7 +4,7 @@ from ._camera import Camera, camera_from_description, look_at, orbit_cameras, pr
 from ._camera import camera_from_opencv, camera_to_opencv, opencv_to_pixels, opengl_to_pixels, pixels_to_opencv, pixels_to_opengl
 from ._manifest import Observation, load_manifest, read_mask, write_manifest, write_mask
 from ._masks import masks_from_photos, photo_to_mask
-from ._raster import edge_adjacency, hard_silhouette, soft_silhouette, tile_occupancy, tile_pairs
+from ._raster import edge_adjacency, hard_silhouette, pair_capacity, soft_silhouette, tile_occupancy, tile_pairs
 from ._silhouette_loss import boundary_distance_map, contour_loss, soft_iou_loss, soft_target
 
 # Curve fitting (targets, parameters, skin patches, solvers, reports).
@@ -48,7 +48,7 @@ __all__ = [
     "camera_from_opencv", "camera_to_opencv", "opencv_to_pixels", "opengl_to_pixels", "pixels_to_opencv", "pixels_to_opengl",
     "Observation", "load_manifest", "read_mask", "write_manifest", "write_mask",
     "masks_from_photos", "photo_to_mask",
-    "edge_adjacency", "hard_silhouette", "soft_silhouette", "tile_occupancy", "tile_pairs",
+    "edge_adjacency", "hard_silhouette", "pair_capacity", "soft_silhouette", "tile_occupancy", "tile_pairs",
     "boundary_distance_map", "contour_loss", "soft_iou_loss", "soft_target",
     "CurveTarget", "curve_target", "load_curve", "write_curve", "TIME_UNITS", "VALUE_UNITS",
     "PARAMETERS", "ParameterSpace", "ParameterSpec", "parse_parameter_names",

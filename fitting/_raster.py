@@ -610,6 +610,13 @@ def tile_occupancy(
     return _tile_counts(vertices, faces, camera, sigma, tile_size, cull_backfaces)[0]
 
 
+def pair_capacity(pairs: int, margin: float) -> int:
+    """A `soft_silhouette` ``max_pairs`` for a mesh that needed ``pairs`` (`tile_pairs`) where it
+    was counted: ``margin`` times as many plus 64, rounded up to a multiple of 256 (so that
+    nearly equal counts share a compilation)."""
+    return int(-(-int(pairs * margin + 64) // 256) * 256)
+
+
 def tile_pairs(
     vertices: Float[ArrayLike, "V 3"],
     faces: Int[ArrayLike, "F 3"],

@@ -28,7 +28,7 @@ import optimistix as optx
 from wither_jax import WitherInputError
 
 from ._camera import Camera
-from ._raster import edge_adjacency, hard_silhouette, soft_silhouette, tile_pairs
+from ._raster import edge_adjacency, hard_silhouette, pair_capacity, soft_silhouette, tile_pairs
 from ._registration import SCALED_POSE_COMPONENTS, Registration, apply_pose, initial_registration
 from ._silhouette_loss import soft_target
 from ._solve import _result_message
@@ -212,7 +212,7 @@ def refine_surface(surface, cameras: dict, observations: Sequence, *, registrati
     adjacency = edge_adjacency(faces)
     start_vertices = np.asarray(shape(jnp.asarray(a0, dtype)))
     v0 = [placed(start_vertices, z0, k) for k in range(len(obs))]
-    pairs = max(int(1.5 * tile_pairs(v, faces, cameras[o.camera], sigma=sigma, cull_backfaces=True)) + 64 for v, o in zip(v0, obs))
+    pairs = max(pair_capacity(tile_pairs(v, faces, cameras[o.camera], sigma=sigma, cull_backfaces=True), 1.5) for v, o in zip(v0, obs))
     plain = [Camera("view", cameras[o.camera].width, cameras[o.camera].height, cameras[o.camera].yfov, cameras[o.camera].pose,
                     cameras[o.camera].znear, cameras[o.camera].zfar, cameras[o.camera].principal_offset) for o in obs]
     stacked = jax.tree.map(lambda *x: jnp.stack(x), *plain)

@@ -219,30 +219,33 @@ def write_fit_json(path: str | os.PathLike, report: FitReport, extra: dict | Non
     _atomic_write_text(Path(path), json.dumps(fit_json(report, extra), indent=2, allow_nan=False) + "\n")
 
 
+def _write_table(path: str | os.PathLike, header: str, *columns) -> None:
+    """Equal-length columns of numbers as CSV under ``header``, atomically; each value the shortest
+    text that reads back to the same float64 (Python floats: the repr of a NumPy scalar would
+    write ``np.float64(...)``)."""
+    rows = zip(*(np.asarray(c, np.float64).tolist() for c in columns))
+    _atomic_write_text(Path(path), "\n".join([header] + [",".join(map(repr, row)) for row in rows]) + "\n")
+
+
 def write_fitted_curve(path: str | os.PathLike, report: FitReport, target) -> None:
     """The simulated curve at the fit (``time_days`` and the target's value unit) as CSV."""
     col, to_unit = target.value_unit
-    lines = [f"time_days,{col}"] + [f"{t / TIME_UNITS['time_days']!r},{v * to_unit!r}" for t, v in zip(report.fitted_times_s.tolist(), report.fitted_values.tolist())]
-    _atomic_write_text(Path(path), "\n".join(lines) + "\n")
+    _write_table(path, f"time_days,{col}", np.asarray(report.fitted_times_s) / TIME_UNITS["time_days"],
+                 np.asarray(report.fitted_values) * to_unit)
 
 
 def write_residuals(path: str | os.PathLike, report: FitReport, target) -> None:
     """Target, fit and weighted residual at every target time, as CSV."""
     col, to_unit = target.value_unit
-    lines = [f"time_days,target_{col},fitted_{col},weighted_residual"]
-    # Python floats: repr of a NumPy scalar writes "np.float64(...)" (NumPy >= 2), not a number.
-    columns = (np.asarray(target.times_s, np.float64) / 86400.0, np.asarray(target.values, np.float64) * to_unit,
-               np.asarray(report.predicted, np.float64) * to_unit, np.asarray(report.residuals, np.float64))
-    for t, y, f, r in zip(*(c.tolist() for c in columns)):
-        lines.append(f"{t!r},{y!r},{f!r},{r!r}")
-    _atomic_write_text(Path(path), "\n".join(lines) + "\n")
+    _write_table(path, f"time_days,target_{col},fitted_{col},weighted_residual",
+                 np.asarray(target.times_s) / TIME_UNITS["time_days"], np.asarray(target.values) * to_unit,
+                 np.asarray(report.predicted) * to_unit, report.residuals)
 
 
 def write_silhouette_curve(path: str | os.PathLike, curve: dict) -> None:
     """A silhouette fit's simulated curve (``SilhouetteFit.curve``) as CSV: ``time_days,volume_m3,mass_kg``."""
-    lines = ["time_days,volume_m3,mass_kg"] + [f"{t / TIME_UNITS['time_days']!r},{v!r},{m!r}" for t, v, m in
-                                               zip(curve["time_s"].tolist(), curve["volume_m3"].tolist(), curve["mass_kg"].tolist())]
-    _atomic_write_text(Path(path), "\n".join(lines) + "\n")
+    _write_table(path, "time_days,volume_m3,mass_kg", np.asarray(curve["time_s"]) / TIME_UNITS["time_days"],
+                 curve["volume_m3"], curve["mass_kg"])
 
 
 def agg_subplots(*grid, figsize, dpi=100, **kw):

@@ -81,7 +81,7 @@ from ._camera import Camera
 from ._objective import projected_scale
 from ._parameters import ParameterSpace
 from ._patches import SkinPatches, make_patches, smoothness_residuals
-from ._raster import edge_adjacency, soft_silhouette, tile_pairs
+from ._raster import edge_adjacency, pair_capacity, soft_silhouette, tile_pairs
 from ._registration import POSE_COMPONENTS, Registration, apply_pose
 from ._report import FitReport, agg_subplots, parameter_intervals, solver_stats
 from ._uncertainty import Z95, cluster_meat, covariance, gauss_newton_uncertainty, standard_errors
@@ -490,8 +490,7 @@ class SilhouetteObjective(eqx.Module):
         rest = jnp.asarray(model.rest_nodes, params.dt.dtype)
         max_pairs = []
         for n in names:
-            k = tile_pairs(rest, faces, cameras[n], sigma=sigma, cull_backfaces=cull_backfaces)
-            max_pairs.append(int(-(-int(k * pair_margin + 64) // 256) * 256))
+            max_pairs.append(pair_capacity(tile_pairs(rest, faces, cameras[n], sigma=sigma, cull_backfaces=cull_backfaces), pair_margin))
         return cls(space=space, params=params, model=model, state0=wj.init_state(model, params), cameras=tuple(cameras[n] for n in names),
                    faces=faces, adjacency=jnp.asarray(edge_adjacency(model.boundary_faces)), n_steps=n_steps, rows=tuple(rows), cam_index=cam_index, max_pairs=tuple(max_pairs),
                    sigma=float(sigma), contour_weight=float(contour_weight),

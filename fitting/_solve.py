@@ -156,9 +156,8 @@ def column_scales(jac) -> np.ndarray:
     with ``z = d * x`` every column of the Jacobian in ``z`` has norm ~1. Columns
     that are numerically zero -- below ``sqrt(eps)`` of the largest, eps that of
     the Jacobian's dtype (float32: 3.5e-4, float64: 1.5e-8) -- keep scale 1:
-    dividing by a norm made of rounding would turn a tiny move of ``z`` into an
-    arbitrary one of ``x`` (an unidentified diffusivity's float32 column, ~1e-8 of
-    the rate's, made every LM step leap in D and the fit stall at its start).
+    dividing by a norm made of rounding (an unidentified parameter's) would turn
+    a tiny move of ``z`` into an arbitrary one of ``x``.
     """
     jac = np.asarray(jac)
     eps = np.finfo(jac.dtype if np.issubdtype(jac.dtype, np.floating) else np.float64).eps

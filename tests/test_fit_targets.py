@@ -136,3 +136,16 @@ def test_column_scales_leave_rounding_sized_columns_alone(dtype):
     d = fitting.column_scales(np.stack([big, noise, real, np.zeros(31)], axis=1).astype(dtype))
     norm = lambda v: np.linalg.norm(v.astype(dtype).astype(np.float64))  # noqa: E731
     np.testing.assert_allclose(d, [norm(big), 1.0, norm(real), 1.0], rtol=1e-6)
+
+
+def test_fit_csvs_hold_plain_numbers_that_read_back(tmp_path):
+    """The fit's CSV writers share one table writer: NumPy float32/64 columns come out as plain
+    numbers (not ``np.float32(...)``) that read back to the same float64 values."""
+    curve = {"time_s": np.array([0.0, 43200.0, 86400.0], np.float32),
+             "volume_m3": np.array([1e-4, 9.9e-5, 9.8e-5], np.float32), "mass_kg": np.array([0.1, 0.099, 0.0981])}
+    fitting.write_silhouette_curve(tmp_path / "c.csv", curve)
+    text = (tmp_path / "c.csv").read_text()
+    assert text.startswith("time_days,volume_m3,mass_kg\n") and "np." not in text
+    back = np.loadtxt(tmp_path / "c.csv", delimiter=",", skiprows=1)
+    np.testing.assert_array_equal(back, np.stack([np.asarray(curve["time_s"], np.float64) / 86400.0,
+                                                  np.asarray(curve["volume_m3"], np.float64), curve["mass_kg"]], axis=1))

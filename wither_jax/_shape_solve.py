@@ -75,12 +75,10 @@ def _coo(a: sp.sparray | sp.spmatrix):
     1.2 ms) and than per-tet scatters.
     """
     a = sp.csr_matrix(a)
-    a.sum_duplicates()
+    a.sum_duplicates()  # canonical CSR: rows in order, columns sorted within each
     a.eliminate_zeros()
-    a = a.tocoo()
-    order = np.lexsort((a.col, a.row))
-    return (a.row[order].astype(np.int32), a.col[order].astype(np.int32), a.data[order].astype(np.float64),
-            int(a.shape[0]))
+    rows = np.repeat(np.arange(a.shape[0], dtype=np.int32), np.diff(a.indptr))
+    return rows, a.indices.astype(np.int32), a.data.astype(np.float64), int(a.shape[0])
 
 
 class SolveConstants:
