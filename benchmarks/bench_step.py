@@ -84,9 +84,10 @@ def bench_solve(nodes, tets, reps, warmup):
 
 
 SCALING_MESHES = {"5k": "sphere_r35mm_5k.node", "43k": "sphere_r35mm_43k.node", "250k": (5, 0.0155)}
-# (label, preconditioner, assembled operator): the first is the solve before issue 16.
-SOLVE_VARIANTS = (("jacobi, matrix-free (before)", "jacobi", False), ("jacobi", "jacobi", True),
-                  ("amg-v", "amg-v", True), ("amg", "amg", True))
+# (label, preconditioner, assembled operator, warm start): the first is the solve before
+# issue 16; "cold" starts each step's CG from zero instead of the previous step's move.
+SOLVE_VARIANTS = (("jacobi, matrix-free, cold (before)", "jacobi", False, False), ("jacobi", "jacobi", True, True),
+                  ("amg-v", "amg-v", True, True), ("amg, cold", "amg", True, False), ("amg", "amg", True, True))
 
 
 def _scaling_model(name):
@@ -118,32 +119,37 @@ def bench_solve_scaling(name, reps, warmup, steps=20):
     _shape_solve.solve_constants(model).amg
     setup_s = time.perf_counter() - t0
     cases, iters = {}, {}
-    original = _contraction.solve_shape
+    original = _contraction.solve_move
     try:
-        for label, pre, assembled in (("shape", None, True),) + SOLVE_VARIANTS:
+        for label, pre, assembled, warm in (("shape", None, True, True),) + SOLVE_VARIANTS:
             _shape_solve.ASSEMBLED, _shape_solve.PRECONDITIONER = assembled, pre or "amg"
             p = params("shape" if pre is None else "solve")
             s = wj.init_state(model, p)
+
+            def solve_move(m, x, f, t, warm_start=None, preconditioner=None, pre=pre, warm=warm):
+                return original(m, x, f, t, warm_start if warm else None, pre)
+
             if pre is not None:  # count the iterations of each step (a separate, counting program)
                 its = iters.setdefault(label, [])
 
-                def counting(m, x, f, t, preconditioner=None, pre=pre, its=its):
-                    jax.debug.callback(lambda i: its.append(int(i)), _shape_solve.cg_iterations(m, x, f, t, pre))
-                    return original(m, x, f, t, pre)
+                def counting(m, x, f, t, warm_start=None, preconditioner=None, pre=pre, its=its, warm=warm):
+                    w = warm_start if warm else None
+                    jax.debug.callback(lambda i: its.append(int(i)), _shape_solve.cg_iterations(m, x, f, t, pre, w))
+                    return original(m, x, f, t, w, pre)
 
-                _contraction.solve_shape = counting
+                _contraction.solve_move = counting
                 count = jax.jit(lambda p_, s_: wj.step(model, p_, s_))
                 s_count = s
                 for _ in range(steps):
                     s_count = count(p, s_count)
                 jax.effects_barrier()
-                _contraction.solve_shape = original
+            _contraction.solve_move = solve_move
             fn = jax.jit(lambda p_, s_: wj.step(model, p_, s_))
             for _ in range(steps):  # from a moving mesh, as in bench_solve
                 s = fn(p, s)
             cases[label] = (fn, p, s)
     finally:
-        _contraction.solve_shape = original
+        _contraction.solve_move = original
         _shape_solve.ASSEMBLED, _shape_solve.PRECONDITIONER = True, "amg"
     samples = {k: [] for k in cases}
     for i in range(warmup + reps):
@@ -153,7 +159,7 @@ def bench_solve_scaling(name, reps, warmup, steps=20):
                 samples[k].append(t)
     ms = {k: median_ms(v) for k, v in samples.items()}
     rows = [(label, ms[label], ms[label] / ms["shape"], int(np.median(iters[label])), max(iters[label]))
-            for label, _, _ in SOLVE_VARIANTS]
+            for label, *_ in SOLVE_VARIANTS]
     return model, ms["shape"], rows, setup_s
 
 

@@ -3,7 +3,9 @@
 * ``"lm"``: `optimistix.LevenbergMarquardt` with a forward-mode Jacobian
   (``options={"jac": "fwd"}``: one linearisation per step, one tangent per
   parameter -- cheaper than reverse mode through a long rollout when the
-  parameters are few);
+  parameters are few), which also stops when a trial step's predicted and
+  actual reductions of the loss are both below ``rtol`` of it (MINPACK's
+  ``ftol`` test, `_LevenbergMarquardt`);
 * ``"gauss-newton"``: `optimistix.GaussNewton`, the same Jacobian;
 * ``"bfgs"``: `optimistix.BFGS` on ``0.5 * |r|^2`` with a reverse-mode gradient,
   for many parameters (the loss-multiplier field);
@@ -180,9 +182,56 @@ def pick_method(method: str, space) -> str:
     return "bfgs" if ("loss_field" in space.names or space.size > 8) else "lm"
 
 
+class _FlatState(eqx.Module):
+    step_size: jax.Array
+    flat: jax.Array
+
+
+class _FlatAwareTrustRegion(optx.ClassicalTrustRegion):
+    """`optimistix.ClassicalTrustRegion` that also flags a flat trial step: one where
+    neither the linear model nor the trial can lower the loss by more than ``ftol`` of it.
+
+    Near the minimum of a float32 rollout the loss is rounding noise at ~1e-6 of
+    itself: a trial that cannot lower it is rejected, the step shrinks by 4 and is
+    tried again, until the step is below ``rtol`` -- each trial a rollout and its
+    Jacobian for nothing. The flag ends the solve there instead (MINPACK's
+    ``ftol`` criterion); the value is the last accepted one. The model's reduction
+    is that of the undamped Gauss-Newton step, ``0.5 |P r|^2`` (P the projection
+    onto the Jacobian's range): a damped step's own prediction is small wherever
+    the trust region is, e.g. on a plateau far from the minimum.
+    """
+
+    ftol: float = 0.0
+
+    def init(self, y, f_info_struct):
+        return _FlatState(step_size=jnp.array(1.0), flat=jnp.array(False))
+
+    def step(self, first_step, y, y_eval, f_info, f_eval_info, state):
+        step_size, accept, result, inner = super().step(first_step, y, y_eval, f_info, f_eval_info, state)
+        loss = f_info.as_min()
+        jac, r = f_info.jac.as_matrix(), f_info.residual
+        g = jac.T @ r
+        predicted = 0.5 * g @ (jnp.linalg.pinv(jac.T @ jac, hermitian=True) @ g)
+        actual = loss - f_eval_info.as_min()
+        flat = jnp.logical_not(first_step) & (predicted <= self.ftol * loss) & (jnp.abs(actual) <= self.ftol * loss)
+        return step_size, accept, result, _FlatState(step_size=inner.step_size, flat=flat)
+
+
+class _LevenbergMarquardt(optx.LevenbergMarquardt):
+    """`optimistix.LevenbergMarquardt` that also stops at a flat trial step
+    (`_FlatAwareTrustRegion` with ``ftol = rtol``), reported as successful."""
+
+    def __init__(self, rtol: float, atol: float):
+        super().__init__(rtol=rtol, atol=atol)
+        self.search = _FlatAwareTrustRegion(ftol=rtol)
+
+    def terminate(self, fn, y, args, options, state, tags):
+        return state.terminate | state.search_state.flat, state.result
+
+
 def _solver(method: str, rtol: float, atol: float):
     if method == "lm":
-        return optx.LevenbergMarquardt(rtol=rtol, atol=atol)
+        return _LevenbergMarquardt(rtol=rtol, atol=atol)
     if method == "gauss-newton":
         return optx.GaussNewton(rtol=rtol, atol=atol)
     return optx.BFGS(rtol=rtol, atol=atol)

@@ -135,7 +135,8 @@ def test_single_step_from_deformed_state(sphere, apple, contraction):
     params = wj.make_params(model, apple, mode="constant", contraction=contraction, rate=1e-3,
                             diffusivity=1e-7, dt=1.0, dtype=jnp.float64)
     state = wj.init_state(model, params)
-    state = wj.State(positions=jnp.asarray(x), phi=jnp.asarray(phi), time=state.time, key=state.key)
+    state = wj.State(positions=jnp.asarray(x), phi=jnp.asarray(phi), time=state.time, key=state.key,
+                     move_warmstart=state.move_warmstart)
     out = wj.step(model, params, state)
     x_ref, phi_ref = reference_step(topo, x, phi, k=1e-3, D=1e-7, dt=1.0, contraction=contraction)
     # The core stops CG at a 1e-12 relative residual (float64; 1e-10 for the shape

@@ -1,5 +1,7 @@
 """Target CSVs, parameter names and spaces, skin patches: fast checks, no rollouts."""
 
+import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -149,3 +151,50 @@ def test_fit_csvs_hold_plain_numbers_that_read_back(tmp_path):
     back = np.loadtxt(tmp_path / "c.csv", delimiter=",", skiprows=1)
     np.testing.assert_array_equal(back, np.stack([np.asarray(curve["time_s"], np.float64) / 86400.0,
                                                   np.asarray(curve["volume_m3"], np.float64), curve["mass_kg"]], axis=1))
+
+
+class _ToySpace(eqx.Module):
+    start: jax.Array
+    names: tuple = eqx.field(static=True, default=("a", "b"))
+    size: int = eqx.field(static=True, default=2)
+
+
+class _NoisyLine(eqx.Module):
+    """Linear least squares plus a rounding-like wobble that the Jacobian does not see."""
+
+    space: _ToySpace
+    a: jax.Array
+    b: jax.Array
+    amp: float = eqx.field(static=True)
+
+    def residuals(self, x, data):
+        wobble = self.amp * jnp.sin(1e6 * (x[0] + 2.0 * x[1]) + jnp.arange(self.b.shape[0]))
+        return self.a @ x - self.b + jax.lax.stop_gradient(wobble)
+
+
+@pytest.mark.parametrize("amp", [0.0, 1e-9])
+def test_levenberg_marquardt_stops_where_the_loss_is_flat(amp, monkeypatch):
+    # Near its minimum a rollout's loss is rounding noise: a trial step that cannot lower it
+    # is rejected and shrunk, trial after trial (each a rollout and its Jacobian), until the
+    # step is below rtol. The solver stops at the first trial whose predicted and actual
+    # reductions are both below rtol of the loss, at the same minimum.
+    import optimistix as optx
+
+    from fitting import _solve
+
+    rng = np.random.default_rng(0)
+    a, b = rng.standard_normal((12, 2)), rng.standard_normal(12)
+    best = np.linalg.lstsq(a, b, rcond=None)[0]
+    objective = _NoisyLine(_ToySpace(jnp.zeros(2)), jnp.asarray(a), jnp.asarray(b), amp)
+    kw = dict(method="lm", x0=np.array([3.0, -2.0]), scale_columns=False)
+    flat = _solve.solve(objective, None, **kw)
+    monkeypatch.setattr(_solve, "_solver", lambda m, rtol, atol: optx.LevenbergMarquardt(rtol=rtol, atol=atol))
+    plain = _solve.solve(objective, None, **kw)
+    assert flat.converged and plain.converged
+    # float64, rtol 1e-7: |x - best| 4e-9 (no wobble) and 2.7e-6 (the wobble's own minimum, as plain LM's)
+    assert np.abs(flat.x - best).max() < (1e-8 if amp == 0 else 5e-6)
+    assert abs(flat.loss - plain.loss) <= 1e-7 * plain.loss
+    if amp:  # measured: 6 against 24 steps
+        assert flat.num_steps + 10 <= plain.num_steps, (flat.num_steps, plain.num_steps)
+    else:  # no wobble: a step or two fewer, never more
+        assert flat.num_steps <= plain.num_steps

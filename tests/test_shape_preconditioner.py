@@ -13,8 +13,9 @@ import wither_jax as wj
 from wither_jax import _shape_solve as ss
 
 
-def _inputs(model, fruit, steps=3):
-    """(positions, F, targets) of a `solve` step after ``steps`` steps of skin-confined drying."""
+def _inputs(model, fruit, steps=3, warm=False):
+    """(positions, F, targets) of the `solve` system of step ``steps + 1`` of skin-confined drying
+    (and the previous step's move, the warm start, with ``warm``)."""
     from wither_jax import _contraction as ct
 
     params = wj.make_params(model, fruit, mode="constant", contraction="solve", rate=1e-5, diffusivity=5e-10, dt=3600.0,
@@ -27,11 +28,12 @@ def _inputs(model, fruit, steps=3):
     @jax.jit
     def inputs(state):
         x = state.positions
+        phi = wj.step(model, params, state).phi  # the next step's water: its loss and diffusion precede the contraction
         f = ct._gradients(model, x[jnp.asarray(model.tets)])
-        scale = ct.cube_root(ct.target_volumes(model, params, state.phi) / jnp.asarray(model.rest_volume))
+        scale = ct.cube_root(ct.target_volumes(model, params, phi) / jnp.asarray(model.rest_volume))
         return x, f, scale[:, None, None] * ct.polar_rotation(f)
 
-    return inputs(state)
+    return (*inputs(state), state.move_warmstart) if warm else inputs(state)
 
 
 def test_assembled_operator_is_the_matrix_free_one(sphere_1k):
@@ -81,3 +83,28 @@ def test_gradient_through_the_amg_solve(sphere_1k, apple_fruit):
     for p in ("amg", "amg-v"):
         assert float(jnp.abs(out[p] - out["jacobi"]).max()) < 1e-7 * scale
         assert float(jnp.abs(g[p] - g["jacobi"]).max()) < 1e-6 * float(jnp.abs(g["jacobi"]).max())
+
+
+def test_warm_start_saves_iterations_not_accuracy(sphere_5k, apple_fruit):
+    # The previous step's move as CG's first iterate (scaled by its best multiple): the
+    # same move and the same derivatives, in fewer iterations.
+    x, f, t, w = _inputs(sphere_5k, apple_fruit, warm=True)
+    assert float(jnp.abs(w).max()) > 0, "the state carries no move"
+    move = jax.jit(ss.solve_move, static_argnums=(0, 5))
+    iters = jax.jit(ss.cg_iterations, static_argnums=(0, 4))
+    cold, warm = move(sphere_5k, x, f, t, None, "amg"), move(sphere_5k, x, f, t, w, "amg")
+    scale = float(jnp.abs(cold).max())
+    assert float(jnp.abs(warm - cold).max()) < 1e-8 * scale
+    n_cold, n_warm = int(iters(sphere_5k, x, f, t, "amg", None)), int(iters(sphere_5k, x, f, t, "amg", w))
+    assert n_warm < n_cold, (n_warm, n_cold)
+    # A start of the wrong size or sign is rescaled, so it never costs iterations.
+    assert int(iters(sphere_5k, x, f, t, "amg", -30.0 * w)) == n_warm
+    assert int(iters(sphere_5k, x, f, t, "amg", jnp.zeros_like(w))) == n_cold
+
+    tangent = jnp.asarray(np.random.default_rng(3).standard_normal(t.shape)) * 1e-2
+    jvp = {k: jax.jit(lambda tt, dt, ws=ws: jax.jvp(lambda a: ss.solve_move(sphere_5k, x, f, a, ws), (tt,), (dt,))[1])(t, tangent)
+           for k, ws in (("cold", None), ("warm", w))}
+    grad = {k: jax.jit(jax.grad(lambda tt, ws=ws: jnp.sum(ss.solve_move(sphere_5k, x, f, tt, ws) ** 2)))(t)
+            for k, ws in (("cold", None), ("warm", w))}
+    assert float(jnp.abs(jvp["warm"] - jvp["cold"]).max()) < 1e-7 * float(jnp.abs(jvp["cold"]).max())
+    assert float(jnp.abs(grad["warm"] - grad["cold"]).max()) < 1e-6 * float(jnp.abs(grad["cold"]).max())

@@ -8,7 +8,7 @@ import jax
 import jax.numpy as jnp
 
 
-def pcg(matvec, b, x0, diag, rtol, max_iter, precond=None, return_iterations=False):
+def pcg(matvec, b, x0, diag, rtol, max_iter, precond=None, return_iterations=False, r0=None):
     """Preconditioned CG for ``matvec(x) = b`` from ``x0`` (Jacobi unless ``precond``).
 
     Arguments:
@@ -24,6 +24,7 @@ def pcg(matvec, b, x0, diag, rtol, max_iter, precond=None, return_iterations=Fal
         precond: a symmetric positive definite linear map approximating the
             operator's inverse (e.g. a multigrid V-cycle), instead of ``1/diag``.
         return_iterations: also return the number of iterations taken.
+        r0: ``b - matvec(x0)`` when the caller has it (saves one operator application).
 
     Returns:
         The last iterate (and the iteration count with ``return_iterations``).
@@ -31,7 +32,7 @@ def pcg(matvec, b, x0, diag, rtol, max_iter, precond=None, return_iterations=Fal
     if x0 is None:
         x, r = jnp.zeros_like(b), b
     else:
-        x, r = x0, b - matvec(x0)
+        x, r = x0, (b - matvec(x0)) if r0 is None else r0
     if precond is None:
         inv_diag = 1.0 / diag
         precond = lambda v: v * inv_diag  # noqa: E731

@@ -35,7 +35,7 @@ from jaxtyping import Array, Float
 from ._geometry import cube_root, tet_centroids_from_corners, tet_volumes_from_corners
 from ._params import Params
 from ._polar import polar_rotation
-from ._shape_solve import solve_shape
+from ._shape_solve import solve_move
 from ._topology import FLESH, Model
 
 
@@ -135,6 +135,23 @@ def contract(model: Model, params: Params, positions: Float[Array, "nodes 3"], p
     Returns:
         (N, 3) positions.
     """
+    return contract_warm(model, params, positions, phi, None)[0]
+
+
+def contract_warm(model: Model, params: Params, positions: Float[Array, "nodes 3"], phi: Float[Array, " tets"],
+                  warm_start: Float[Array, "nodes 3"] | None) -> tuple[Float[Array, "nodes 3"], Float[Array, "nodes 3"]]:
+    """`contract` with the ``solve`` contraction's warm start carried across steps.
+
+    Arguments:
+        model, params, positions, phi: as `contract`.
+        warm_start: (N, 3) the previous step's ``solve`` move (its CG's first
+            iterate, see `solve_move`), or None.
+
+    Returns:
+        (positions, move): the new positions and this step's ``solve`` move (the
+        next step's warm start; zeros in the other contractions).
+    """
+    no_move = jnp.zeros_like(positions)
     corners = positions[jnp.asarray(model.tets)]
     centroid = tet_centroids_from_corners(corners)
     vstar = target_volumes(model, params, phi)
@@ -151,17 +168,16 @@ def contract(model: Model, params: Params, positions: Float[Array, "nodes 3"], p
         else:
             rest = _rotated_rest(model, corners, centroid, jnp.ones_like(t))
             targets = jnp.where(flesh[:, None, None], shrunk, rest)
-        weights = model.corner_plain_weight
+        return segment_mean(model, targets, model.corner_plain_weight), no_move
+    v0 = jnp.asarray(model.rest_volume, phi.dtype)
+    scale = cube_root(vstar / v0)
+    if params.contraction == "solve":
+        f = _gradients(model, corners)
+        move = solve_move(model, positions, f, scale[:, None, None] * polar_rotation(f), warm_start)
+        moved = positions + move
     else:
-        v0 = jnp.asarray(model.rest_volume, phi.dtype)
-        scale = cube_root(vstar / v0)
-        if params.contraction == "solve":
-            f = _gradients(model, corners)
-            moved = solve_shape(model, positions, f, scale[:, None, None] * polar_rotation(f))
-        else:
-            targets = _rotated_rest(model, corners, centroid, scale)
-            moved = segment_mean(model, targets, model.corner_volume_weight)
-        if params.volume_iterations:
-            return project_volumes(model, moved, vstar, params.volume_iterations)
-        return moved
-    return segment_mean(model, targets, weights)
+        targets = _rotated_rest(model, corners, centroid, scale)
+        moved, move = segment_mean(model, targets, model.corner_volume_weight), no_move
+    if params.volume_iterations:
+        moved = project_volumes(model, moved, vstar, params.volume_iterations)
+    return moved, move

@@ -244,19 +244,54 @@ def _stiffness_apply(model: Model, u: Float[Array, "nodes 3"]) -> Float[Array, "
     return jnp.stack(out, axis=-1)
 
 
-def _linear_solver(model: Model, dtype, preconditioner: str | None = None, return_iterations: bool = False):
-    """``solve(matvec, b)`` for `lax.custom_linear_solve`: PCG with the named preconditioner."""
+def _linear_solver(model: Model, dtype, preconditioner: str | None = None, return_iterations: bool = False,
+                   warm_start=None):
+    """``solve(matvec, b)`` for `lax.custom_linear_solve`: PCG with the named preconditioner.
+
+    With ``warm_start`` (a move w shaped like ``b``), CG starts from the multiple
+    ``alpha w`` closest to the solution in the operator's norm,
+    ``alpha = w.b / w.Aw`` (zero when ``w`` is): never a worse start than zero,
+    linear in ``b`` (so the same rule serves the tangent and transpose solves,
+    whose right-hand sides are not the primal's), and one extra operator
+    application. `lax.custom_linear_solve` differentiates through ``matvec`` and
+    ``b`` only: the start changes the iterations, not the solution or its gradients.
+    """
     preconditioner = PRECONDITIONER if preconditioner is None else preconditioner
     if preconditioner not in PRECONDITIONERS:
         raise ValueError(f"unknown preconditioner {preconditioner!r}; choose one of {PRECONDITIONERS}")
     d = jnp.broadcast_to(jnp.asarray(solve_constants(model).diag, dtype)[:, None], (model.n_nodes, 3))
     vcycle = None if preconditioner == "jacobi" else _amg_vcycle(model, dtype, additive_fine=preconditioner == "amg")
+    rtol = CG_RTOL[jnp.dtype(dtype)]
 
     def solve(mv, b):
-        return pcg(mv, b, None, d, CG_RTOL[jnp.dtype(dtype)], CG_MAX_ITER, precond=vcycle,
-                   return_iterations=return_iterations)
+        if warm_start is None:
+            return pcg(mv, b, None, d, rtol, CG_MAX_ITER, precond=vcycle, return_iterations=return_iterations)
+        w = jax.lax.stop_gradient(warm_start)
+        aw = mv(w)
+        waw = jnp.vdot(w, aw)
+        alpha = jnp.where(waw > 0, jnp.vdot(w, b) / jnp.where(waw > 0, waw, 1.0), 0.0)
+        return pcg(mv, b, alpha * w, d, rtol, CG_MAX_ITER, precond=vcycle, return_iterations=return_iterations,
+                   r0=b - alpha * aw)
 
     return solve
+
+
+def solve_move(model: Model, positions: Float[Array, "nodes 3"], gradients: Float[Array, "tets 3 3"],
+               targets: Float[Array, "tets 3 3"], warm_start: Float[Array, "nodes 3"] | None = None,
+               preconditioner: str | None = None) -> Float[Array, "nodes 3"]:
+    """The move ``u`` of `solve_shape` (new positions ``positions + u``).
+
+    Arguments:
+        model, positions, gradients, targets, preconditioner: as `solve_shape`.
+        warm_start: optional (N, 3) guess of the move, e.g. the previous step's
+            (`wither_jax.State.move_warmstart`): fewer CG iterations, the same solution.
+
+    Returns:
+        (N, 3) the move.
+    """
+    matvec, rhs = _system(model, positions, gradients, targets)
+    solve = _linear_solver(model, positions.dtype, preconditioner, warm_start=warm_start)
+    return jax.lax.custom_linear_solve(matvec, rhs, solve, symmetric=True)
 
 
 def solve_shape(model: Model, positions: Float[Array, "nodes 3"], gradients: Float[Array, "tets 3 3"],
@@ -265,8 +300,8 @@ def solve_shape(model: Model, positions: Float[Array, "nodes 3"], gradients: Flo
 
     Arguments:
         model: the `Model`.
-        positions: (N, 3) positions at the start of the step (the first iterate,
-            and the centre of volume to keep).
+        positions: (N, 3) positions at the start of the step (the centre of
+            volume to keep).
         gradients: (T, 3, 3) deformation gradients F_t at ``positions``.
         targets: (T, 3, 3) target deformation gradients s_t R_t.
         preconditioner: one of `PRECONDITIONERS` (default `PRECONDITIONER`).
@@ -275,9 +310,7 @@ def solve_shape(model: Model, positions: Float[Array, "nodes 3"], gradients: Flo
         (N, 3) positions minimising sum_t V0_t |F_t(x) - targets_t|^2 with the
         centre of rest volume of ``positions``.
     """
-    matvec, rhs = _system(model, positions, gradients, targets)
-    solve = _linear_solver(model, positions.dtype, preconditioner)
-    return positions + jax.lax.custom_linear_solve(matvec, rhs, solve, symmetric=True)
+    return positions + solve_move(model, positions, gradients, targets, preconditioner=preconditioner)
 
 
 def _system(model: Model, positions, gradients, targets):
@@ -305,7 +338,7 @@ def _system(model: Model, positions, gradients, targets):
     return matvec, rhs
 
 
-def cg_iterations(model: Model, positions, gradients, targets, preconditioner: str | None = None):
-    """The PCG iterations `solve_shape` takes for these arguments (for benchmarks and tests)."""
+def cg_iterations(model: Model, positions, gradients, targets, preconditioner: str | None = None, warm_start=None):
+    """The PCG iterations `solve_move` takes for these arguments (for benchmarks and tests)."""
     matvec, rhs = _system(model, positions, gradients, targets)
-    return _linear_solver(model, positions.dtype, preconditioner, return_iterations=True)(matvec, rhs)[1]
+    return _linear_solver(model, positions.dtype, preconditioner, return_iterations=True, warm_start=warm_start)(matvec, rhs)[1]

@@ -19,12 +19,17 @@ class State(eqx.Module):
         phi: (T,) water fraction of each tet (1 = initial water).
         time: elapsed time, s.
         key: PRNG key for the ``random`` loss mode.
+        move_warmstart: (N, 3) the last step's ``solve``-contraction move, m: the
+            first iterate of the next step's linear solve (a warm start, as MJX's
+            ``qacc_warmstart``; it changes the iterations, not the result). Zeros
+            at rest and in the other contractions.
     """
 
     positions: Float[Array, "nodes 3"]
     phi: Float[Array, " tets"]
     time: Float[Array, ""]
     key: Key[Array, ""]
+    move_warmstart: Float[Array, "nodes 3"]
 
 
 def init_state(model: Model, params: Params, *, seed: int | Int[Array, ""] = 0) -> State:
@@ -45,4 +50,5 @@ def init_state(model: Model, params: Params, *, seed: int | Int[Array, ""] = 0) 
         phi=jnp.ones(model.n_tets, dtype),
         time=jnp.zeros((), dtype),
         key=jax.random.key(seed),
+        move_warmstart=jnp.zeros((model.n_nodes, 3), dtype),
     )

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import jax
 
-from ._contraction import contract
+from ._contraction import contract_warm
 from ._diffusion import diffuse
 from ._params import Params
 from ._state import State
@@ -31,5 +31,5 @@ def step(model: Model, params: Params, state: State) -> State:
     key, sub = jax.random.split(state.key)
     phi = lose_water(model, params, state.phi, state.positions, sub)
     phi = diffuse(model, phi, params.diffusivity, params.dt)
-    positions = contract(model, params, state.positions, phi)
-    return State(positions=positions, phi=phi, time=state.time + params.dt, key=key)
+    positions, move = contract_warm(model, params, state.positions, phi, state.move_warmstart)
+    return State(positions=positions, phi=phi, time=state.time + params.dt, key=key, move_warmstart=move)
