@@ -22,7 +22,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 import wither_jax as wj
-from jaxtyping import Array, Float
+from jaxtyping import Array, ArrayLike, Float
 from wither_jax import WitherInputError
 
 from ._patches import SkinPatches, patch_to_faces
@@ -193,11 +193,14 @@ class ParameterSpace(eqx.Module):
         """(p,) value change per unit of ``x`` for the linear components (1 for log ones)."""
         return np.concatenate([np.full(k, PARAMETERS[n].typical) for n, k in zip(self.names, self.sizes)])
 
-    def values(self, x: Float[Array, " p"]) -> Float[Array, " p"]:
-        """Parameter values (CLI units) at ``x`` (clipped to the bounds)."""
-        x = jnp.clip(x, self.x_lower, self.x_upper)
-        log = jnp.asarray(self.is_log())
-        return jnp.where(log, self.start * jnp.exp(jnp.where(log, x, 0.0)), self.start + jnp.asarray(self.typical(), x.dtype) * x)
+    def values(self, x: Float[ArrayLike, " p"]) -> Float[ArrayLike, " p"]:
+        """Parameter values (CLI units) at ``x`` (clipped to the bounds); NumPy in, NumPy out
+        (a report's conversions compile nothing)."""
+        xp = np if isinstance(x, np.ndarray) else jnp
+        start, lo, hi = (xp.asarray(a) for a in (self.start, self.x_lower, self.x_upper))
+        x = xp.clip(x, lo, hi)
+        log = xp.asarray(self.is_log())
+        return xp.where(log, start * xp.exp(xp.where(log, x, 0.0)), start + xp.asarray(self.typical(), x.dtype) * x)
 
     def to_x(self, values: Float[Array, " p"]) -> Float[Array, " p"]:
         """Inverse of `values` (no clipping)."""

@@ -83,7 +83,7 @@ def parameter_intervals(space, x, result, se, identifiable: bool, warnings: list
     Returns:
         ``(values, ci95)``: dicts by parameter name (lists for ``loss_field``).
     """
-    values_x = np.asarray(space.values(x), np.float64)
+    values_x = np.asarray(space.values(np.asarray(x)), np.float64)
     log, typ = space.is_log(), space.typical()
     with np.errstate(over="ignore", invalid="ignore"):
         lo = np.where(log, values_x * np.exp(-Z95 * se), values_x - Z95 * typ * se)
@@ -135,7 +135,7 @@ def analyse(objective, data, result, *, jac_mode: str | None = None) -> FitRepor
     n = int(data.values.shape[0])
     p = space.size
     mode = jac_mode or ("fwd" if p <= n else "rev")
-    ev = evaluate(objective, x, data, mode)
+    ev = result.evaluation if (mode == "fwd" and result.evaluation is not None) else evaluate(objective, x, data, mode)
     r, jac = np.asarray(ev["residuals"], np.float64), np.asarray(ev["jac"], np.float64)
     r_data = r[:n]
     dof = n - p - objective.n_nuisance

@@ -47,6 +47,8 @@ class SolveResult:
         method: the solver used.
         wall_s: wall time of all starts, compilation included.
         starts: per start: {"x0", "x", "loss", "result", "num_steps"}.
+        evaluation: `evaluate`'s outputs at ``x`` (forward mode) where the solver had
+            them already, else None.
     """
 
     x: np.ndarray
@@ -58,6 +60,7 @@ class SolveResult:
     method: str
     wall_s: float
     starts: list
+    evaluation: dict | None = None
 
 
 def _result_message(code) -> str:
@@ -93,26 +96,92 @@ def _value_and_jacfwd(objective, x, data, d=None):
     return r, jac
 
 
-@eqx.filter_custom_jvp
-def _residuals_jac_cached(z, *, objective, data, d):
-    return _scaled_residuals(objective, z, data, d)
+@eqx.filter_jit
+def _jacfwd_program(objective, x, data):
+    return _value_and_jacfwd(objective, x, data)
 
 
-@_residuals_jac_cached.def_jvp
-def _residuals_jac_cached_jvp(primals, tangents, *, objective, data, d):
-    # The whole Jacobian in one vectorised forward pass (primal computed once,
-    # one tangent per parameter); the linear map the solver sees is then a
-    # small matmul, cheap to materialise and to transpose. Without this,
-    # optimistix's linearise-then-transpose replays the rollout's tangent
-    # program forwards and backwards at every step.
-    (z,), (tz,) = primals, tangents
-    r, jac = _value_and_jacfwd(objective, z, data, d)
-    return r, jac @ tz
+def _evaluation(objective, x, data) -> dict:
+    """``residuals`` and forward-mode ``jac`` at ``x`` (with `evaluate`'s extras where the
+    objective has ``outputs``), from one compiled program per objective (`residuals_and_jacobian`)."""
+    if hasattr(objective, "outputs"):
+        return evaluate(objective, x, data, "fwd")
+    r, jac = _jacfwd_program(objective, x, data)
+    return dict(residuals=r, jac=jac)
 
 
-def _cached_residual_fn(z, args):
-    objective, data, d = args
-    return _residuals_jac_cached(z, objective=objective, data=data, d=d)
+def residuals_and_jacobian(objective, x, data):
+    """The residuals and their forward-mode Jacobian at ``x``, from one compiled program per objective.
+
+    For an objective with ``outputs`` (`CurveObjective`) that program is `evaluate`'s,
+    so that the column scales, every solver step and the report share one compilation
+    of the rollout's Jacobian; for others it is a program of the Jacobian alone.
+
+    Arguments:
+        objective: the objective; x: (p,) its vector; data: its data.
+
+    Returns:
+        (r, jac): (m,) and (m, p).
+    """
+    ev = _evaluation(objective, x, data)
+    return ev["residuals"], ev["jac"]
+
+
+class _Evaluations:
+    """The objective's evaluations at the last few vectors, by their bytes (`_evaluation`)."""
+
+    def __init__(self, objective, data, size: int = 4):
+        self.objective, self.data, self.size, self.store = objective, data, size, {}
+        self.dtype = objective.space.start.dtype
+
+    def key(self, x) -> bytes:
+        return np.asarray(x, self.dtype).tobytes()
+
+    def __call__(self, x) -> dict:
+        k = self.key(x)
+        if k not in self.store:
+            if len(self.store) >= self.size:
+                self.store.pop(next(iter(self.store)))
+            self.store[k] = _evaluation(self.objective, jnp.asarray(x, self.dtype), self.data)
+        return self.store[k]
+
+    def get(self, x) -> dict | None:
+        return self.store.get(self.key(x))
+
+
+def _host_residuals(evaluations: _Evaluations, d, dtype, x_first):
+    """The least-squares solver's residual function of ``z = d * x``, evaluated on the host.
+
+    The solver's loop (small linear algebra on (m, p) matrices) is compiled on its own and
+    calls the objective's one compiled Jacobian program back through `jax.pure_callback`:
+    the rollout's Jacobian is compiled once, for the column scales, the solver and the
+    report alike, instead of once more inside the solver's loop (on the 5k apple that was
+    ~6 s of a 12 s curve fit); evaluations are kept (`_Evaluations`), so the solver's first
+    step reuses the column scales' and the report the solver's last. The custom JVP hands
+    the solver the whole Jacobian with the residuals: one rollout with p tangents per step.
+    """
+    d_host = np.asarray(d)
+    m, p = evaluations(x_first)["jac"].shape  # the first step's evaluation, kept for it
+    shapes = (jax.ShapeDtypeStruct((m,), dtype), jax.ShapeDtypeStruct((m, p), dtype))
+
+    def host(z):
+        # A callback runs with the CPU as default device; the compiled program is keyed on
+        # that context, so restore the caller's (none) to reuse it.
+        with jax.default_device(None):
+            ev = evaluations(np.asarray(z) / d_host)
+        return np.asarray(ev["residuals"], dtype), (np.asarray(ev["jac"], np.float64) / d_host[None, :]).astype(dtype)
+
+    @jax.custom_jvp
+    def residuals(z):
+        return jax.pure_callback(host, shapes, z)[0]
+
+    @residuals.defjvp
+    def _residuals_jvp(primals, tangents):
+        (z,), (tz,) = primals, tangents
+        r, jac = jax.pure_callback(host, shapes, z)
+        return r, jac @ tz
+
+    return lambda z, args: residuals(z)
 
 
 def _scalar_fn(z, args):
@@ -133,14 +202,31 @@ def _gradient_norm(x0, objective, data, d):
     return jnp.linalg.norm(jax.grad(_scalar_fn)(x0 * d, (objective, data, d, jnp.ones((), x0.dtype))))
 
 
-@eqx.filter_jit
-def _run_least_squares(solver, x0, objective, data, d, max_steps):
-    sol = optx.least_squares(_cached_residual_fn, solver, x0 * d, args=(objective, data, d), options={"jac": "fwd"},
-                             max_steps=max_steps, throw=False)
-    # The solver's state holds the residuals at the returned (last accepted) value:
-    # its loss without another rollout.
-    r = sol.state.f_info.residual
-    return sol.value / d, sol.result, sol.stats["num_steps"], 0.5 * jnp.sum(r * r)
+def _host_device():
+    try:
+        return jax.devices("cpu")[0]
+    except RuntimeError:  # no CPU backend (JAX_PLATFORMS without cpu): the default device
+        return None
+
+
+def _least_squares_runner(solver, evaluations: _Evaluations, d, max_steps, x_first):
+    """``run(x0) -> (x, result, steps, loss)``: the least-squares solve from ``x0``, its program
+    compiled once for every start (``x_first``: the first start, for the shapes)."""
+    fn = _host_residuals(evaluations, d, d.dtype, x_first)
+    cpu = _host_device()  # the solver's own program runs on the host, beside its callbacks
+    program = eqx.filter_jit(lambda z: optx.least_squares(fn, solver, z, options={"jac": "fwd"}, max_steps=max_steps,
+                                                          throw=False))
+
+    d_host = np.asarray(d)
+
+    def run(x0):
+        sol = program(jax.device_put(np.asarray(x0) * d_host, cpu))
+        # The solver's state holds the residuals at the returned (last accepted) value:
+        # its loss without another rollout.
+        r = np.asarray(sol.state.f_info.residual, np.float64)
+        return np.asarray(sol.value) / d_host, sol.result, sol.stats["num_steps"], 0.5 * float(r @ r)
+
+    return run
 
 
 @eqx.filter_jit
@@ -290,16 +376,20 @@ def solve(objective, data, *, method: str = "auto", x0=None, max_steps: int = 10
     starts = [np.zeros(space.size) if x0 is None else np.asarray(x0, np.float64)]
     if multistart:
         starts += list(latin_hypercube_starts(space, int(multistart), seed))
-    run = _run_minimise if method == "bfgs" else _run_least_squares
     t0 = time.perf_counter()
+    evaluations = _Evaluations(objective, data)
     if scale_columns and method != "bfgs":
-        # One Jacobian at the first start (the same compiled function as the report's).
-        d = jnp.asarray(column_scales(evaluate(objective, jnp.asarray(starts[0], space.start.dtype), data, "fwd")["jac"]), dtype)
+        # One Jacobian at the first start (the same compiled program as the solver's, kept for its first step).
+        d = jnp.asarray(column_scales(evaluations(starts[0])["jac"]), dtype)
     else:
         d = jnp.ones(space.size, dtype)
+    if method == "bfgs":
+        run = lambda x0: _run_minimise(solver, x0, objective, data, d, int(max_steps))  # noqa: E731
+    else:
+        run = _least_squares_runner(solver, evaluations, d, int(max_steps), starts[0])
     records = []
     for s in starts:
-        x, code, steps, loss = run(solver, jnp.asarray(s, dtype), objective, data, d, int(max_steps))
+        x, code, steps, loss = run(jnp.asarray(s, dtype))
         loss = float(_loss(x, objective, data) if loss is None else loss)
         records.append({"x0": np.asarray(s), "x": np.asarray(x), "loss": loss if np.isfinite(loss) else float("inf"),
                         "result": _result_message(code), "num_steps": int(steps)})
@@ -308,6 +398,7 @@ def solve(objective, data, *, method: str = "auto", x0=None, max_steps: int = 10
     best = min(ok or records, key=lambda r: r["loss"])
     return SolveResult(x=best["x"], loss=best["loss"], converged=best["result"] == "successful", result=best["result"],
                        num_steps=best["num_steps"], max_steps=int(max_steps), method=method, wall_s=wall,
+                       evaluation=evaluations.get(best["x"]) if hasattr(objective, "outputs") else None,
                        starts=[{k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in r.items()} for r in records])
 
 

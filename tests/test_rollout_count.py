@@ -6,7 +6,9 @@ on its last row: under ``jacfwd`` / ``vmap`` of a ``jvp`` the primal is not
 batched, so a rollout with p tangents counts once). Issue 16: the Jacobian used
 to trace the rollout twice (``jacfwd(lambda z: (f(z), f(z)))``) and the column
 scales and the report ran ``predict`` and ``fitted_rows`` as rollouts of their
-own: a 3-step LM fit ran 17 rollouts, now 5 (3 steps + column scales + report).
+own: a 3-step LM fit ran 17 rollouts, now 3 (the solver evaluates the objective
+through one compiled program and keeps its evaluations: the column scales' serves
+its first step, its last accepted one the report).
 """
 
 import json
@@ -81,4 +83,17 @@ def test_one_rollout_per_lm_step_and_per_report(counter, problem):
 
     rep = fitting.fit_curve(model, params, target, "ks,diffusivity", max_steps=3)
     c = counter()
-    assert c["runs"] == rep.stats["num_steps"] + 2, c  # + the column scales' Jacobian + the report's
+    # The column scales' Jacobian is the first step's, and the report's the solver's at its last accepted step.
+    assert c["runs"] == rep.stats["num_steps"], c
+
+
+def test_a_curve_fit_traces_the_rollout_once(counter, problem):
+    # The solver's loop calls the objective's compiled Jacobian back from the host: the
+    # rollout is traced (and compiled) once, for the column scales, the solver and the
+    # report alike; it used to be compiled once more inside the solver's loop.
+    model, params, target = problem
+    rep = fitting.fit_curve(model, params, target, "ks,diffusivity", max_steps=4)
+    c = counter()
+    assert rep.stats["num_steps"] >= 2
+    assert c["traces"] == 1, c
+    assert c["runs"] == rep.stats["num_steps"], c
