@@ -164,10 +164,12 @@ def _host_residuals(evaluations: _Evaluations, d, dtype, x_first):
     m, p = evaluations(x_first)["jac"].shape  # the first step's evaluation, kept for it
     shapes = (jax.ShapeDtypeStruct((m,), dtype), jax.ShapeDtypeStruct((m, p), dtype))
 
+    device = jax.config.jax_default_device  # the caller's (usually None: the default backend's)
+
     def host(z):
-        # A callback runs with the CPU as default device; the compiled program is keyed on
-        # that context, so restore the caller's (none) to reuse it.
-        with jax.default_device(None):
+        # A callback runs with the CPU as its default device; the compiled program is keyed
+        # on that context, so restore the caller's to reuse it (and to run where it would).
+        with jax.default_device(device):
             ev = evaluations(np.asarray(z) / d_host)
         return np.asarray(ev["residuals"], dtype), (np.asarray(ev["jac"], np.float64) / d_host[None, :]).astype(dtype)
 

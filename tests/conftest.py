@@ -75,6 +75,21 @@ def without_typecheck():
 
 
 @pytest.fixture(autouse=True, scope="module")
+def _xla_optimisation(request):
+    """A module with ``XLA_OPTIMISE = False`` compiles with XLA's optimisations off
+    (``jax_disable_most_optimizations``): its tests are bound by compiling one-off
+    programs, not by running them. Measured on the CI machine (2 workers, CPU-seconds):
+    gradients 299 -> 165, rasteriser 187 -> 127, image offsets 167 -> 108, registration
+    166 -> 121, the reference implementation 100 -> 75; a runtime-bound module (the curve
+    fits: 128 -> 258) keeps them. The numbers tested are the same arithmetic, unfused."""
+    optimise = getattr(request.module, "XLA_OPTIMISE", True)
+    before = jax.config.values["jax_disable_most_optimizations"]
+    jax.config.update("jax_disable_most_optimizations", not optimise)
+    yield
+    jax.config.update("jax_disable_most_optimizations", before)
+
+
+@pytest.fixture(autouse=True, scope="module")
 def _release_compiled_programs():
     """Drop every compiled program after each test module. XLA's CPU backend maps each
     executable's code separately; a whole run compiles thousands of programs and would

@@ -23,6 +23,9 @@ import wither_jax as wj
 from data_synthetic.sphere_meshes import read_tetgen, sphere_mesh
 from data_synthetic.peers.reference_numpy import build_topology, reference_rollout, reference_step, signed_volumes
 
+# Compile-bound: XLA's optimisations off for this module (tests/conftest.py).
+XLA_OPTIMISE = False
+
 MESH = Path(__file__).resolve().parents[1] / "data_synthetic" / "meshes" / "sphere_r35mm_1k"
 RTOL = 1e-4
 N_STEPS = 200

@@ -9,6 +9,9 @@ import pytest
 
 import wither_jax as wj
 
+# Compile-bound: XLA's optimisations off for this module (tests/conftest.py).
+XLA_OPTIMISE = False
+
 N_STEPS = 12
 
 
@@ -51,7 +54,8 @@ def test_gradients_match_finite_differences(sphere_1k, apple_fruit, mode, contra
     loss = _loss_fn(sphere_1k, base, names)
     theta = jnp.asarray(values, jnp.float64)
     mult = jnp.asarray(np.random.default_rng(0).uniform(0.5, 1.5, sphere_1k.n_faces))
-    g_rev = jax.grad(loss)(theta, mult)
+    # One reverse pass for the named parameters and the loss-multiplier field (one compilation).
+    g_rev, g_mult = jax.grad(loss, argnums=(0, 1))(theta, mult)
     g_fwd = jax.jacfwd(loss)(theta, mult)
     for i, name in enumerate(names):
         h = 1e-4 * abs(values[i])
@@ -63,7 +67,6 @@ def test_gradients_match_finite_differences(sphere_1k, apple_fruit, mode, contra
         assert abs(float(g_fwd[i]) - float(fd)) <= 1e-4 * scale, (name, g_fwd[i], fd)
     # The loss-multiplier field: reverse-mode gradient along a random direction.
     direction = jnp.asarray(np.random.default_rng(1).normal(size=sphere_1k.n_faces))
-    g_mult = jax.grad(loss, argnums=1)(theta, mult)
     eps = 1e-4
     fd = (loss(theta, mult + eps * direction) - loss(theta, mult - eps * direction)) / (2 * eps)
     assert abs(float(jnp.vdot(g_mult, direction)) - float(fd)) <= 1e-4 * abs(float(fd))

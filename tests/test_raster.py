@@ -9,6 +9,9 @@ from fitting import camera_from_description, hard_silhouette, soft_iou_loss, sof
 from fitting._raster import AGGREGATES, CUTOFF, _soft_silhouette_dense
 from wither_jax._errors import WitherInputError
 
+# Compile-bound: XLA's optimisations off for this module (tests/conftest.py).
+XLA_OPTIMISE = False
+
 
 def _meshes():
     sphere = trimesh.creation.icosphere(subdivisions=3, radius=0.6)

@@ -23,6 +23,9 @@ from wither_jax import WitherInputError
 ROOT = Path(__file__).resolve().parents[1]
 from data_synthetic import make_silhouette_targets as mst  # noqa: E402
 
+# Compile-bound: XLA's optimisations off for this module (tests/conftest.py).
+XLA_OPTIMISE = False
+
 DAY = 86400.0
 DT = 5 * DAY
 TIMES = [0.0, 10 * DAY, 20 * DAY]
