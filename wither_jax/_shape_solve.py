@@ -51,9 +51,10 @@ CG_MAX_ITER = 500
 # (damped Jacobi plus the coarse levels' V-cycle of the restricted residual, no
 # fine-level matvec); "amg-v": the multiplicative V(1,1)-cycle on every level (fewer
 # iterations, two fine matvecs more each); "jacobi": the diagonal.
-# Measured (float32, 2 cores, benchmarks/RESULTS.md): at 5k / 43k / 252k tets
+# Measured (float32, 2 cores, benchmarks/RESULTS.md): at 5k / 43k / 252k tets, from zero,
 # "amg" 24 / 30 / 34 iterations, "amg-v" 13 / 17 / ~24, "jacobi" 55 / 117 / 176, and
-# "amg" the fastest step on every mesh (43k: 2.8x a `shape` step, Jacobi 6.3x).
+# "amg" the fastest step on every mesh (43k: 3.05x a `shape` step; 2.55x and 24 iterations
+# from the previous step's move, the default warm start).
 PRECONDITIONERS = ("amg", "amg-v", "jacobi")
 PRECONDITIONER = "amg"
 # CG's operator: the assembled Laplacian (`_coo`, a gather and a sorted segment sum: ~2x
