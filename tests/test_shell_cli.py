@@ -25,11 +25,16 @@ def _wither(*args, cwd=None):
     (["--skin-shrinkage", "1.5"], "--skin-shrinkage must lie in [0, 1]"),
     (["--skin-edge", "1e-6"], "--skin-edge 1e-06 m needs ~"),
 ])
-def test_bad_shell_values_get_one_line_errors_before_compute(tmp_path, flags, message):
-    r = _wither("simulate", "--fruit", "grape", "--mesh", str(GRAPE), "--skin", "shell", *flags, "--out", str(tmp_path / "run"))
-    assert r.returncode == 2
-    lines = r.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error:") and message in lines[0], r.stderr
+def test_bad_shell_values_get_one_line_errors_before_compute(tmp_path, flags, message, capsys):
+    # In this process (the command's `main`, as `python -m wither_cli` calls it; the exit status
+    # of a real process is checked below): a new interpreter per flag cost ~4 s of imports each.
+    from wither_cli import main
+
+    code = main(["simulate", "--fruit", "grape", "--mesh", str(GRAPE), "--skin", "shell", *flags, "--out", str(tmp_path / "run")])
+    err = capsys.readouterr().err
+    assert code == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error:") and message in lines[0], err
     assert not (tmp_path / "run").exists()
 
 
