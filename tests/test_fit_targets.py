@@ -198,3 +198,17 @@ def test_levenberg_marquardt_stops_where_the_loss_is_flat(amp, monkeypatch):
         assert flat.num_steps + 10 <= plain.num_steps, (flat.num_steps, plain.num_steps)
     else:  # no wobble: a step or two fewer, never more
         assert flat.num_steps <= plain.num_steps
+
+
+@pytest.mark.parametrize("method", ["lm", "gauss-newton", "bfgs"])
+def test_every_method_reaches_the_least_squares_minimum(method):
+    # Least squares runs the solver's loop alone, calling the objective back from the host;
+    # BFGS keeps the gradient inside its program: both reach the linear problem's minimum.
+    from fitting import _solve
+
+    rng = np.random.default_rng(0)
+    a, b = rng.standard_normal((12, 2)), rng.standard_normal(12)
+    objective = _NoisyLine(_ToySpace(jnp.zeros(2)), jnp.asarray(a), jnp.asarray(b), 0.0)
+    res = _solve.solve(objective, None, method=method, x0=np.array([3.0, -2.0]), scale_columns=False)
+    assert res.converged and res.method == method
+    np.testing.assert_allclose(res.x, np.linalg.lstsq(a, b, rcond=None)[0], atol=1e-7)
