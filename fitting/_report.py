@@ -135,7 +135,8 @@ def analyse(objective, data, result, *, jac_mode: str | None = None) -> FitRepor
     n = int(data.values.shape[0])
     p = space.size
     mode = jac_mode or ("fwd" if p <= n else "rev")
-    ev = result.evaluation if (mode == "fwd" and result.evaluation is not None) else evaluate(objective, x, data, mode)
+    kept = result.evaluation if (mode == "fwd" and hasattr(objective, "outputs")) else None  # with evaluate's extras
+    ev = kept if kept is not None else evaluate(objective, x, data, mode)
     r, jac = np.asarray(ev["residuals"], np.float64), np.asarray(ev["jac"], np.float64)
     r_data = r[:n]
     dof = n - p - objective.n_nuisance

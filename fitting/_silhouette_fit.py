@@ -420,7 +420,7 @@ class SilhouetteObjective(eqx.Module):
         mass = [first[-1] + np.arange(data.n_mass)]
         return np.concatenate(parts + mass + [np.full(self.n_extra, -1)])
 
-    # --- what `fitting.evaluate` expects (a volume curve, for reports and column scaling)
+    # --- what `fitting.evaluate` expects (a volume curve beside the residuals and Jacobian)
     def predict(self, x, times_s):
         curve = self._curve(x)
         return jnp.interp(times_s, curve.observables.time_s, curve.observables.volume_m3)
@@ -796,7 +796,7 @@ def fit_silhouettes(
     Raises:
         WitherInputError: bad names, masks whose size differs from their camera's, unknown cameras, no observations.
     """
-    from ._solve import evaluate, pick_method, solve
+    from ._solve import pick_method, residuals_and_jacobian, solve
 
     if isinstance(cameras, (list, tuple)):
         cameras = {c.name: c for c in cameras}
@@ -889,9 +889,10 @@ def fit_silhouettes(
         n_prior = objective.n_extra
         r_data = r[: len(r) - n_prior]
     else:
-        # `fitting.evaluate`'s Jacobian (the same jacfwd), compiled already for the solver's column scales.
-        ev = evaluate(fwd, x, data, "fwd")
-        r, jac = (np.asarray(ev[k], np.float64) for k in ("residuals", "jac"))
+        # The solver's own evaluation at its last accepted step (else the same compiled program once more).
+        r, jac = ((result.evaluation["residuals"], result.evaluation["jac"]) if result.evaluation is not None
+                  else residuals_and_jacobian(fwd, x, data))
+        r, jac = np.asarray(r, np.float64), np.asarray(jac, np.float64)
         r_data = r
     dof = n_eff - n_total
     sigma2 = float(r_data @ r_data) / dof if dof > 0 else float("nan")

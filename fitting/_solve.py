@@ -3,9 +3,9 @@
 * ``"lm"``: `optimistix.LevenbergMarquardt` with a forward-mode Jacobian
   (``options={"jac": "fwd"}``: one linearisation per step, one tangent per
   parameter -- cheaper than reverse mode through a long rollout when the
-  parameters are few), which also stops when a trial step's predicted and
-  actual reductions of the loss are both below ``rtol`` of it (MINPACK's
-  ``ftol`` test, `_LevenbergMarquardt`);
+  parameters are few), which also stops when neither the undamped
+  Gauss-Newton step nor the trial can change the loss by more than ``rtol``
+  of it (MINPACK's ``ftol`` test, `_LevenbergMarquardt`);
 * ``"gauss-newton"``: `optimistix.GaussNewton`, the same Jacobian;
 * ``"bfgs"``: `optimistix.BFGS` on ``0.5 * |r|^2`` with a reverse-mode gradient,
   for many parameters (the loss-multiplier field);
@@ -47,8 +47,9 @@ class SolveResult:
         method: the solver used.
         wall_s: wall time of all starts, compilation included.
         starts: per start: {"x0", "x", "loss", "result", "num_steps"}.
-        evaluation: `evaluate`'s outputs at ``x`` (forward mode) where the solver had
-            them already, else None.
+        evaluation: the solver's own evaluation at ``x`` where it kept one, else None:
+            ``residuals`` and forward-mode ``jac``, with `evaluate`'s extras for an
+            objective with ``outputs``.
     """
 
     x: np.ndarray
@@ -82,14 +83,13 @@ def _residual_fn(z, args):
     return _scaled_residuals(objective, z, data, d)
 
 
-def _value_and_jacfwd(objective, x, data, d=None):
-    d = jnp.ones_like(x) if d is None else d
+def _value_and_jacfwd(objective, x, data):
     # The residuals are the aux of their own Jacobian: one rollout's primal with
     # the p tangents batched beside it (``lambda z: (f(z), f(z))`` traced the
     # rollout twice; tests/test_rollout_count.py counts them).
 
     def f(z):
-        r = _scaled_residuals(objective, z, data, d)
+        r = objective.residuals(z, data)
         return r, r
 
     jac, r = jax.jacfwd(f, has_aux=True)(x)
@@ -115,7 +115,8 @@ def residuals_and_jacobian(objective, x, data):
 
     For an objective with ``outputs`` (`CurveObjective`) that program is `evaluate`'s,
     so that the column scales, every solver step and the report share one compilation
-    of the rollout's Jacobian; for others it is a program of the Jacobian alone.
+    of the rollout's Jacobian; for others it is a program of the Jacobian alone, the
+    solver's (the silhouette fit's report falls back on it).
 
     Arguments:
         objective: the objective; x: (p,) its vector; data: its data.
@@ -149,7 +150,7 @@ class _Evaluations:
         return self.store.get(self.key(x))
 
 
-def _host_residuals(evaluations: _Evaluations, d, dtype, x_first):
+def _host_residuals(evaluations: _Evaluations, d_host: np.ndarray, x_first):
     """The least-squares solver's residual function of ``z = d * x``, evaluated on the host.
 
     The solver's loop (small linear algebra on (m, p) matrices) is compiled on its own and
@@ -160,7 +161,7 @@ def _host_residuals(evaluations: _Evaluations, d, dtype, x_first):
     step reuses the column scales' and the report the solver's last. The custom JVP hands
     the solver the whole Jacobian with the residuals: one rollout with p tangents per step.
     """
-    d_host = np.asarray(d)
+    dtype = d_host.dtype
     m, p = evaluations(x_first)["jac"].shape  # the first step's evaluation, kept for it
     shapes = (jax.ShapeDtypeStruct((m,), dtype), jax.ShapeDtypeStruct((m, p), dtype))
 
@@ -214,12 +215,11 @@ def _host_device():
 def _least_squares_runner(solver, evaluations: _Evaluations, d, max_steps, x_first):
     """``run(x0) -> (x, result, steps, loss)``: the least-squares solve from ``x0``, its program
     compiled once for every start (``x_first``: the first start, for the shapes)."""
-    fn = _host_residuals(evaluations, d, d.dtype, x_first)
+    d_host = np.asarray(d)
+    fn = _host_residuals(evaluations, d_host, x_first)
     cpu = _host_device()  # the solver's own program runs on the host, beside its callbacks
     program = eqx.filter_jit(lambda z: optx.least_squares(fn, solver, z, options={"jac": "fwd"}, max_steps=max_steps,
                                                           throw=False))
-
-    d_host = np.asarray(d)
 
     def run(x0):
         sol = program(jax.device_put(np.asarray(x0) * d_host, cpu))
@@ -400,7 +400,7 @@ def solve(objective, data, *, method: str = "auto", x0=None, max_steps: int = 10
     best = min(ok or records, key=lambda r: r["loss"])
     return SolveResult(x=best["x"], loss=best["loss"], converged=best["result"] == "successful", result=best["result"],
                        num_steps=best["num_steps"], max_steps=int(max_steps), method=method, wall_s=wall,
-                       evaluation=evaluations.get(best["x"]) if hasattr(objective, "outputs") else None,
+                       evaluation=evaluations.get(best["x"]),
                        starts=[{k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in r.items()} for r in records])
 
 
