@@ -43,6 +43,11 @@ RIM_FRUIT_PX = (6.0, 10.0)
 RIM_BACKGROUND_PX = (1.5, 12.0)
 RIM_WINDOW_PX = (3.0, 8.0)  # the fruit's, the background's (wide: a thin dark strip may lie wholly under the overshoot)
 RIM_MIN_CONTRAST = 24.0
+#: `_drop_background_colours`: a colour bin holding at least this fraction of the certain
+#: background's pixels, and this many times more frequent there than in the fruit's core, is
+#: the background's.
+COMMON_BACKGROUND = 1e-3
+BACKGROUND_ODDS = 10.0
 
 
 def _cv2():
@@ -105,8 +110,8 @@ def _distinct_fraction(image, fg, bg) -> float:
 
 
 def segment_photo(image, intrinsics: Intrinsics, pose: PhotoPose, spec: BoardSpec, fruit_size_m, *,
-                  placement_m: float = PLACEMENT_M, iterations: int = 1, refine_px: int = 3, rim_alpha: bool = True,
-                  name: str = "photo") -> np.ndarray:
+                  placement_m: float = PLACEMENT_M, iterations: int = 1, refine_px: int = 3,
+                  drop_background: bool = True, rim_alpha: bool = True, name: str = "photo") -> np.ndarray:
     """The fruit's mask in a calibrated, undistorted photo of it standing on the board.
 
     Seeds: the vertical cylinder of the fruit's diameter and height, both grown by
@@ -121,7 +126,9 @@ def segment_photo(image, intrinsics: Intrinsics, pose: PhotoPose, spec: BoardSpe
     seed most is kept. Then a second GrabCut round in a band of ``refine_px`` either side of that
     outline, with colour models learned from the band's surroundings alone, moves the outline to
     where the fruit's rim and the board beside it differ (on the test photos it halved the masks'
-    outward bias), and the holes and components are dealt with again. GrabCut's outline still runs
+    outward bias), and the holes and components are dealt with again. Pixels whose colours are
+    the certain background's and not the fruit core's are then dropped (`_drop_background_colours`:
+    GrabCut's smoothness ran the mask into black squares beside the fruit's shaded side). GrabCut's outline still runs
     ~1 px wide (it gives the rim's mixed pixels to the fruit), so last each rim pixel's coverage is
     read from its colour against the pure fruit's and background's beside it (`_rim_alpha`), twice
     (tests/test_photos_pipeline.py measures both).
@@ -143,6 +150,7 @@ def segment_photo(image, intrinsics: Intrinsics, pose: PhotoPose, spec: BoardSpe
             test photos more rounds let the fruit model drift towards the black squares it touches:
             one gave the best masks, tests/test_photos_pipeline.py).
         refine_px: half-width of the refining band, pixels (0: no refinement).
+        drop_background: drop the mask's pixels of background colours (`_drop_background_colours`).
         rim_alpha: read the rim pixels' coverage from their colours (`_rim_alpha`); False: keep
             GrabCut's outline.
         name: what to call the photo in errors (e.g. its file name).
@@ -195,10 +203,12 @@ def segment_photo(image, intrinsics: Intrinsics, pose: PhotoPose, spec: BoardSpe
     mask = pick(fg)
     if refine_px > 0:
         mask = pick(_refine(crop, mask, int(refine_px)))
+    certain_bg = gc == cv2.GC_BGD
+    if drop_background:
+        mask = pick(_drop_background_colours(crop, mask, certain_bg))
     if rim_alpha:
         for _ in range(2):  # the second pass reads from the first's outline, nearer the true one
             mask = pick(_rim_alpha(crop, mask))
-    certain_bg = gc == cv2.GC_BGD
     distinct = _distinct_fraction(crop, mask, certain_bg)
     if distinct < MIN_DISTINCT:
         raise WitherInputError(f"{name}: no fruit found at the board's centre (only {100 * distinct:.0f} % of the region found "
@@ -223,6 +233,33 @@ def _refine(image, mask, r) -> np.ndarray:
     bgd, fgd = np.zeros((1, 65)), np.zeros((1, 65))
     cv2.grabCut(_features(image), gc, None, bgd, fgd, 1, cv2.GC_INIT_WITH_MASK)
     return ((gc == cv2.GC_FGD) | (gc == cv2.GC_PR_FGD)).astype(np.uint8)
+
+
+def _drop_background_colours(image, mask, background, bins=16) -> np.ndarray:
+    """``mask`` less its pixels whose colour is the certain ``background``'s and not the fruit's.
+
+    A colour (a 16^3-bin RGB histogram) is the background's when at least `COMMON_BACKGROUND` of
+    the ``background`` pixels have it and it is `BACKGROUND_ODDS` times more frequent among them
+    than among the fruit's core (the mask's pixels more than ``RIM_FRUIT_PX[1]`` inside its
+    outline, which a leak along the outline does not reach). GrabCut's smoothness term lets the
+    mask run into a black square where the fruit's shaded side meets it; those runs have the
+    square's neutral colour, the shaded rim the fruit's hue. Holes this leaves inside the fruit (a
+    highlight as white as a white square) are filled again by the caller's ``pick``.
+
+    Returns:
+        (H, W) uint8 mask.
+    """
+    cv2 = _cv2()
+    m8 = np.asarray(mask, np.uint8)
+    core = cv2.distanceTransform(m8, cv2.DIST_L2, cv2.DIST_MASK_PRECISE) > RIM_FRUIT_PX[1]
+    if not core.any() or not background.any():
+        return m8
+    q = (np.asarray(image).astype(np.int32) * bins) // 256
+    idx = (q[..., 0] * bins + q[..., 1]) * bins + q[..., 2]
+    p_bg = np.bincount(idx[background].ravel(), minlength=bins**3) / background.sum()
+    p_fg = np.bincount(idx[core].ravel(), minlength=bins**3) / core.sum()
+    is_background = (p_bg >= COMMON_BACKGROUND) & (p_bg > BACKGROUND_ODDS * p_fg)
+    return (m8.astype(bool) & ~is_background[idx]).astype(np.uint8)
 
 
 def _rim_alpha(image, mask) -> np.ndarray:

@@ -66,7 +66,7 @@ def test_cameras_from_the_files_alone(experiment, photo_fit):
 @pytest.mark.slow
 def test_outputs_and_day_translations(experiment, photo_fit):
     """Every output is written; each later day's move is found within 1 mm (measured <= 0.09 mm);
-    the hull's volume is above the truth's (an upper bound; measured +6.5 % from 6 views)."""
+    the hull's volume is above the truth's (an upper bound; measured +6.2 % from 6 views)."""
     fit, _, out = photo_fit
     hull = fit["rest_mesh"]["hull_volume_m3"]
     print(f"rest volume: hull {hull * 1e6:.1f} ml, truth {experiment['volume_m3'] * 1e6:.1f} ml ({hull / experiment['volume_m3'] - 1:+.1%})")
@@ -88,8 +88,8 @@ def test_outputs_and_day_translations(experiment, photo_fit):
 @pytest.mark.slow
 def test_rest_volume_within_3_percent(experiment, photo_fit):
     """The issue's goal: the rest mesh's volume within 3 % of the truth's. Measured (-s): the
-    refined surface +2.5 % (before the segmentation's rim step +7.4 ... +9.4 %), the visual hull
-    +6.5 % (+9.6 %). What is left is what no silhouette shows: the apple's concavities (its
+    refined surface +2.4 % (before the segmentation's rim step +7.4 ... +9.4 %), the visual hull
+    +6.2 % (+9.6 %). What is left is what no silhouette shows: the apple's concavities (its
     convex hull is +1.3 %) and what 6 views a day leave uncarved."""
     fit, _, _ = photo_fit
     truth = experiment["volume_m3"]
@@ -103,8 +103,9 @@ def test_rest_volume_within_3_percent(experiment, photo_fit):
 @pytest.mark.slow
 def test_ks_within_5_percent_and_covered(experiment, photo_fit):
     """The issue's goal: Ks within 5 % with its 95 % interval covering the truth. Measured (-s):
-    +0.67 %, CI 48.34 ... 51.37 (the refined rest surface, each later day's size free, the 9
-    readings; +1.4 % before the segmentation's rim step; on the visual hull alone -18.6 %)."""
+    -2.1 %, CI 46.02 ... 51.07 (the refined rest surface, each later day's size free, the 9
+    readings; +0.67 % before background colours were dropped from the masks, +1.4 % before the
+    rim step; -3.4 % from the true silhouettes; on the visual hull alone -18.6 %)."""
     fit, _, _ = photo_fit
     ks = fit["params"]["ks"]["value"]
     lo, hi = fit["params"]["ks"]["ci95"]
@@ -114,11 +115,12 @@ def test_ks_within_5_percent_and_covered(experiment, photo_fit):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="issue 14: on 6 views x 3 days the day-8 turn comes out 1.1 deg off (day 4: 0.4 deg; "
-                   "2.8 and 0.6 before the segmentation's rim step); on 8 views x 6 days 0.5-1.6 deg before it "
-                   "(benchmarks/RESULTS.md, 'Photos to a fit')")
 def test_turns_within_1_degree(experiment, photo_fit):
-    """The issue's goal: each day's turn within 1 deg of the planted one."""
+    """The issue's goal: each day's turn within 1 deg of the planted one. Measured (-s): 0.56 and
+    0.72 deg off on days 4 and 8 (their 95 % intervals +-0.3 deg do not cover: what is left is the
+    rest shape's and the 128-px views'; with the true silhouettes in place of the masks 0.60 and
+    0.29 deg). Before background colours were dropped from the masks 0.4 and 1.1 deg, GrabCut's
+    masks running into black squares beside the fruit's shaded side (up to +4.6 % in area)."""
     fit, _, _ = photo_fit
     for p, (turn, _, _) in zip(fit["stats"]["poses"]["times"], PLACEMENTS[1:]):
         print(f"day {p['time_days']:g}: turn {p['yaw_deg']:+.2f} (planted {turn - PLACEMENTS[0][0]:+.2f}) deg")

@@ -51,13 +51,15 @@ def _outline(mask):
 
 def test_segmentation_matches_the_true_silhouettes(scene, tmp_path):
     """IoU and outline distance of each mask against the true silhouette. Measured (seed 0): IoU
-    0.993-0.996, mean outline distance 0.15-0.43 px, area +0.12 to +0.33 %; GrabCut's outline
+    0.994-0.997, mean outline distance 0.13-0.27 px, area +0.0 to +0.3 %; GrabCut's outline
     alone (``rim_alpha=False``) ran ~1 px wide (IoU 0.958-0.985, mean 0.5-1.7 px, area +1.1 to
     +5.7 %: it gives the rim's mixed pixels, and thin dark strips of the board beside them, to the
     fruit). The rim step was developed on these photos; on two other seeds' photos (not tested
     here) it took the area bias from +3.6 / +3.2 % to +0.9 / +0.5 %, the mean outline distance
-    from 1.5 / 1.2 px to 0.6 / 0.4 px. Asserted with room over seed 0's numbers."""
-    ious, mean_px, worst_px = [], [], []
+    from 1.5 / 1.2 px to 0.6 / 0.4 px. Dropping background colours (`_drop_background_colours`) changed
+    little here (it was +0.12 to +0.33 % in area before) and most on the photo-fit test's photos.
+    Asserted with room over seed 0's numbers."""
+    ious, mean_px, worst_px, area = [], [], [], []
     for p, m, t in zip(scene["paths"], scene["masks"], scene["true_masks"]):
         iou = (m & t).sum() / (m | t).sum()
         to_true = cv2.distanceTransform((~_outline(t)).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
@@ -65,12 +67,14 @@ def test_segmentation_matches_the_true_silhouettes(scene, tmp_path):
         ious.append(iou)
         mean_px.append(d.mean())
         worst_px.append(d.max())
+        area.append(m.sum() / t.sum() - 1)
         print(f"{p.name}: IoU {iou:.4f}, outline distance mean {d.mean():.2f} px, 95 % {np.percentile(d, 95):.1f} px, "
               f"max {d.max():.1f} px, area {m.sum() / t.sum() - 1:+.1%}")
     print(f"segmentation: {scene['seg_seconds']:.2f} s a photo ({scene['images'][0].shape[1]}x{scene['images'][0].shape[0]})")
-    assert min(ious) > 0.98
-    assert max(mean_px) < 0.8
-    assert max(worst_px) < 20
+    assert min(ious) > 0.99
+    assert max(mean_px) < 0.5
+    assert max(worst_px) < 10
+    assert max(np.abs(area)) < 0.005
 
     overlay = write_overlay(tmp_path / "masks" / "photo_00.png", scene["images"][0], scene["masks"][0])
     assert sorted(x.name for x in overlay.parent.iterdir()) == ["photo_00.png"]  # no temporary file left
@@ -123,6 +127,32 @@ def test_rim_coverage_from_colour_against_the_analytic_disc():
             print(f"limb {limb}, seed {seed}: area {err:+.3%}, centroid {u.mean() + 0.5 - cx:+.3f}, {v.mean() + 0.5 - cy:+.3f} px")
             assert bounds[0] < err < bounds[1]
             assert abs(u.mean() + 0.5 - cx) < off_px and abs(v.mean() + 0.5 - cy) < off_px
+
+
+def test_runs_into_a_black_square_are_dropped_and_the_shaded_rim_kept():
+    """`_drop_background_colours` (segment_photo's step before the rim's): GrabCut's mask ran into
+    black squares beside a fruit's shaded side on the photo-fit test's photos (+4.6 % in area on
+    the worst; benchmarks/RESULTS.md, "Photos to a fit"). Here a shaded disc of radius 50 px
+    (brightness 0.55 at the rim, its colour there darker than the fruit's core) with a 10-px run
+    into the squares around a third of its outline. After the step and segment_photo's pick (holes
+    filled, the seed's component): every run pixel on a black square past the rim's mixed pixels
+    is dropped, every disc pixel inside them is kept (the rim's own pixels are the next step's)."""
+    from fitting._segment import _drop_background_colours, _fill_and_pick
+
+    for seed in (0, 1):
+        image, start, _, (cx, cy) = _disc_on_board(0.45, seed, overshoot=0)
+        v, u = np.mgrid[0:image.shape[0], 0:image.shape[1]] + 0.5
+        rho, angle = np.hypot(u - cx, v - cy), np.arctan2(v - cy, u - cx)
+        disc = start > 0
+        run = ~disc & (rho < 60) & (np.abs(angle) < np.pi / 3)
+        kept = _fill_and_pick(_drop_background_colours(image, disc | run, rho > 65), rho < 10)
+        on_black = run & (image.mean(axis=-1) < 60) & (rho > 51.5) & (rho < 59)
+        inner = rho < 49
+        print(f"seed {seed}: run {run.sum()} px ({on_black.sum()} on black), kept {(kept & run).sum()} of the run's pixels, "
+              f"dropped {(disc & ~kept).sum()} of the disc's")
+        assert on_black.sum() > 300
+        assert not (kept & on_black).any()
+        assert kept[inner].all()
 
 
 def test_visual_hull_volume(scene):
