@@ -21,19 +21,25 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Sequence
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optimistix as optx
+from jaxtyping import Array, Float
 from wither_jax import WitherInputError
 
 from ._camera import Camera
 from ._raster import edge_adjacency, hard_silhouette, pair_capacity, soft_silhouette, tile_pairs
 from ._registration import SCALED_POSE_COMPONENTS, Registration, apply_pose, initial_registration
 from ._silhouette_loss import soft_target
-from ._solve import _result_message
+from ._solve import solve
+
 #: Levenberg-Marquardt's rtol and atol (on the coefficients, in mean radii, and on the summed squared residuals).
 TOLERANCE = 1e-5
+#: Tangents rasterised together in the Jacobian (each view carries the shape's coefficients and
+#: its own pose's: 54 at degree 6): memory grows with it (all 74 of an 8 x 6 experiment at once
+#: took ~18 GB), speed hardly.
+TANGENT_CHUNK = 6
 
 
 @dataclasses.dataclass(frozen=True)
@@ -114,6 +120,99 @@ def _hard_iou(per_view_vertices, faces, cameras, masks) -> tuple:
         h = np.asarray(hard_silhouette(v, faces, cam, cull_backfaces=True))
         out.append(float((h & m).sum() / max((h | m).sum(), 1)))
     return tuple(out)
+
+
+class _Start(eqx.Module):
+    """The solver's start (what `fitting.solve` reads of a parameter space)."""
+
+    start: Float[Array, " p"]
+
+    @property
+    def size(self) -> int:
+        return int(self.start.shape[0])
+
+
+class _SurfaceObjective(eqx.Module):
+    """Residuals of the harmonic surface against every view's target silhouette: ``residuals(z, targets)``.
+
+    ``z`` holds the radius's coefficients (in mean radii), then per registered time its
+    ``SCALED_POSE_COMPONENTS``. Each view's silhouette depends on the coefficients and its own
+    time's pose only, so the forward-mode Jacobian is built view by view from those tangents
+    (`_structured_residuals`), ``TANGENT_CHUNK`` at a time.
+    """
+
+    space: _Start
+    basis: Float[Array, "N n_a"]
+    dirs: Float[Array, "N 3"]
+    centre: Float[Array, " 3"]
+    frame: Float[Array, "4 3"]
+    penalty: Float[Array, " n_a"]
+    cameras: Camera  # stacked: a leading view axis on every array
+    slots: Array
+    is_ref: Array
+    faces: Array
+    adjacency: Array
+    scale: float = eqx.field(static=True)
+    n_local: int = eqx.field(static=True)
+    n_slots: int = eqx.field(static=True)
+    pairs: int = eqx.field(static=True)
+    sigma: float = eqx.field(static=True)
+
+    @property
+    def n_a(self) -> int:
+        return int(self.basis.shape[1])
+
+    def vertices(self, a):
+        return self.centre + self.scale * (self.basis @ a)[:, None] * self.dirs
+
+    def locals(self, z):
+        return z[self.n_a:].reshape(self.n_slots, self.n_local) if self.n_slots else jnp.zeros((1, self.n_local), z.dtype)
+
+    def view(self, v, loc, cam, ref):
+        posed = jnp.where(ref, v, apply_pose(v, loc, self.frame))
+        return soft_silhouette(posed, self.faces, cam, sigma=self.sigma, max_pairs=self.pairs, cull_backfaces=True,
+                               autodiff="forward", adjacency=self.adjacency)
+
+    def plain_residuals(self, z, targets):
+        v, locs = self.vertices(z[:self.n_a]), self.locals(z)
+        rows = jax.lax.map(lambda args: (self.view(v, locs[args[2]], args[0], args[3]) - args[1]).reshape(-1),
+                           (self.cameras, targets, self.slots, self.is_ref))
+        return jnp.concatenate([rows.reshape(-1), self.penalty * z[:self.n_a]])
+
+    def residuals(self, z, targets):
+        return _structured_residuals(z, objective=self, targets=targets)
+
+
+@eqx.filter_custom_jvp
+def _structured_residuals(z, *, objective, targets):
+    return objective.plain_residuals(z, targets)
+
+
+@_structured_residuals.def_jvp
+def _structured_residuals_jvp(primals, tangents, *, objective, targets):
+    # Every view's derivatives come from the primal alone (so under jacfwd they are computed
+    # once, not per column): the shape's n_a tangents and its own pose's n_local; only the
+    # final contraction with ``tz`` is batched.
+    (z,), (tz,) = primals, tangents
+    o = objective
+    n_a, nl = o.n_a, o.n_local
+    v, locs = o.vertices(z[:n_a]), o.locals(z)
+    dv = o.scale * o.basis.T[:, :, None] * o.dirs[None]  # d vertices / d a_j: (n_a, N, 3)
+    t_v = jnp.concatenate([dv, jnp.zeros((nl,) + v.shape, v.dtype)])
+    t_loc = jnp.concatenate([jnp.zeros((n_a, nl), z.dtype), jnp.eye(nl, dtype=z.dtype)])
+
+    def one(args):
+        cam, target, k, ref = args
+        f = lambda q, loc: o.view(q, loc, cam, ref)  # noqa: E731
+        s = f(v, locs[k])
+        ds = jax.lax.map(lambda t: jax.jvp(f, (v, locs[k]), t)[1], (t_v, t_loc), batch_size=TANGENT_CHUNK)
+        return (s - target).reshape(-1), ds.reshape(n_a + nl, -1)
+
+    rows, drows = jax.lax.map(one, (o.cameras, targets, o.slots, o.is_ref))  # (views, px), (views, n_a + nl, px)
+    t_view = jnp.concatenate([jnp.broadcast_to(tz[:n_a], (rows.shape[0], n_a)), o.locals(tz)[o.slots]], axis=1)
+    t_rows = jnp.einsum("kjp,kj->kp", drows, t_view)
+    r = jnp.concatenate([rows.reshape(-1), o.penalty * z[:n_a]])
+    return r, jnp.concatenate([t_rows.reshape(-1), o.penalty * tz[:n_a]])
 
 
 def refine_surface(surface, cameras: dict, observations: Sequence, *, registration: Registration | None = None,
@@ -197,8 +296,7 @@ def refine_surface(surface, cameras: dict, observations: Sequence, *, registrati
 
     slot = np.array([times.index(float(o.time_s)) if float(o.time_s) in times else -1 for o in obs])
     B, D = jnp.asarray(basis, dtype), jnp.asarray(dirs, dtype)
-    c, F = jnp.asarray(centre, dtype), jnp.asarray(frame, dtype)
-    penalty = jnp.asarray(np.sqrt(smoothness * degs * (degs + 1.0)), dtype)
+    c = jnp.asarray(centre, dtype)
 
     def shape(a):
         return c + scale * (B @ a)[:, None] * D
@@ -207,41 +305,26 @@ def refine_surface(surface, cameras: dict, observations: Sequence, *, registrati
         """The reference surface's vertices ``v`` as observation ``k``'s camera sees them (posed by ``z``)."""
         if slot[k] < 0:
             return np.asarray(v)
-        return np.asarray(apply_pose(jnp.asarray(v, dtype), jnp.asarray(z[n_a + n_local * slot[k]: n_a + n_local * (slot[k] + 1)], dtype), F))
+        return np.asarray(apply_pose(jnp.asarray(v, dtype), jnp.asarray(z[n_a + n_local * slot[k]: n_a + n_local * (slot[k] + 1)], dtype),
+                                     jnp.asarray(frame, dtype)))
 
-    adjacency = edge_adjacency(faces)
     start_vertices = np.asarray(shape(jnp.asarray(a0, dtype)))
     v0 = [placed(start_vertices, z0, k) for k in range(len(obs))]
     pairs = max(pair_capacity(tile_pairs(v, faces, cameras[o.camera], sigma=sigma, cull_backfaces=True), 1.5) for v, o in zip(v0, obs))
     plain = [Camera("view", cameras[o.camera].width, cameras[o.camera].height, cameras[o.camera].yfov, cameras[o.camera].pose,
                     cameras[o.camera].znear, cameras[o.camera].zfar, cameras[o.camera].principal_offset) for o in obs]
-    stacked = jax.tree.map(lambda *x: jnp.stack(x), *plain)
+    objective = _SurfaceObjective(
+        space=_Start(jnp.asarray(z0, dtype)), basis=B, dirs=D, centre=c, frame=jnp.asarray(frame, dtype),
+        penalty=jnp.asarray(np.sqrt(smoothness * degs * (degs + 1.0)), dtype), cameras=jax.tree.map(lambda *x: jnp.stack(x), *plain),
+        slots=jnp.asarray(np.maximum(slot, 0)), is_ref=jnp.asarray(slot < 0), faces=jnp.asarray(faces),
+        adjacency=jnp.asarray(edge_adjacency(faces)), scale=scale, n_local=n_local, n_slots=len(times), pairs=int(pairs),
+        sigma=float(sigma))
     targets = jnp.asarray(np.stack([soft_target(o.mask, sigma) for o in obs]), dtype)
-    slots = jnp.asarray(np.maximum(slot, 0))
-    is_ref = jnp.asarray(slot < 0)
-
-    def residuals(z, _):
-        v = shape(z[:n_a])
-        locs = z[n_a:].reshape(max(len(times), 1), n_local) if times else jnp.zeros((1, n_local), z.dtype)
-
-        def one(args):
-            cam, target, k, ref = args
-            s = soft_silhouette(jnp.where(ref, v, apply_pose(v, locs[k], F)), faces, cam, sigma=sigma, max_pairs=pairs, cull_backfaces=True,
-                                autodiff="forward", adjacency=adjacency)
-            return (s - target).reshape(-1)
-
-        rows = jax.lax.map(one, (stacked, targets, slots, is_ref))
-        return jnp.concatenate([rows.reshape(-1), penalty * z[:n_a]])
-
-    @jax.jit
-    def run(z):
-        sol = optx.least_squares(residuals, optx.LevenbergMarquardt(rtol=TOLERANCE, atol=TOLERANCE), z, options={"jac": "fwd"},
-                                 max_steps=int(max_steps), throw=False)
-        return sol.value, sol.result, sol.stats["num_steps"]
-
-    z, code, steps = run(jnp.asarray(z0, dtype))
+    # Unscaled columns: scaled, the 8 x 6 benchmark's refinement took the same 14 steps.
+    fit = solve(objective, targets, method="lm", x0=z0, max_steps=int(max_steps), rtol=TOLERANCE, atol=TOLERANCE,
+                scale_columns=False)
+    z, result, steps = fit.x, fit.result, fit.num_steps
     z = np.asarray(z, np.float64)
-    result = _result_message(code)
     if not np.all(basis @ z[:n_a] > 0):
         raise WitherInputError("the refined surface folded through its centre (the masks disagree with the start: wrong cameras?)")
     fitted = trimesh.Trimesh(np.asarray(shape(jnp.asarray(z[:n_a], dtype)), np.float64), faces, process=False)

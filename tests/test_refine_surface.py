@@ -123,3 +123,45 @@ def test_floor_moves_what_sank_below_it_onto_it():
     assert floored.mesh.is_watertight
     below = floored.below_floor_m3 / (floored.volume_m3 + floored.below_floor_m3)
     assert 0.4 < below < 0.6, below
+
+
+def test_structured_jacobian_is_plain_jacfwd(monkeypatch):
+    """The refinement's Jacobian, built view by view from the shape's and the view's own pose's
+    tangents in chunks (`_structured_residuals`), is plain ``jax.jacfwd`` of the residuals (to
+    1e-12 of its largest entry) and central differences, on two days of two 32-px views of the
+    ellipsoid (degree 2: 9 coefficients, one posed day with a size). The objective is the one
+    `refine_surface` builds and hands the solver."""
+    import jax
+    import jax.numpy as jnp
+
+    from fitting import _refine_surface as rs
+
+    captured = {}
+
+    def capture(objective, targets, **kw):
+        captured.update(objective=objective, targets=targets, x0=kw["x0"])
+        raise RuntimeError("captured")
+
+    monkeypatch.setattr(rs, "solve", capture)
+    cams, obs = {}, []
+    for day, mesh in ((0, _ellipsoid()), (1, _ellipsoid(SCALE, TURN_DEG, MOVE_MM))):
+        for cam in _views(day, size=32)[:2]:
+            cams[cam.name] = cam
+            obs.append(fitting.Observation(day * 86400.0, cam.name, render_mask(mesh, cam), cam.name))
+    start = trimesh.creation.icosphere(subdivisions=2, radius=0.042)
+    start.vertices += CENTRE
+    with pytest.raises(RuntimeError, match="captured"):
+        fitting.refine_surface(start, cams, obs, degree=2, subdivisions=2)
+    obj, targets = captured["objective"], captured["targets"]
+    assert obj.space.size == 9 + 5 and obj.n_local == 5
+    rng = np.random.default_rng(0)
+    x = jnp.asarray(captured["x0"]) + jnp.asarray(np.r_[rng.normal(0, 0.01, 9), [0.01, 1.0, 0.5, -0.5, 0.2]])
+    jac = np.asarray(jax.jit(jax.jacfwd(lambda z: obj.residuals(z, targets)))(x))
+    plain = np.asarray(jax.jit(jax.jacfwd(lambda z: obj.plain_residuals(z, targets)))(x))
+    assert x.dtype == jnp.float64 and np.abs(plain[:, 9:]).max() > 0 and np.abs(plain[: 2 * 32 * 32, 9:]).max() == 0
+    np.testing.assert_allclose(jac, plain, rtol=0, atol=1e-12 * np.abs(plain).max())
+    f = jax.jit(lambda z: obj.plain_residuals(z, targets))
+    for k in (0, 4, 9, 10, 13):  # coefficients of degree 0 and 1, the size, the turn, a move
+        h = 1e-7 if k in (0, 4, 9) else 1e-5
+        fd = (np.asarray(f(x.at[k].add(h))) - np.asarray(f(x.at[k].add(-h)))) / (2 * h)
+        assert np.linalg.norm(jac[:, k] - fd) <= 1e-6 * np.linalg.norm(jac[:, k]), k
