@@ -47,7 +47,7 @@ def photo_fit(experiment):
     return json.loads((out / "fit.json").read_text()), json.loads((out / "cameras.json").read_text()), out
 
 
-@pytest.mark.slow  # make validate: the pipeline takes ~4 min on 2 cores (benchmarks/RESULTS.md, "Photos to a fit")
+@pytest.mark.slow  # make validate: the pipeline takes ~2 min on 2 cores (benchmarks/RESULTS.md, "Photos to a fit")
 def test_cameras_from_the_files_alone(experiment, photo_fit):
     """Intrinsics within 2 % and every camera centre within 2 mm (measured: 0.04 %, 0.5 mm)."""
     _, cams, _ = photo_fit
@@ -117,7 +117,7 @@ def test_ks_within_5_percent_and_covered(experiment, photo_fit):
 @pytest.mark.slow
 def test_turns_within_1_degree(experiment, photo_fit):
     """The issue's goal: each day's turn within 1 deg of the planted one. Measured (-s): 0.56 and
-    0.72 deg off on days 4 and 8 (their 95 % intervals +-0.3 deg do not cover: what is left is the
+    0.72 deg off (0.59 and 0.70 with the refinement's structured Jacobian) on days 4 and 8 (their 95 % intervals +-0.3 deg do not cover: what is left is the
     rest shape's and the 128-px views'; with the true silhouettes in place of the masks 0.60 and
     0.29 deg). Before background colours were dropped from the masks 0.4 and 1.1 deg, GrabCut's
     masks running into black squares beside the fruit's shaded side (up to +4.6 % in area)."""
