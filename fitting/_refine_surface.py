@@ -163,23 +163,28 @@ class _SurfaceObjective(eqx.Module):
         return int(self.basis.shape[1])
 
     def vertices(self, a):
+        """The surface's (N, 3) vertices for coefficients ``a`` (the reference time's frame)."""
         return self.centre + self.scale * (self.basis @ a)[:, None] * self.dirs
 
     def locals(self, z):
+        """(times, n_local) each registered time's size and pose in ``z`` (one row of zeros if none)."""
         return z[self.n_a:].reshape(self.n_slots, self.n_local) if self.n_slots else jnp.zeros((1, self.n_local), z.dtype)
 
     def view(self, v, loc, cam, ref):
+        """The soft silhouette of vertices ``v`` posed by ``loc`` (unless ``ref``) as ``cam`` sees them."""
         posed = jnp.where(ref, v, apply_pose(v, loc, self.frame))
         return soft_silhouette(posed, self.faces, cam, sigma=self.sigma, max_pairs=self.pairs, cull_backfaces=True,
                                autodiff="forward", adjacency=self.adjacency)
 
     def plain_residuals(self, z, targets):
+        """Every view's pixels minus its target, then the smoothness rows (plain JAX; `residuals` has the same values)."""
         v, locs = self.vertices(z[:self.n_a]), self.locals(z)
         rows = jax.lax.map(lambda args: (self.view(v, locs[args[2]], args[0], args[3]) - args[1]).reshape(-1),
                            (self.cameras, targets, self.slots, self.is_ref))
         return jnp.concatenate([rows.reshape(-1), self.penalty * z[:self.n_a]])
 
     def residuals(self, z, targets):
+        """`plain_residuals` with the view-by-view forward-mode rule (what the solver differentiates)."""
         return _structured_residuals(z, objective=self, targets=targets)
 
 
