@@ -36,6 +36,13 @@ def experiment(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
+def small_experiment(tmp_path_factory):
+    """The same kind of files, fewer (6 views of day 0): for the refusals, which stop before any fit."""
+    folder = tmp_path_factory.mktemp("small_experiment")
+    return dict(folder=folder, **drying_experiment(folder, (0,), views=6, seed=3, placements=PLACEMENTS[:1]))
+
+
+@pytest.fixture(scope="module")
 def photo_fit(experiment):
     """`wither photos` on the experiment's files alone: (fit.json, cameras.json, output folder, printed)."""
     folder = experiment["folder"]
@@ -128,8 +135,8 @@ def test_turns_within_1_degree(experiment, photo_fit):
         assert abs(p["yaw_deg"] - (turn - PLACEMENTS[0][0])) < 1.0
 
 
-def test_bad_inputs_leave_the_folder_alone(experiment, tmp_path, capsys):
-    folder = experiment["folder"]
+def test_bad_inputs_leave_the_folder_alone(small_experiment, tmp_path, capsys):
+    folder = small_experiment["folder"]
     out = tmp_path / "keep"
     out.mkdir()
     (out / "precious.txt").write_text("x")
@@ -163,7 +170,7 @@ def test_bad_inputs_leave_the_folder_alone(experiment, tmp_path, capsys):
             f.write(f"{bad.as_posix()},0\n")
         assert needle in run(photos=str(table))
     grams_as_kg = tmp_path / "mass_kg.csv"
-    grams_as_kg.write_text("time_days,mass_g\n0,0.16\n4,0.15\n8,0.14\n")
+    grams_as_kg.write_text("time_days,mass_g\n0,0.16\n1,0.15\n")
     assert "wrong units" in run("--mass", str(grams_as_kg), "--fruit", "apple", "--edge-length", "0.012")
     assert "--day-size free needs --mass" in run("--day-size", "free")
     assert sorted(p.name for p in out.iterdir()) == ["precious.txt"]
