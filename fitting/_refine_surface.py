@@ -36,10 +36,6 @@ from ._solve import solve
 
 #: Levenberg-Marquardt's rtol and atol (on the coefficients, in mean radii, and on the summed squared residuals).
 TOLERANCE = 1e-5
-#: Tangents rasterised together in the Jacobian (each view carries the shape's coefficients and
-#: its own pose's: 54 at degree 6): memory grows with it (all 74 of an 8 x 6 experiment at once
-#: took ~18 GB), speed hardly.
-TANGENT_CHUNK = 6
 
 
 @dataclasses.dataclass(frozen=True)
@@ -138,7 +134,7 @@ class _SurfaceObjective(eqx.Module):
     ``z`` holds the radius's coefficients (in mean radii), then per registered time its
     ``SCALED_POSE_COMPONENTS``. Each view's silhouette depends on the coefficients and its own
     time's pose only, so the forward-mode Jacobian is built view by view from those tangents
-    (`_structured_residuals`), ``TANGENT_CHUNK`` at a time.
+    (`_structured_residuals`).
     """
 
     space: _Start
@@ -210,7 +206,7 @@ def _structured_residuals_jvp(primals, tangents, *, objective, targets):
         cam, target, k, ref = args
         f = lambda q, loc: o.view(q, loc, cam, ref)  # noqa: E731
         s = f(v, locs[k])
-        ds = jax.lax.map(lambda t: jax.jvp(f, (v, locs[k]), t)[1], (t_v, t_loc), batch_size=TANGENT_CHUNK)
+        ds = jax.vmap(lambda a, b: jax.jvp(f, (v, locs[k]), (a, b))[1])(t_v, t_loc)
         return (s - target).reshape(-1), ds.reshape(n_a + nl, -1)
 
     rows, drows = jax.lax.map(one, (o.cameras, targets, o.slots, o.is_ref))  # (views, px), (views, n_a + nl, px)
