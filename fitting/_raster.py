@@ -54,8 +54,9 @@ tile at a time, rematerialised in the backward pass so that reverse mode does
 not keep its faces x pixels residuals) is taken instead, decided inside jit
 with `lax.cond`. `tile_pairs` counts the pairs a mesh needs. (Under `vmap`
 with a batched mesh the `cond` would evaluate both paths; loop instead.)
-`autodiff="forward"` uses plain JAX (for jvp/jacfwd) instead of the
-hand-written VJP.
+`autodiff="forward"` is for jvp/jacfwd: the contour aggregation's derivative is a
+hand-written JVP (each pixel's winning pair's gradient, computed once, dotted with the
+tangents), the softras one plain JAX.
 """
 
 from __future__ import annotations
@@ -240,6 +241,45 @@ def _contour_pairs_plain(tri, orient, valid, sil, px, py, tile_id, n_tiles, sigm
 
 
 _contour_pairs = jax.custom_vjp(_contour_pairs_plain, nondiff_argnums=(7,))
+_contour_pairs_forward = jax.custom_jvp(_contour_pairs_plain, nondiff_argnums=(7,))
+
+
+@_contour_pairs_forward.defjvp
+def _contour_pairs_jvp(n_tiles, primals, tangents):
+    # A pixel moves with the one pair holding its nearest contour edge: the derivative is that
+    # pair's 6 screen coordinates' gradient (the envelope theorem, as `_edge_gradients`) dotted
+    # with their tangents. Everything but the last gather and dot is primal, so under jacfwd it
+    # is computed once, not per column (plain JAX's JVP carried every tangent through every
+    # pair's geometry: pairs-per-pixel times the work). Ties (a vertex shared by two contour
+    # edges, an edge seen from both its faces) move the pixel alike: the first pair is taken.
+    tri, orient, valid, sil, px, py, tile_id, sigma = primals
+    dtri = tangents[0]
+    out, (ins_t, d2_t, d2) = _contour_pairs_impl(tri, orient, valid, sil, px, py, tile_id, n_tiles, sigma)
+    live = d2_t <= CUTOFF * sigma
+    dsd = jnp.where(live, out * (1.0 - out) * jnp.where(ins_t, 1.0, -1.0) / sigma, 0.0)  # dS/d(d2)
+    # Near-equal, not equal: a recomputation in another fusion may differ in the last bit.
+    near = d2 <= d2_t[tile_id] * (1.0 + 8 * jnp.finfo(d2.dtype).eps)
+    last = tri.shape[0] - 1
+    index = jnp.broadcast_to(jnp.arange(tri.shape[0], dtype=jnp.int32)[:, None], d2.shape)
+    # (T, P) each pixel's winning pair, and (T,) a pair of each tile (for its pixels' centres);
+    # a tile without pairs (empty segments give the integer maximum) has dS/d(d2) = 0.
+    q = jnp.minimum(jax.ops.segment_min(jnp.where(near, index, last), tile_id, num_segments=n_tiles,
+                                        indices_are_sorted=True), last)
+    first = jnp.minimum(jax.ops.segment_min(index[:, 0], tile_id, num_segments=n_tiles, indices_are_sorted=True), last)
+    pxw, pyw = px[first], py[first]
+    _, d2w, d2kw, per_edge = _contour_terms(tri[q], orient[q], valid[q], sil[q], pxw, pyw)
+    closest = [d2kw[0] == d2w, None, None]
+    closest[1] = ~closest[0] & (d2kw[1] == d2w)
+    closest[2] = ~closest[0] & ~closest[1]
+    g = [0.0] * 6  # d(d2)/d(x0, y0, x1, y1, x2, y2) of the winning pair at each pixel
+    for k in range(3):
+        t, rx, ry, _ = per_edge[k]
+        c = jnp.where(closest[k], -2.0 * dsd, 0.0)
+        a, b = 2 * k, 2 * ((k + 1) % 3)
+        g[a], g[a + 1] = g[a] + c * rx * (1.0 - t), g[a + 1] + c * ry * (1.0 - t)
+        g[b], g[b + 1] = g[b] + c * rx * t, g[b + 1] + c * ry * t
+    grad = jnp.stack([jnp.broadcast_to(x, q.shape) for x in g], axis=-1).astype(tri.dtype)  # (T, P, 6)
+    return out, jnp.einsum("tpj,tpj->tp", grad, dtri[q])
 
 
 def _contour_pairs_fwd(tri, orient, valid, sil, px, py, tile_id, n_tiles, sigma):
@@ -276,7 +316,7 @@ def _pair_function(hard: bool, forward: bool, aggregate: str):
     if hard:
         return lambda t, o, v, sil, *rest: _hard_pairs(t, o, v, *rest)
     if aggregate == "contour":
-        return _contour_pairs_plain if forward else _contour_pairs
+        return _contour_pairs_forward if forward else _contour_pairs
     soft = _soft_pairs_impl if forward else _soft_pairs
     return lambda t, o, v, sil, *rest: soft(t, o, v, *rest)
 
@@ -482,8 +522,8 @@ def soft_silhouette(
         max_pairs: the pair list's length, overriding `max_faces_per_tile`
             (`tile_pairs` counts the pairs a mesh needs; add a margin).
         autodiff: ``"reverse"`` (hand-written VJP, for `jax.grad`) or
-            ``"forward"`` (plain JAX, for `jax.jvp` / `jax.jacfwd`; a
-            custom-VJP function cannot be forward-differentiated).
+            ``"forward"`` (a custom JVP for ``contour``, plain JAX for ``softras``: for
+            `jax.jvp` / `jax.jacfwd`; a custom-VJP function cannot be forward-differentiated).
         aggregate: ``"contour"`` (default: sigmoid of the signed squared
             distance to the silhouette's contour; its 0.5 level set is the
             hard silhouette) or ``"softras"`` (1 - prod(1 - D_j); fatter than

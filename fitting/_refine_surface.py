@@ -25,7 +25,8 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float
+from jaxtyping import Array, Float, Int
+from scipy import ndimage
 from wither_jax import WitherInputError
 
 from ._camera import Camera
@@ -53,6 +54,8 @@ class RefinedSurface:
         iou_before, iou_after: the hard silhouettes' IoU with each observation, before and after.
         converged, result, num_steps: the solver's report.
         degree: the harmonics' degree.
+        band: the band (pixels about each mask's outline) the solution was fitted on, or None
+            where every pixel was (asked for, or the band's check failed: see `refine_surface`).
     """
 
     mesh: object
@@ -67,6 +70,7 @@ class RefinedSurface:
     result: str
     num_steps: int
     degree: int
+    band: float | None
 
 
 def _monomials(d: np.ndarray, degree: int) -> np.ndarray:
@@ -118,6 +122,34 @@ def _hard_iou(per_view_vertices, faces, cameras, masks) -> tuple:
     return tuple(out)
 
 
+def _band_rows(masks, band: float | None) -> tuple[np.ndarray, np.ndarray]:
+    """Each mask's pixels within ``band`` pixels of its outline (every pixel if None), as flat
+    indices padded to one length: ``(rows, weights)``, (views, L) each, weight 0 on the padding."""
+    picked = []
+    for m in masks:
+        m = np.asarray(m, bool)
+        d = np.where(m, ndimage.distance_transform_edt(m), ndimage.distance_transform_edt(~m)) - 0.5
+        idx = np.flatnonzero(d <= band) if band is not None and m.any() and not m.all() else np.arange(m.size)
+        picked.append(idx)
+    rows = np.zeros((len(picked), max(len(i) for i in picked)), np.int32)
+    weights = np.zeros(rows.shape)
+    for k, idx in enumerate(picked):
+        rows[k, :len(idx)], weights[k, :len(idx)] = idx, 1.0
+    return rows, weights
+
+
+def _fitted_outside(objective, masks, rows, weights, z, targets, dtype) -> bool:
+    """Whether every pixel outside the fitted rows has exactly zero residual at ``z`` (every view's
+    silhouette saturated and equal to its target there), so that ``z`` fits every pixel."""
+    every = np.broadcast_to(np.arange(masks[0].size, dtype=np.int32), (len(masks), masks[0].size))
+    whole = eqx.tree_at(lambda o: (o.rows, o.row_weight), objective, (jnp.asarray(every), jnp.ones(every.shape, dtype)))
+    r = np.asarray(eqx.filter_jit(whole.plain_residuals)(jnp.asarray(z, dtype), targets))[: every.size].reshape(every.shape)
+    inside = np.zeros(every.shape, bool)
+    for k in range(len(masks)):
+        inside[k, rows[k][weights[k] > 0]] = True
+    return not np.any(r[~inside])
+
+
 class _Start(eqx.Module):
     """The solver's start (what `fitting.solve` reads of a parameter space)."""
 
@@ -144,6 +176,8 @@ class _SurfaceObjective(eqx.Module):
     frame: Float[Array, "4 3"]
     penalty: Float[Array, " n_a"]
     cameras: Camera  # stacked: a leading view axis on every array
+    rows: Int[Array, "views L"]  # each view's fitted pixels (flat indices; `_band_rows`)
+    row_weight: Float[Array, "views L"]  # 1, or 0 on the padding that makes the views' rows equal in number
     slots: Array
     is_ref: Array
     faces: Array
@@ -173,10 +207,11 @@ class _SurfaceObjective(eqx.Module):
                                autodiff="forward", adjacency=self.adjacency)
 
     def plain_residuals(self, z, targets):
-        """Every view's pixels minus its target, then the smoothness rows (plain JAX; `residuals` has the same values)."""
+        """Every view's fitted pixels (``rows``, weighted) minus its target's, then the smoothness rows
+        (plain JAX; `residuals` has the same values)."""
         v, locs = self.vertices(z[:self.n_a]), self.locals(z)
-        rows = jax.lax.map(lambda args: (self.view(v, locs[args[2]], args[0], args[3]) - args[1]).reshape(-1),
-                           (self.cameras, targets, self.slots, self.is_ref))
+        rows = jax.lax.map(lambda a: (self.view(v, locs[a[2]], a[0], a[3]) - a[1]).reshape(-1)[a[4]] * a[5],
+                           (self.cameras, targets, self.slots, self.is_ref, self.rows, self.row_weight))
         return jnp.concatenate([rows.reshape(-1), self.penalty * z[:self.n_a]])
 
     def residuals(self, z, targets):
@@ -203,13 +238,13 @@ def _structured_residuals_jvp(primals, tangents, *, objective, targets):
     t_loc = jnp.concatenate([jnp.zeros((n_a, nl), z.dtype), jnp.eye(nl, dtype=z.dtype)])
 
     def one(args):
-        cam, target, k, ref = args
+        cam, target, k, ref, px, w = args
         f = lambda q, loc: o.view(q, loc, cam, ref)  # noqa: E731
-        s = f(v, locs[k])
-        ds = jax.vmap(lambda a, b: jax.jvp(f, (v, locs[k]), (a, b))[1])(t_v, t_loc)
-        return (s - target).reshape(-1), ds.reshape(n_a + nl, -1)
+        s, f_t = jax.linearize(f, v, locs[k])  # the primal once, then its linear map per tangent
+        ds = jax.vmap(f_t)(t_v, t_loc)
+        return (s - target).reshape(-1)[px] * w, ds.reshape(n_a + nl, -1)[:, px] * w
 
-    rows, drows = jax.lax.map(one, (o.cameras, targets, o.slots, o.is_ref))  # (views, px), (views, n_a + nl, px)
+    rows, drows = jax.lax.map(one, (o.cameras, targets, o.slots, o.is_ref, o.rows, o.row_weight))  # (views, L), (views, n_a + nl, L)
     t_view = jnp.concatenate([jnp.broadcast_to(tz[:n_a], (rows.shape[0], n_a)), o.locals(tz)[o.slots]], axis=1)
     t_rows = jnp.einsum("kjp,kj->kp", drows, t_view)
     r = jnp.concatenate([rows.reshape(-1), o.penalty * z[:n_a]])
@@ -218,7 +253,7 @@ def _structured_residuals_jvp(primals, tangents, *, objective, targets):
 
 def refine_surface(surface, cameras: dict, observations: Sequence, *, registration: Registration | None = None,
                    degree: int = 6, sigma: float = 1.0, smoothness: float = 1e-3, subdivisions: int = 3,
-                   max_steps: int = 50, floor_z: float | None = None) -> RefinedSurface:
+                   max_steps: int = 50, floor_z: float | None = None, band: float | None = 8.0) -> RefinedSurface:
     """Fit a smooth star-shaped surface to the silhouettes of every observation, from ``surface``.
 
     The reference time's observations (the earliest, where the surface was carved) see the
@@ -246,6 +281,13 @@ def refine_surface(surface, cameras: dict, observations: Sequence, *, registrati
             after the fit, vertices below it are moved onto it. No camera above the board sees
             there, and the fruit cannot be there (on the test photos the fit's smooth surface
             sagged 3 mm through the board). None: left as fitted.
+        band: fit only the pixels within this many pixels of each mask's outline (None: every
+            pixel). The others are saturated (0 or 1, beyond the rasteriser's cutoff of
+            ``sqrt(20 sigma)`` px) wherever the fitted outline stays within ``band`` less the
+            cutoff of the mask's, and so add nothing to the loss or its gradient; that is checked
+            at the solution, and if any of them is not exactly fitted the fit goes on with every
+            pixel. On the 8 x 6 photos of `benchmarks/bench_photos.py` the default band holds
+            about a quarter of the pixels, and the fit reaches the same surface in half the time.
 
     Returns:
         A `RefinedSurface`.
@@ -319,13 +361,19 @@ def refine_surface(surface, cameras: dict, observations: Sequence, *, registrati
         penalty=jnp.asarray(np.sqrt(smoothness * degs * (degs + 1.0)), dtype), cameras=jax.tree.map(lambda *x: jnp.stack(x), *plain),
         slots=jnp.asarray(np.maximum(slot, 0)), is_ref=jnp.asarray(slot < 0), faces=jnp.asarray(faces),
         adjacency=jnp.asarray(edge_adjacency(faces)), scale=scale, n_local=n_local, n_slots=len(times), pairs=int(pairs),
-        sigma=float(sigma))
-    targets = jnp.asarray(np.stack([soft_target(o.mask, sigma) for o in obs]), dtype)
-    # Unscaled columns: scaled, the 8 x 6 benchmark's refinement took the same 14 steps.
-    fit = solve(objective, targets, method="lm", x0=z0, max_steps=int(max_steps), rtol=TOLERANCE, atol=TOLERANCE,
-                scale_columns=False)
-    z, result, steps = fit.x, fit.result, fit.num_steps
-    z = np.asarray(z, np.float64)
+        sigma=float(sigma), rows=jnp.zeros((len(obs), 1), jnp.int32), row_weight=jnp.zeros((len(obs), 1), dtype))
+    masks = [np.asarray(o.mask, bool) for o in obs]
+    targets = jnp.asarray(np.stack([soft_target(m, sigma) for m in masks]), dtype)
+    z, steps = z0, 0
+    for fitted_band in (band, None) if band is not None else (None,):
+        rows, weights = _band_rows(masks, fitted_band)
+        objective = eqx.tree_at(lambda o: (o.rows, o.row_weight), objective, (jnp.asarray(rows), jnp.asarray(weights, dtype)))
+        # Unscaled columns: scaled, the 8 x 6 benchmark's refinement took the same 14 steps.
+        fit = solve(objective, targets, method="lm", x0=z, max_steps=int(max_steps), rtol=TOLERANCE, atol=TOLERANCE,
+                    scale_columns=False)
+        z, result, steps = np.asarray(fit.x, np.float64), fit.result, steps + fit.num_steps
+        if fitted_band is not None and _fitted_outside(objective, masks, rows, weights, z, targets, dtype):
+            break
     if not np.all(basis @ z[:n_a] > 0):
         raise WitherInputError("the refined surface folded through its centre (the masks disagree with the start: wrong cameras?)")
     fitted = trimesh.Trimesh(np.asarray(shape(jnp.asarray(z[:n_a], dtype)), np.float64), faces, process=False)
@@ -336,7 +384,6 @@ def refine_surface(surface, cameras: dict, observations: Sequence, *, registrati
     v1 = [placed(mesh.vertices, z, k) for k in range(len(obs))]
     poses = None if registration is None else Registration(times, tuple(tuple(float(x) for x in l[1:]) for l in locs),
                                                           axis=registration.axis, pivot=registration.pivot)
-    masks = [np.asarray(o.mask, bool) for o in obs]
     cams = [cameras[o.camera] for o in obs]
     return RefinedSurface(mesh=mesh,
                           initial_volume_m3=float(trimesh.Trimesh(start_vertices, faces, process=False).volume),
@@ -344,4 +391,5 @@ def refine_surface(surface, cameras: dict, observations: Sequence, *, registrati
                           registration=poses,
                           scales={t: float(np.exp(l[0])) for t, l in zip(times, locs)},
                           iou_before=_hard_iou(v0, faces, cams, masks), iou_after=_hard_iou(v1, faces, cams, masks),
-                          converged=result == "successful", result=result, num_steps=int(steps), degree=int(degree))
+                          converged=result == "successful", result=result, num_steps=int(steps), degree=int(degree),
+                          band=None if fitted_band is None else float(fitted_band))

@@ -21,6 +21,7 @@ from wither_jax import WitherInputError
 AXES = np.array([0.040, 0.034, 0.030])
 CENTRE = np.array([0.0, 0.0, 0.032])
 SCALE, TURN_DEG, MOVE_MM = 0.97, 8.0, np.array([2.0, -1.5, -0.9])
+XLA_OPTIMISE = False  # compile-bound: see tests/conftest.py
 
 
 def _ellipsoid(scale=1.0, turn_deg=0.0, move_mm=(0.0, 0.0, 0.0)):
@@ -129,7 +130,7 @@ def test_structured_jacobian_is_plain_jacfwd(monkeypatch):
     """The refinement's Jacobian, built view by view from the shape's and the view's own pose's
     tangents in chunks (`_structured_residuals`), is plain ``jax.jacfwd`` of the residuals (to
     1e-12 of its largest entry) and central differences, on two days of two 32-px views of the
-    ellipsoid (degree 2: 9 coefficients, one posed day with a size). The objective is the one
+    ellipsoid (degree 2: 9 coefficients, one posed day with a size; the pixels of the default band). The objective is the one
     `refine_surface` builds and hands the solver."""
     import jax
     import jax.numpy as jnp
@@ -158,10 +159,32 @@ def test_structured_jacobian_is_plain_jacfwd(monkeypatch):
     x = jnp.asarray(captured["x0"]) + jnp.asarray(np.r_[rng.normal(0, 0.01, 9), [0.01, 1.0, 0.5, -0.5, 0.2]])
     jac = np.asarray(jax.jit(jax.jacfwd(lambda z: obj.residuals(z, targets)))(x))
     plain = np.asarray(jax.jit(jax.jacfwd(lambda z: obj.plain_residuals(z, targets)))(x))
-    assert x.dtype == jnp.float64 and np.abs(plain[:, 9:]).max() > 0 and np.abs(plain[: 2 * 32 * 32, 9:]).max() == 0
+    assert x.dtype == jnp.float64 and np.abs(plain[:, 9:]).max() > 0 and np.abs(plain[: 2 * obj.rows.shape[1], 9:]).max() == 0
     np.testing.assert_allclose(jac, plain, rtol=0, atol=1e-12 * np.abs(plain).max())
     f = jax.jit(lambda z: obj.plain_residuals(z, targets))
     for k in (0, 4, 9, 10, 13):  # coefficients of degree 0 and 1, the size, the turn, a move
         h = 1e-7 if k in (0, 4, 9) else 1e-5
         fd = (np.asarray(f(x.at[k].add(h))) - np.asarray(f(x.at[k].add(-h)))) / (2 * h)
         assert np.linalg.norm(jac[:, k] - fd) <= 1e-6 * np.linalg.norm(jac[:, k]), k
+
+
+def test_the_band_fits_what_every_pixel_fits_and_a_missed_band_falls_back():
+    """Fitting only the pixels near each mask's outline (``band``) takes the steps every pixel
+    takes, where the pixels left out are saturated and equal to their targets: the same surface.
+    A band narrower than the rasteriser's cutoff (1 px against sqrt(20) px) leaves pixels that
+    are not fitted; the check at the solution finds them and the fit goes on with every pixel."""
+    cams = {c.name: c for c in _views(0, size=48)[:3]}
+    obs = [fitting.Observation(0.0, n, render_mask(_ellipsoid(), c), n) for n, c in cams.items()]
+    start = trimesh.creation.icosphere(subdivisions=2, radius=0.038)
+    start.vertices += CENTRE
+    kw = dict(degree=2, subdivisions=2, max_steps=8)
+    every = fitting.refine_surface(start, cams, obs, band=None, **kw)
+    banded = fitting.refine_surface(start, cams, obs, band=6.0, **kw)
+    narrow = fitting.refine_surface(start, cams, obs, band=1.0, **kw)
+    assert (every.band, banded.band, narrow.band) == (None, 6.0, None)
+    assert banded.num_steps == every.num_steps and narrow.num_steps > every.num_steps - 1
+    scale = np.abs(every.mesh.vertices - CENTRE).max()
+    print(f"banded {np.abs(banded.mesh.vertices - every.mesh.vertices).max() / scale:.2e}, "
+          f"narrow {np.abs(narrow.mesh.vertices - every.mesh.vertices).max() / scale:.2e} of the radius")
+    np.testing.assert_allclose(banded.mesh.vertices, every.mesh.vertices, rtol=0, atol=1e-9 * scale)
+    np.testing.assert_allclose(narrow.volume_m3, every.volume_m3, rtol=1e-4)

@@ -150,7 +150,7 @@ def run(args) -> int:
                           "surface": args.rest_surface, "volume_m3": float(hull.volume if refined is None else refined.volume_m3),
                           "refinement": None if refined is None else {
                               "photos": len(observations), "degree": refined.degree, "result": refined.result,
-                              "num_steps": refined.num_steps, "mean_iou": sum(refined.iou_after) / len(refined.iou_after),
+                              "num_steps": refined.num_steps, "band_px": refined.band, "mean_iou": sum(refined.iou_after) / len(refined.iou_after),
                               "below_board_m3": refined.below_floor_m3,
                               "scales": {f"{t / 86400:g}": v for t, v in refined.scales.items()}},
                           "limits": "a visual hull cannot see concavities (an apple's stem cavity): its volume is an upper bound"},
