@@ -6,6 +6,9 @@ A 5120-face deformed icosphere at 128x128 (faces binned into a flat, tile-sorted
 list of (tile, face) pairs sized by `tile_pairs` + 25 %), and a smaller case where the
 brute-force (every face x every pixel) silhouette is affordable, for the
 ratio, and the icosphere at 512x512 (the size of the silhouette fits' benchmark), culled. Times are medians after compilation, float32 (the library default).
+With the contour aggregation, also forward mode (what the fits' Jacobians use): 16 tangents at
+once (``vmap`` of ``jvp``) through the hand-written JVP and through JAX's own JVP of the plain
+expression, in the same process.
 """
 
 from __future__ import annotations
@@ -65,6 +68,26 @@ def _case(subdivisions, size, reps, sigma, with_dense, cull, aggregate="contour"
     return row
 
 
+def _forward_mode(subdivisions, size, reps, sigma, cull, n_tangents=16):
+    """(rule ms, plain JAX ms, largest difference / largest value) of ``n_tangents`` JVPs of one silhouette."""
+    import fitting._raster as raster
+
+    v, f = _mesh(subdivisions)
+    cam = camera_from_description(3.0, 20.0, 30.0, 0.8, size, size)
+    cap = pair_capacity(tile_pairs(v, f, cam, sigma=sigma, cull_backfaces=cull), 1.25)
+    t = jnp.asarray(np.random.default_rng(1).normal(size=(n_tangents,) + v.shape), v.dtype)
+    sil = lambda x: soft_silhouette(x, f, cam, sigma=sigma, max_pairs=cap, cull_backfaces=cull, autodiff="forward")  # noqa: E731
+    out = {}
+    rule = raster._contour_pairs_forward
+    for name, fn in (("rule", rule), ("plain", raster._contour_pairs_plain)):
+        raster._contour_pairs_forward = fn
+        jax.clear_caches()  # the rasteriser's program holds the pair function it was traced with
+        jvps = jax.jit(lambda x, t: jax.vmap(lambda d: jax.jvp(sil, (x,), (d,))[1])(t))
+        out[name] = (_median_ms(jvps, v, t, reps=reps), np.asarray(jvps(v, t)))
+    raster._contour_pairs_forward = rule
+    return out["rule"][0], out["plain"][0], float(np.abs(out["rule"][1] - out["plain"][1]).max() / np.abs(out["plain"][1]).max())
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--reps", type=int, default=9)
@@ -88,6 +111,12 @@ def main():
                  if "dense_fwd" in r else "- | - | - | -")
         print(f"| {r['faces']} | {r['size']}x{r['size']} | {r['cull']} | {r['cap']} ({r['pairs']}; {r['occ']}) | {r['fwd']:.1f} "
               f"| {r['grad']:.1f} | {dense} |")
+    if args.aggregate == "contour":
+        print("\n| faces | image | cull | 16 JVPs, hand-written rule ms | 16 JVPs, JAX's own ms | speed-up | max diff / max |")
+        print("|---|---|---|---|---|---|---|")
+        for sub, size, cull in ((4, 128, False), (4, 128, True), (4, 512, True)):
+            a, b, err = _forward_mode(sub, size, args.reps, args.sigma, cull)
+            print(f"| {20 * 4 ** sub} | {size}x{size} | {cull} | {a:.1f} | {b:.1f} | {b / a:.1f}x | {err:.1e} |")
 
 
 if __name__ == "__main__":
