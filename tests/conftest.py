@@ -1,5 +1,7 @@
 import os
+import shutil
 import sys
+import tempfile
 
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 
@@ -30,6 +32,22 @@ import jax  # noqa: E402
 # Tests compare against finite differences and analytic solutions: float64.
 # (The library never flips this flag itself; users opt in the same way.)
 jax.config.update("jax_enable_x64", True)
+
+# One persistent compilation cache for the whole run: both xdist workers and the CLI
+# subprocesses (through the environment) load a program another process or an earlier
+# module compiled (each module's programs are dropped after it, below), instead of
+# compiling it again. In the system's temporary folder, per run (xdist's run id), and
+# removed when the run ends (`pytest_sessionfinish`).
+_RUN = os.environ.get("PYTEST_XDIST_TESTRUNUID") or f"pid{os.getpid()}"
+os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", os.path.join(tempfile.gettempdir(), f"wither-jax-tests-{_RUN}"))
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.5")
+jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"])
+jax.config.update("jax_persistent_cache_min_compile_time_secs", float(os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"]))
+
+
+def pytest_sessionfinish(session):
+    if not os.environ.get("PYTEST_XDIST_WORKER"):  # the controller (or a run without xdist), once
+        shutil.rmtree(os.environ["JAX_COMPILATION_CACHE_DIR"], ignore_errors=True)
 
 from pathlib import Path  # noqa: E402
 
@@ -85,6 +103,21 @@ def _xla_optimisation(request):
     optimise = getattr(request.module, "XLA_OPTIMISE", True)
     before = jax.config.values["jax_disable_most_optimizations"]
     jax.config.update("jax_disable_most_optimizations", not optimise)
+    yield
+    jax.config.update("jax_disable_most_optimizations", before)
+
+
+@pytest.fixture(autouse=True)
+def _xla_optimisation_of_one_test(request):
+    """``@pytest.mark.xla_optimise(True)`` on a runtime-bound test (a fit) in a module whose
+    ``XLA_OPTIMISE = False``: that test compiles with XLA's optimisations (measured: the
+    registration's joint fit 36.9 -> 26.7 s)."""
+    marker = request.node.get_closest_marker("xla_optimise")
+    if marker is None:
+        yield
+        return
+    before = jax.config.values["jax_disable_most_optimizations"]
+    jax.config.update("jax_disable_most_optimizations", not marker.args[0])
     yield
     jax.config.update("jax_disable_most_optimizations", before)
 
