@@ -186,9 +186,10 @@ def _soft_pairs_bwd(n_tiles, res, g):
     return dtri, None, None, None, None, None, None
 
 
-def _edge_gradients(tri, coef, per_edge, d2k, d2):
-    """(Q, 6) gradient w.r.t. the screen triangles of sum(coef * d2), d2 the
-    smallest of the per-edge squared distances ``d2k``."""
+def _edge_terms(coef, per_edge, d2k, d2) -> list:
+    """Per pair and pixel, the gradient of ``coef * d2`` w.r.t. the screen triangle's
+    (x0, y0, x1, y1, x2, y2), ``d2`` the smallest of the per-edge squared distances ``d2k``:
+    six arrays of ``coef``'s shape."""
     # Envelope theorem: d(d2)/dv_k = -2 (1 - t) r, d(d2)/dv_{k+1} = -2 t r on the closest edge.
     closest = [d2k[0] == d2, None, None]
     closest[1] = ~closest[0] & (d2k[1] == d2)
@@ -202,7 +203,12 @@ def _edge_gradients(tri, coef, per_edge, d2k, d2):
         gy[k] = gy[k] + cy * (1.0 - t)
         gx[(k + 1) % 3] = gx[(k + 1) % 3] + cx * t
         gy[(k + 1) % 3] = gy[(k + 1) % 3] + cy * t
-    parts = [jnp.broadcast_to(a, coef.shape) for k in range(3) for a in (gx[k], gy[k])]
+    return [jnp.broadcast_to(a, coef.shape) for k in range(3) for a in (gx[k], gy[k])]
+
+
+def _edge_gradients(tri, coef, per_edge, d2k, d2):
+    """(Q, 6) gradient w.r.t. the screen triangles of sum(coef * d2) over each pair's pixels."""
+    parts = _edge_terms(coef, per_edge, d2k, d2)
     # One variadic reduction: separate sums would each recompute the pair geometry.
     sums = jax.lax.reduce(parts, [jnp.zeros((), coef.dtype)] * 6,
                           lambda x, y: [a + b for a, b in zip(x, y)], (1,))
@@ -268,17 +274,7 @@ def _contour_pairs_jvp(n_tiles, primals, tangents):
     first = jnp.minimum(jax.ops.segment_min(index[:, 0], tile_id, num_segments=n_tiles, indices_are_sorted=True), last)
     pxw, pyw = px[first], py[first]
     _, d2w, d2kw, per_edge = _contour_terms(tri[q], orient[q], valid[q], sil[q], pxw, pyw)
-    closest = [d2kw[0] == d2w, None, None]
-    closest[1] = ~closest[0] & (d2kw[1] == d2w)
-    closest[2] = ~closest[0] & ~closest[1]
-    g = [0.0] * 6  # d(d2)/d(x0, y0, x1, y1, x2, y2) of the winning pair at each pixel
-    for k in range(3):
-        t, rx, ry, _ = per_edge[k]
-        c = jnp.where(closest[k], -2.0 * dsd, 0.0)
-        a, b = 2 * k, 2 * ((k + 1) % 3)
-        g[a], g[a + 1] = g[a] + c * rx * (1.0 - t), g[a + 1] + c * ry * (1.0 - t)
-        g[b], g[b + 1] = g[b] + c * rx * t, g[b + 1] + c * ry * t
-    grad = jnp.stack([jnp.broadcast_to(x, q.shape) for x in g], axis=-1).astype(tri.dtype)  # (T, P, 6)
+    grad = jnp.stack(_edge_terms(dsd, per_edge, d2kw, d2w), axis=-1).astype(tri.dtype)  # (T, P, 6)
     return out, jnp.einsum("tpj,tpj->tp", grad, dtri[q])
 
 

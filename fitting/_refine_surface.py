@@ -26,13 +26,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, Int
-from scipy import ndimage
 from wither_jax import WitherInputError
 
 from ._camera import Camera
 from ._raster import edge_adjacency, hard_silhouette, pair_capacity, soft_silhouette, tile_pairs
 from ._registration import SCALED_POSE_COMPONENTS, Registration, apply_pose, initial_registration
-from ._silhouette_loss import soft_target
+from ._silhouette_loss import outline_distance, soft_target
 from ._solve import solve
 
 #: Levenberg-Marquardt's rtol and atol (on the coefficients, in mean radii, and on the summed squared residuals).
@@ -128,8 +127,7 @@ def _band_rows(masks, band: float | None) -> tuple[np.ndarray, np.ndarray]:
     picked = []
     for m in masks:
         m = np.asarray(m, bool)
-        d = np.where(m, ndimage.distance_transform_edt(m), ndimage.distance_transform_edt(~m)) - 0.5
-        idx = np.flatnonzero(d <= band) if band is not None and m.any() and not m.all() else np.arange(m.size)
+        idx = np.flatnonzero(outline_distance(m) <= band) if band is not None and m.any() and not m.all() else np.arange(m.size)
         picked.append(idx)
     rows = np.zeros((len(picked), max(len(i) for i in picked)), np.int32)
     weights = np.zeros(rows.shape)
@@ -138,16 +136,17 @@ def _band_rows(masks, band: float | None) -> tuple[np.ndarray, np.ndarray]:
     return rows, weights
 
 
-def _fitted_outside(objective, masks, rows, weights, z, targets, dtype) -> bool:
-    """Whether every pixel outside the fitted rows has exactly zero residual at ``z`` (every view's
-    silhouette saturated and equal to its target there), so that ``z`` fits every pixel."""
-    every = np.broadcast_to(np.arange(masks[0].size, dtype=np.int32), (len(masks), masks[0].size))
-    whole = eqx.tree_at(lambda o: (o.rows, o.row_weight), objective, (jnp.asarray(every), jnp.ones(every.shape, dtype)))
-    r = np.asarray(eqx.filter_jit(whole.plain_residuals)(jnp.asarray(z, dtype), targets))[: every.size].reshape(every.shape)
-    inside = np.zeros(every.shape, bool)
-    for k in range(len(masks)):
-        inside[k, rows[k][weights[k] > 0]] = True
-    return not np.any(r[~inside])
+def _fitted_outside(build, masks, rows, weights, z, targets, dtype) -> bool:
+    """Whether every pixel outside the fitted ``rows`` has exactly zero residual at ``z`` (every
+    view's silhouette saturated and equal to its target there), so that ``z`` fits every pixel.
+    ``build(rows, weights)`` makes the objective on those rows."""
+    every, ones = _band_rows(masks, None)
+    r = np.asarray(eqx.filter_jit(build(every, ones).plain_residuals)(jnp.asarray(z, dtype), targets))
+    r = r[: every.size].reshape(every.shape)
+    fitted = np.zeros(every.shape, bool)
+    view, _ = np.nonzero(weights > 0)
+    fitted[view, rows[weights > 0]] = True  # the padding (weight 0) marks nothing
+    return not np.any(r[~fitted])
 
 
 class _Start(eqx.Module):
@@ -356,23 +355,26 @@ def refine_surface(surface, cameras: dict, observations: Sequence, *, registrati
     pairs = max(pair_capacity(tile_pairs(v, faces, cameras[o.camera], sigma=sigma, cull_backfaces=True), 1.5) for v, o in zip(v0, obs))
     plain = [Camera("view", cameras[o.camera].width, cameras[o.camera].height, cameras[o.camera].yfov, cameras[o.camera].pose,
                     cameras[o.camera].znear, cameras[o.camera].zfar, cameras[o.camera].principal_offset) for o in obs]
-    objective = _SurfaceObjective(
+    parts = dict(
         space=_Start(jnp.asarray(z0, dtype)), basis=B, dirs=D, centre=c, frame=jnp.asarray(frame, dtype),
         penalty=jnp.asarray(np.sqrt(smoothness * degs * (degs + 1.0)), dtype), cameras=jax.tree.map(lambda *x: jnp.stack(x), *plain),
         slots=jnp.asarray(np.maximum(slot, 0)), is_ref=jnp.asarray(slot < 0), faces=jnp.asarray(faces),
         adjacency=jnp.asarray(edge_adjacency(faces)), scale=scale, n_local=n_local, n_slots=len(times), pairs=int(pairs),
-        sigma=float(sigma), rows=jnp.zeros((len(obs), 1), jnp.int32), row_weight=jnp.zeros((len(obs), 1), dtype))
+        sigma=float(sigma))
+
+    def build(rows, weights):
+        return _SurfaceObjective(rows=jnp.asarray(rows), row_weight=jnp.asarray(weights, dtype), **parts)
+
     masks = [np.asarray(o.mask, bool) for o in obs]
     targets = jnp.asarray(np.stack([soft_target(m, sigma) for m in masks]), dtype)
     z, steps = z0, 0
     for fitted_band in (band, None) if band is not None else (None,):
         rows, weights = _band_rows(masks, fitted_band)
-        objective = eqx.tree_at(lambda o: (o.rows, o.row_weight), objective, (jnp.asarray(rows), jnp.asarray(weights, dtype)))
         # Unscaled columns: scaled, the 8 x 6 benchmark's refinement took the same 14 steps.
-        fit = solve(objective, targets, method="lm", x0=z, max_steps=int(max_steps), rtol=TOLERANCE, atol=TOLERANCE,
-                    scale_columns=False)
+        fit = solve(build(rows, weights), targets, method="lm", x0=z, max_steps=int(max_steps), rtol=TOLERANCE,
+                    atol=TOLERANCE, scale_columns=False)
         z, result, steps = np.asarray(fit.x, np.float64), fit.result, steps + fit.num_steps
-        if fitted_band is not None and _fitted_outside(objective, masks, rows, weights, z, targets, dtype):
+        if fitted_band is not None and _fitted_outside(build, masks, rows, weights, z, targets, dtype):
             break
     if not np.all(basis @ z[:n_a] > 0):
         raise WitherInputError("the refined surface folded through its centre (the masks disagree with the start: wrong cameras?)")

@@ -33,8 +33,15 @@ def soft_target(mask: Bool[ArrayLike, "H W"], sigma: float) -> Float[np.ndarray,
     from ._raster import _contour_value  # the rasteriser's own profile, cutoff included
 
     m = np.asarray(mask).astype(bool)
-    d = np.where(m, ndimage.distance_transform_edt(m), ndimage.distance_transform_edt(~m)) - 0.5
+    d = outline_distance(m)
     return np.asarray(_contour_value(jnp.asarray(m), jnp.asarray(d * d), float(sigma)), np.float64)
+
+
+def outline_distance(mask: Bool[ArrayLike, "H W"]) -> Float[np.ndarray, "H W"]:
+    """Each pixel centre's distance (pixels) to a mask's edge: to the nearest pixel centre across
+    it, less half a pixel (the edge lies between them). NumPy, outside jit."""
+    m = np.asarray(mask).astype(bool)
+    return np.where(m, ndimage.distance_transform_edt(m), ndimage.distance_transform_edt(~m)) - 0.5
 
 
 def soft_iou_loss(pred: Float[ArrayLike, "H W"], target: Float[ArrayLike, "H W"] | Bool[ArrayLike, "H W"]) -> Float[Array, ""]:

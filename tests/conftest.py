@@ -1,3 +1,4 @@
+import contextlib
 import os
 import shutil
 import sys
@@ -39,7 +40,8 @@ jax.config.update("jax_enable_x64", True)
 # compiling it again. In the system's temporary folder, per run (xdist's run id), and
 # removed when the run ends (`pytest_sessionfinish`).
 _RUN = os.environ.get("PYTEST_XDIST_TESTRUNUID") or f"pid{os.getpid()}"
-os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", os.path.join(tempfile.gettempdir(), f"wither-jax-tests-{_RUN}"))
+_OWN_CACHE = os.path.join(tempfile.gettempdir(), f"wither-jax-tests-{_RUN}")  # a cache the caller set is left alone
+os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", _OWN_CACHE)
 os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.5")
 jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"])
 jax.config.update("jax_persistent_cache_min_compile_time_secs", float(os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"]))
@@ -47,7 +49,7 @@ jax.config.update("jax_persistent_cache_min_compile_time_secs", float(os.environ
 
 def pytest_sessionfinish(session):
     if not os.environ.get("PYTEST_XDIST_WORKER"):  # the controller (or a run without xdist), once
-        shutil.rmtree(os.environ["JAX_COMPILATION_CACHE_DIR"], ignore_errors=True)
+        shutil.rmtree(_OWN_CACHE, ignore_errors=True)
 
 from pathlib import Path  # noqa: E402
 
@@ -92,6 +94,16 @@ def without_typecheck():
     jaxtyping.config.update("jaxtyping_disable", before)
 
 
+@contextlib.contextmanager
+def _xla_optimisations(on: bool):
+    before = jax.config.values["jax_disable_most_optimizations"]
+    jax.config.update("jax_disable_most_optimizations", not on)
+    try:
+        yield
+    finally:
+        jax.config.update("jax_disable_most_optimizations", before)
+
+
 @pytest.fixture(autouse=True, scope="module")
 def _xla_optimisation(request):
     """A module with ``XLA_OPTIMISE = False`` compiles with XLA's optimisations off
@@ -100,11 +112,8 @@ def _xla_optimisation(request):
     gradients 299 -> 165, rasteriser 187 -> 127, image offsets 167 -> 108, registration
     166 -> 121, the reference implementation 100 -> 75; a runtime-bound module (the curve
     fits: 128 -> 258) keeps them. The numbers tested are the same arithmetic, unfused."""
-    optimise = getattr(request.module, "XLA_OPTIMISE", True)
-    before = jax.config.values["jax_disable_most_optimizations"]
-    jax.config.update("jax_disable_most_optimizations", not optimise)
-    yield
-    jax.config.update("jax_disable_most_optimizations", before)
+    with _xla_optimisations(getattr(request.module, "XLA_OPTIMISE", True)):
+        yield
 
 
 @pytest.fixture(autouse=True)
@@ -116,10 +125,8 @@ def _xla_optimisation_of_one_test(request):
     if marker is None:
         yield
         return
-    before = jax.config.values["jax_disable_most_optimizations"]
-    jax.config.update("jax_disable_most_optimizations", not marker.args[0])
-    yield
-    jax.config.update("jax_disable_most_optimizations", before)
+    with _xla_optimisations(marker.args[0]):
+        yield
 
 
 @pytest.fixture(autouse=True, scope="module")

@@ -135,23 +135,22 @@ def test_contour_forward_rule_is_jax_own_jvp(cull, monkeypatch):
     a perturbed sphere at 48 x 40 px; culled: one face per outline edge; not: two)."""
     import fitting._raster as raster
 
-    with jax.enable_x64(True):
-        mesh = trimesh.creation.icosphere(subdivisions=2, radius=0.5)
-        rng = np.random.default_rng(1)
-        v = jnp.asarray(mesh.vertices * (1 + 0.08 * rng.standard_normal((len(mesh.vertices), 1))))
-        f = jnp.asarray(mesh.faces)
-        cam = camera_from_description(2.0, 15.0, 25.0, 0.6, 48, 40)
-        tangents = jnp.asarray(rng.standard_normal((6,) + v.shape))
+    mesh = trimesh.creation.icosphere(subdivisions=2, radius=0.5)
+    rng = np.random.default_rng(1)
+    v = jnp.asarray(mesh.vertices * (1 + 0.08 * rng.standard_normal((len(mesh.vertices), 1))))
+    f = jnp.asarray(mesh.faces)
+    cam = camera_from_description(2.0, 15.0, 25.0, 0.6, 48, 40)
+    tangents = jnp.asarray(rng.standard_normal((6,) + v.shape))
 
-        def jvps():
-            jax.clear_caches()  # the rasteriser's compiled program holds the pair function it was traced with
-            sil = lambda x: soft_silhouette(x, f, cam, sigma=0.8, cull_backfaces=cull, autodiff="forward")  # noqa: E731
-            return np.asarray(jax.vmap(lambda t: jax.jvp(sil, (v,), (t,))[1])(tangents))
+    def jvps():
+        jax.clear_caches()  # the rasteriser's compiled program holds the pair function it was traced with
+        sil = lambda x: soft_silhouette(x, f, cam, sigma=0.8, cull_backfaces=cull, autodiff="forward")  # noqa: E731
+        return np.asarray(jax.vmap(lambda t: jax.jvp(sil, (v,), (t,))[1])(tangents))
 
-        rule = jvps()
-        monkeypatch.setattr(raster, "_contour_pairs_forward", raster._contour_pairs_plain)
-        plain = jvps()
-    assert np.abs(plain).max() > 1 and np.count_nonzero(plain) > 100
+    rule = jvps()
+    monkeypatch.setattr(raster, "_contour_pairs_forward", raster._contour_pairs_plain)
+    plain = jvps()
+    assert plain.dtype == np.float64 and np.abs(plain).max() > 1 and np.count_nonzero(plain) > 100
     np.testing.assert_allclose(rule, plain, rtol=0, atol=1e-12 * np.abs(plain).max())
 
 

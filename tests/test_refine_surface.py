@@ -128,7 +128,7 @@ def test_floor_moves_what_sank_below_it_onto_it():
 
 def test_structured_jacobian_is_plain_jacfwd(monkeypatch):
     """The refinement's Jacobian, built view by view from the shape's and the view's own pose's
-    tangents in chunks (`_structured_residuals`), is plain ``jax.jacfwd`` of the residuals (to
+    tangents (`_structured_residuals`), is plain ``jax.jacfwd`` of the residuals (to
     1e-12 of its largest entry) and central differences, on two days of two 32-px views of the
     ellipsoid (degree 2: 9 coefficients, one posed day with a size; the pixels of the default band). The objective is the one
     `refine_surface` builds and hands the solver."""
