@@ -11,7 +11,11 @@ of 20 n² triangles, the wavelength set to 8 mean edges (the issue's default
 resolution), h = λ/20 (Ē_s/Ē_f = 97, ε_c = 0.025), the first row relaxed from
 a seeded ``--seed-h`` (1e-3) h perturbation at twice the sphere's estimated onset (`sphere_onset`) (not timed: it
 also compiles; ``--first-steps`` steps: a force test would stop at once
-on the unbuckled saddle), then ``--reps`` timed rows. Also timed: one energy+gradient
+on the unbuckled saddle), ``--warmup-rows`` untimed rows (the pattern goes on forming
+for rows after the first, and for how many depends on the trajectory from the seed:
+the same on one host, run to run, but not from host to host; they are printed, not
+timed into the median), then
+``--reps`` timed rows. Also timed: one energy+gradient
 evaluation (jit), so that the time per L-BFGS iteration splits into the cost
 of the function and the number of iterations.
 
@@ -105,7 +109,7 @@ def relax_to(run, rest, fo, material, d, rest_scale, tol, cap, chunk):
 
 
 def bench_size(frequency: int, reps: int, increment: float, solver: str, tol: float, cap: int, chunk: int,
-               as_is: bool, first_steps: int, seed_h: float = 1e-3, seed: int = 0) -> dict:
+               as_is: bool, first_steps: int, warmup_rows: int, seed_h: float = 1e-3, seed: int = 0) -> dict:
     v, f = geodesic_sphere(frequency)
     edge = float(np.mean(np.linalg.norm(v[f] - v[np.roll(f, 1, axis=1)], axis=-1)))
     material = material_for(8.0 * edge)
@@ -142,8 +146,8 @@ def bench_size(frequency: int, reps: int, increment: float, solver: str, tol: fl
     first = dict(s=time.perf_counter() - t, steps=int(info.steps), residual=float(info.force_residual))
     if not as_is:
         jax.block_until_ready(run(rest, fo, material, d, rest_scale, chunk)[0])  # compiles the rows' chunk
-    rows = []
-    for _ in range(reps):
+    rows, warmup = [], []
+    for k in range(warmup_rows + reps):
         eps *= 1.0 + increment
         fo = make_foundation(rest, v * (1 - eps))
         jax.block_until_ready(fo)
@@ -155,13 +159,14 @@ def bench_size(frequency: int, reps: int, increment: float, solver: str, tol: fl
             d_new, steps, info = relax_to(run, rest, fo, material, d, rest_scale, tol, cap, chunk)
         jax.block_until_ready(d_new)
         dt = time.perf_counter() - t
-        rows.append(dict(s=dt, cpu=time.process_time() - c, steps=steps, converged=bool(info.converged), residual=float(info.force_residual),
-                         decreased=float(info.energy) <= float(info.energy_start)))
+        (warmup if k < warmup_rows else rows).append(
+            dict(s=dt, cpu=time.process_time() - c, steps=steps, converged=bool(info.converged),
+                 residual=float(info.force_residual), decreased=float(info.energy) <= float(info.energy_start)))
         d = d_new
     med = statistics.median(r["s"] for r in rows)
     med_steps = statistics.median(r["steps"] for r in rows)
     return dict(faces=len(f), vertices=len(v), edge=edge, eval_ms=eval_ms, eval_cpu_ms=eval_cpu_ms, first=first,
-                rows=rows, row_s=med, row_cpu_s=statistics.median(r["cpu"] for r in rows),
+                warmup=warmup, rows=rows, row_s=med, row_cpu_s=statistics.median(r["cpu"] for r in rows),
                 steps=med_steps, ms_per_step=1e3 * statistics.median(r["s"] / max(r["steps"], 1) for r in rows))
 
 
@@ -176,6 +181,8 @@ def main():
     ap.add_argument("--cap", type=int, default=4000, help="most L-BFGS steps per row")
     ap.add_argument("--seed-h", type=float, default=1e-3, help="the first row's seed perturbation, h")
     ap.add_argument("--first-steps", type=int, default=2500, help="L-BFGS steps of the untimed first row")
+    ap.add_argument("--warmup-rows", type=int, default=3,
+                    help="untimed rows after the first, while the pattern still forms (printed, not in the median)")
     ap.add_argument("--chunk", type=int, default=10, help="steps between residual checks")
     ap.add_argument("--as-is", action="store_true",
                     help="rows run relax() unchanged (its own stopping test, max_steps = --cap)")
@@ -192,15 +199,15 @@ def main():
     results = []
     for n in sizes:
         r = bench_size(n, args.reps, args.increment, args.solver, args.tol, args.cap, args.chunk, args.as_is, args.first_steps,
-                       args.seed_h)
+                       args.warmup_rows, args.seed_h)
         results.append(r)
         conv = "/".join("y" if x["converged"] else "n" for x in r["rows"])
         print(f"| {r['faces']} | {r['vertices']} | {r['eval_ms']:.1f} ({r['eval_cpu_ms']:.0f}) | "
               f"{r['first']['s']:.1f}, {r['first']['steps']} "
               f"(res. {r['first']['residual']:.2f}) | "
               f"{r['row_s']:.2f} | {r['row_cpu_s']:.2f} | {r['steps']:.0f} | {r['ms_per_step']:.1f} | {conv} |", flush=True)
-        for x in r["rows"]:
-            print(f"#   row: {x['s']:.2f} s ({x['cpu']:.2f} s CPU), {x['steps']} steps, residual {x['residual']:.2e}, "
+        for kind, x in [("warm-up row", x) for x in r["warmup"]] + [("row", x) for x in r["rows"]]:
+            print(f"#   {kind}: {x['s']:.2f} s ({x['cpu']:.2f} s CPU), {x['steps']} steps, residual {x['residual']:.2e}, "
                   f"energy decreased {x['decreased']}", flush=True)
     if len(results) > 1:
         lf = np.log([r["faces"] for r in results])

@@ -38,11 +38,14 @@ jax.config.update("jax_enable_x64", True)
 # subprocesses (through the environment) load a program another process or an earlier
 # module compiled (each module's programs are dropped after it, below), instead of
 # compiling it again. In the system's temporary folder, per run (xdist's run id), and
-# removed when the run ends (`pytest_sessionfinish`).
+# removed when the run ends (`pytest_sessionfinish`). Every program goes in, however quickly it
+# compiled (the threshold 0): a module's small programs are compiled again by the next module
+# that needs them (measured on 8 quick modules, one process: 72.5 -> 64.4 s and 66.0 -> 58.2 s CPU
+# against the 0.5 s threshold).
 _RUN = os.environ.get("PYTEST_XDIST_TESTRUNUID") or f"pid{os.getpid()}"
 _OWN_CACHE = os.path.join(tempfile.gettempdir(), f"wither-jax-tests-{_RUN}")  # a cache the caller set is left alone
 os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", _OWN_CACHE)
-os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.5")
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
 jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"])
 jax.config.update("jax_persistent_cache_min_compile_time_secs", float(os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"]))
 

@@ -4,6 +4,7 @@ without inverting tets; thesis mode overshoots (why shape is the default)."""
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 import wither_jax as wj
 from wither_jax._contraction import contract
@@ -80,6 +81,7 @@ def test_solve_meets_uniform_targets_in_one_step(sphere_1k, apple_fruit):
     assert v_shape > 1.05 * s**3 * sphere_1k.rest_volume.sum()
 
 
+@pytest.mark.slow  # make validate: 3000 steps on two meshes (~20 s)
 def test_solve_volume_does_not_depend_on_the_mesh(sphere_1k, sphere_5k, apple_fruit):
     """Skin-confined drying where the shape mean lags by a mesh-dependent amount
     (k = 2e-6/s, dt = 2 h, D = 5e-10, 750 steps): the solved contraction's

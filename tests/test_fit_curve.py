@@ -47,6 +47,7 @@ def test_ks_from_noiseless_mass_curve_within_1_percent(coarse):
     assert 0.9 < rep.stats["scale"] < 1.1
 
 
+@pytest.mark.slow  # make validate: 20 fits (~30 s); the noiseless fit stays in make test
 def test_ks_at_1_percent_noise_error_and_coverage(coarse):
     model, fruit = coarse
     base = fitting.load_curve(TARGETS / "sphere_mass_physical.csv")
@@ -97,6 +98,7 @@ def test_rate_and_diffusivity_from_volume_curve_constant_mode(coarse):
     assert abs(rep.correlation[0, 1]) < 1
 
 
+@pytest.mark.slow  # make validate (~25 s); the loss field's gradients stay in make test (test_gradients.py)
 def test_loss_field_by_bfgs_with_smoothness(coarse):
     """The loss field by BFGS: a mass curve sees only the area-weighted mean
     multiplier; the smoothness regulariser picks the uniform field, Ks_true/Ks."""

@@ -139,6 +139,7 @@ def test_recovers_a_planted_shift(case):
     assert json_text["cameras"]["view0"]["value_px"] == pytest.approx(fit.image_offset["view0"].tolist())
 
 
+@pytest.mark.slow  # make validate (~20 s); recovering a planted shift stays in make test
 def test_no_shift_leaves_the_physics_alone(case):
     """Masks by our rasteriser with no shift, their outlines jittered (30 % of the 1-px boundary
     ring flipped): fitting the offsets too moves the rate by a small fraction of its own

@@ -100,6 +100,7 @@ def test_tiling_is_exact_and_overflow_falls_back(aggregate):
     np.testing.assert_allclose(np.asarray(g(2)), np.asarray(g(occ + 8)), atol=1e-9)
 
 
+@pytest.mark.slow  # make validate (~18 s); the contour level set against pyrender stays in make test
 def test_contour_aggregation_is_unbiased_where_softras_is_fat():
     """Area of the soft silhouette against the hard one (a fine sphere at 96^2,
     edge-on faces at the rim): the contour sum stays within 0.5 % at sigma = 0.5

@@ -140,6 +140,7 @@ def test_free_sizes_need_scale_readings(case):
         fitting.fit_silhouettes(model, _params(model), cams, obs, ["rate"], registration=reg)
 
 
+@pytest.mark.slow  # make validate (~40 s); the structured Jacobian with poses and sizes stays in make test
 @pytest.mark.xla_optimise(True)  # runtime-bound: a fit
 def test_recovers_planted_poses_and_rate_jointly_with_scale_readings(case):
     """From the masks alone (translations started from the triangulated mask centroids, turns

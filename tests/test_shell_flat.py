@@ -58,7 +58,8 @@ def test_membrane_under_uniaxial_plane_strain_is_the_films():
     assert e == pytest.approx(0.5 * th.skin_bar * FILM.thickness * green**2 * strip.periods[0, 0] * strip.periods[1, 1], rel=1e-10)
 
 
-@pytest.mark.parametrize("material", [FILM, GRAPE], ids=["film", "grape"])
+# The grape preset (~18 s) in make validate; the film in make test.
+@pytest.mark.parametrize("material", [FILM, pytest.param(GRAPE, marks=pytest.mark.slow)], ids=["film", "grape"])
 def test_onset_wavelength_and_strain_converge_to_theory(material):
     th = material.theory
     errors = []
