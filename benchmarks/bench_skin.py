@@ -6,7 +6,8 @@ from the previous row's displacement, until the largest per-vertex force
 residual (`RelaxInfo.force_residual`) is below ``--tol`` (checked every
 ``--chunk`` steps; ``--as-is`` runs `relax` unchanged instead, whose
 optimistix Cauchy test at rtol = 1e-7 is rarely met on a sphere, so it runs
-to ``--cap`` steps). Per size: a geodesic sphere (R = 1)
+to ``--cap`` steps; ``--stationary`` runs `relax_until_stationary`, as a
+``wither simulate --skin shell`` row does). Per size: a geodesic sphere (R = 1)
 of 20 n² triangles, the wavelength set to 8 mean edges (the issue's default
 resolution), h = λ/20 (Ē_s/Ē_f = 97, ε_c = 0.025), the first row relaxed from
 a seeded ``--seed-h`` (1e-3) h perturbation at twice the sphere's estimated onset (`sphere_onset`) (not timed: it
@@ -46,7 +47,7 @@ import optimistix as optx  # noqa: E402
 
 from wither_jax.shell._energy import ShellMaterial, ShellRest, make_foundation, shell_energy  # noqa: E402
 from wither_jax.shell._mesh import ShellMesh, geodesic_sphere  # noqa: E402
-from wither_jax.shell._relax import RelaxInfo, force_residual, relax  # noqa: E402
+from wither_jax.shell._relax import RelaxInfo, force_residual, relax, relax_until_stationary  # noqa: E402
 
 
 def material_for(wavelength: float, h_over_lambda: float = 0.05, nu_s: float = 0.3, nu_f: float = 0.45) -> ShellMaterial:
@@ -109,7 +110,8 @@ def relax_to(run, rest, fo, material, d, rest_scale, tol, cap, chunk):
 
 
 def bench_size(frequency: int, reps: int, increment: float, solver: str, tol: float, cap: int, chunk: int,
-               as_is: bool, first_steps: int, warmup_rows: int, seed_h: float = 1e-3, seed: int = 0) -> dict:
+               as_is: bool, first_steps: int, warmup_rows: int, seed_h: float = 1e-3, seed: int = 0,
+               stationary: bool = False) -> dict:
     v, f = geodesic_sphere(frequency)
     edge = float(np.mean(np.linalg.norm(v[f] - v[np.roll(f, 1, axis=1)], axis=-1)))
     material = material_for(8.0 * edge)
@@ -155,6 +157,8 @@ def bench_size(frequency: int, reps: int, increment: float, solver: str, tol: fl
         if as_is:  # the lead's relax unchanged: until its own test or max_steps
             d_new, info = run(rest, fo, material, d, rest_scale, cap)
             steps = int(info.steps)
+        elif stationary:  # what `wither simulate --skin shell` runs for a row, with its defaults
+            d_new, info, steps = relax_until_stationary(rest, fo, material, d, rest_scale, max_steps=cap)
         else:
             d_new, steps, info = relax_to(run, rest, fo, material, d, rest_scale, tol, cap, chunk)
         jax.block_until_ready(d_new)
@@ -186,12 +190,17 @@ def main():
     ap.add_argument("--chunk", type=int, default=10, help="steps between residual checks")
     ap.add_argument("--as-is", action="store_true",
                     help="rows run relax() unchanged (its own stopping test, max_steps = --cap)")
+    ap.add_argument("--stationary", action="store_true",
+                    help="rows run relax_until_stationary (what a `wither simulate --skin shell` row runs: chunks of "
+                         "100, at least 300 steps, force or energy-plateau test), max_steps = --cap")
     args = ap.parse_args()
+    if args.stationary and (args.as_is or args.solver != "lbfgs"):
+        ap.error("--stationary runs the library's own relaxation: not with --as-is or --solver")
     sizes = [22] if args.quick else [int(s) for s in args.sizes.split(",")]
     print(f"# bench_skin: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs visible, "
           f"jax {jax.__version__} on {jax.devices()[0].platform}, float64, solver {args.solver}, "
           f"row = +{100 * args.increment:g} % mismatch, warm start, "
-          + ("relax() as is" if args.as_is else f"until force residual < {args.tol:g} (checked every {args.chunk} steps)")
+          + ("relax() as is" if args.as_is else "relax_until_stationary() as a run does" if args.stationary else f"until force residual < {args.tol:g} (checked every {args.chunk} steps)")
           + f", median of {args.reps}")
     print("| triangles | vertices | eval+grad ms (CPU ms) | first row: s, steps | row s (median) | row CPU s | steps/row "
           "| ms/step | converged (optx) |")
@@ -199,7 +208,7 @@ def main():
     results = []
     for n in sizes:
         r = bench_size(n, args.reps, args.increment, args.solver, args.tol, args.cap, args.chunk, args.as_is, args.first_steps,
-                       args.warmup_rows, args.seed_h)
+                       args.warmup_rows, args.seed_h, stationary=args.stationary)
         results.append(r)
         conv = "/".join("y" if x["converged"] else "n" for x in r["rows"])
         print(f"| {r['faces']} | {r['vertices']} | {r['eval_ms']:.1f} ({r['eval_cpu_ms']:.0f}) | "
