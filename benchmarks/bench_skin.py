@@ -98,7 +98,8 @@ def relax_with(solver, rest, foundation, material, d0, rest_scale, max_steps: in
 def relax_to(run, rest, fo, material, d, rest_scale, tol, cap, chunk):
     """Relax in chunks of ``chunk`` L-BFGS steps until the force residual is below ``tol`` (or ``cap`` steps).
 
-    Each chunk restarts L-BFGS (its history is lost), which is pessimistic by a little.
+    Each chunk restarts L-BFGS (its history is lost): with chunks of 10 steps a warm row at 50k
+    triangles took 710-1370 steps, with 100 (the default, as `relax_until_stationary`) 100.
     Returns ``(d, steps, info)``.
     """
     steps = 0
@@ -187,7 +188,8 @@ def main():
     ap.add_argument("--first-steps", type=int, default=2500, help="L-BFGS steps of the untimed first row")
     ap.add_argument("--warmup-rows", type=int, default=3,
                     help="untimed rows after the first, while the pattern still forms (printed, not in the median)")
-    ap.add_argument("--chunk", type=int, default=10, help="steps between residual checks")
+    ap.add_argument("--chunk", type=int, default=100,
+                    help="steps between residual checks (each check restarts L-BFGS: at 10, a warm row took 7-14x the steps)")
     ap.add_argument("--as-is", action="store_true",
                     help="rows run relax() unchanged (its own stopping test, max_steps = --cap)")
     ap.add_argument("--stationary", action="store_true",
