@@ -35,7 +35,11 @@ def _args():
     p.add_argument("--devices", type=int, default=2, help="forced host devices (CPU) for the sharded layouts")
     p.add_argument("--layouts", default=None, help="comma-separated subset of layout names")
     p.add_argument("--json", default=None, help="write the numbers here too")
-    return p.parse_args()
+    p.add_argument("--quick", action="store_true", help="a smoke run (what `make bench` runs): 32 runs, one repetition")
+    a = p.parse_args()
+    if a.quick:
+        a.runs, a.reps = min(a.runs, 32), 1
+    return a
 
 
 def main() -> int:

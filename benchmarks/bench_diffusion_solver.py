@@ -50,7 +50,10 @@ def chebyshev(matvec, b, x0, diag, rho, n):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--reps", type=int, default=30)
+    ap.add_argument("--quick", action="store_true", help="a smoke run (what `make bench` runs): 5 repetitions")
     a = ap.parse_args(argv)
+    if a.quick:
+        a.reps = min(a.reps, 5)
     model = wj.Model.from_arrays(*sphere("43k"))
     f32 = jnp.float32
     v0, diag, matvec = backward_euler_system(model, D, DT, f32)

@@ -35,6 +35,7 @@ def main(argv=None) -> dict:
     ap.add_argument("--target", default=str(ROOT / "data_synthetic" / "targets" / "apple_volume_constant_noisy.csv"))
     ap.add_argument("--fit", default="rate,diffusivity")
     ap.add_argument("--json", default=None, help="also write the results here")
+    ap.add_argument("--quick", action="store_true", help="a smoke run (what `make bench` runs): the same single fit, seconds long")
     args = ap.parse_args(argv)
 
     t_start = time.perf_counter()

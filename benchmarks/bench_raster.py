@@ -79,12 +79,15 @@ def _forward_mode(subdivisions, size, reps, sigma, cull, n_tangents=16):
     sil = lambda x: soft_silhouette(x, f, cam, sigma=sigma, max_pairs=cap, cull_backfaces=cull, autodiff="forward")  # noqa: E731
     out = {}
     rule = raster._contour_pairs_forward
-    for name, fn in (("rule", rule), ("plain", raster._contour_pairs_plain)):
-        raster._contour_pairs_forward = fn
-        jax.clear_caches()  # the rasteriser's program holds the pair function it was traced with
-        jvps = jax.jit(lambda x, t: jax.vmap(lambda d: jax.jvp(sil, (x,), (d,))[1])(t))
-        out[name] = (_median_ms(jvps, v, t, reps=reps), np.asarray(jvps(v, t)))
-    raster._contour_pairs_forward = rule
+    try:
+        for name, fn in (("rule", rule), ("plain", raster._contour_pairs_plain)):
+            raster._contour_pairs_forward = fn
+            jax.clear_caches()  # the rasteriser's program holds the pair function it was traced with
+            jvps = jax.jit(lambda x, t: jax.vmap(lambda d: jax.jvp(sil, (x,), (d,))[1])(t))
+            out[name] = (_median_ms(jvps, v, t, reps=reps), np.asarray(jvps(v, t)))
+    finally:
+        raster._contour_pairs_forward = rule
+        jax.clear_caches()
     return out["rule"][0], out["plain"][0], float(np.abs(out["rule"][1] - out["plain"][1]).max() / np.abs(out["plain"][1]).max())
 
 
@@ -93,7 +96,10 @@ def main():
     ap.add_argument("--reps", type=int, default=9)
     ap.add_argument("--sigma", type=float, default=0.5)
     ap.add_argument("--aggregate", default="contour", choices=("contour", "softras"))
+    ap.add_argument("--quick", action="store_true", help="a smoke run (what `make bench` runs): 3 repetitions")
     args = ap.parse_args()
+    if args.quick:
+        args.reps = min(args.reps, 3)
     print(f"# {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, jax {jax.__version__}, "
           f"{jax.devices()[0].platform}, load average {os.getloadavg()[0]:.2f}, sigma={args.sigma} px^2, aggregate={args.aggregate}")
     rows = [

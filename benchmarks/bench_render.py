@@ -46,8 +46,9 @@ def machine(renderer_string: str) -> str:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--reps", type=int, default=9)
+    ap.add_argument("--quick", action="store_true", help="a smoke run (what `make bench` runs): the fewest repetitions, 7")
     args = ap.parse_args(argv)
-    reps = max(7, args.reps)
+    reps = 7 if args.quick else max(7, args.reps)
 
     from wither_jax import load_default_apple
     from wither_jax.skin import Renderer, Skin, frame_camera, load_surface_obj, skin_mesh

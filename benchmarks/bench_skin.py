@@ -98,8 +98,8 @@ def relax_with(solver, rest, foundation, material, d0, rest_scale, max_steps: in
 def relax_to(run, rest, fo, material, d, rest_scale, tol, cap, chunk):
     """Relax in chunks of ``chunk`` L-BFGS steps until the force residual is below ``tol`` (or ``cap`` steps).
 
-    Each chunk restarts L-BFGS (its history is lost): with chunks of 10 steps a warm row at 50k
-    triangles took 710-1370 steps, with 100 (the default, as `relax_until_stationary`) 100.
+    Each chunk restarts L-BFGS (its history is lost), so short chunks cost steps (RESULTS.md,
+    "Skin shell speed").
     Returns ``(d, steps, info)``.
     """
     steps = 0
@@ -147,7 +147,7 @@ def bench_size(frequency: int, reps: int, increment: float, solver: str, tol: fl
     d, info = run(rest, fo, material, d0, rest_scale, cap if as_is else first_steps)
     jax.block_until_ready(d)
     first = dict(s=time.perf_counter() - t, steps=int(info.steps), residual=float(info.force_residual))
-    if not as_is:
+    if not (as_is or stationary):
         jax.block_until_ready(run(rest, fo, material, d, rest_scale, chunk)[0])  # compiles the rows' chunk
     rows, warmup = [], []
     for k in range(warmup_rows + reps):

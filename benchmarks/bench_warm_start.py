@@ -123,7 +123,10 @@ def main(argv=None):
     ap.add_argument("--mesh", default="5k", help="the default apple (5k) or the 43k sphere")
     ap.add_argument("--steps", type=int, default=60)
     ap.add_argument("--deltas", default="0.1,0.01", help="relative parameter changes between LM iterates")
+    ap.add_argument("--quick", action="store_true", help="a smoke run (what `make bench` runs): 20 steps")
     args = ap.parse_args(argv)
+    if args.quick:
+        args.steps = min(args.steps, 20)
     import wither_jax as wj
 
     if args.mesh == "5k":
