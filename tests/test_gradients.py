@@ -41,22 +41,38 @@ CASES = {
 # "shape+volume": the shape mean followed by volume-projection sweeps.
 CONTRACTIONS = {"shape": dict(contraction="shape"), "solve": dict(contraction="solve"), "thesis": dict(contraction="thesis"),
                 "shape+volume": dict(contraction="shape", volume_iterations=8)}
-# The volume-projection sweeps compile into a program twice the others' size: their finite-
-# difference check is in `make validate`; their no-NaN check below stays in `make test`.
-SLOW_CONTRACTIONS = {"shape+volume"}
 
 
-@pytest.mark.parametrize("mode", sorted(CASES))
-@pytest.mark.parametrize("contraction", [pytest.param(c, marks=pytest.mark.slow) if c in SLOW_CONTRACTIONS else c for c in sorted(CONTRACTIONS)])
+def _cases(make_test):
+    """Every (mode, contraction) pair; those not in ``make_test`` marked slow (`make validate`)."""
+    return [pytest.param(m, c, marks=() if (m, c) in make_test else pytest.mark.slow, id=f"{c}-{m}")
+            for c in sorted(CONTRACTIONS) for m in MODES]
+
+
+MODES = ("constant", "physical", "random")
+# `make test` checks each parameter's derivative through each contraction's own derivative
+# once: every physical-mode parameter through the three contractions, the constant mode's rate
+# through one (it reaches the contraction only through the water content, as Ks does). The
+# volume-projection sweeps compile into a program twice the others' size: their finite-difference
+# check is in `make validate`, with the other pairs.
+FD_IN_MAKE_TEST = {("physical", "shape"), ("physical", "solve"), ("physical", "thesis"), ("constant", "thesis")}
+# No NaN: each mode's clamp with the shape contraction, each contraction's floor in physical mode.
+NAN_IN_MAKE_TEST = {("physical", c) for c in CONTRACTIONS} | {("constant", "shape"), ("random", "shape")}
+
+
+@pytest.mark.parametrize("mode, contraction", [p for p in _cases(FD_IN_MAKE_TEST) if p.values[0] in CASES])
 def test_gradients_match_finite_differences(sphere_1k, apple_fruit, mode, contraction):
     names, values, kw = CASES[mode]
     base = wj.make_params(sphere_1k, apple_fruit, **CONTRACTIONS[contraction], dtype=jnp.float64, **kw)
     loss = _loss_fn(sphere_1k, base, names)
     theta = jnp.asarray(values, jnp.float64)
     mult = jnp.asarray(np.random.default_rng(0).uniform(0.5, 1.5, sphere_1k.n_faces))
-    # One reverse pass for the named parameters and the loss-multiplier field (one compilation).
-    g_rev, g_mult = jax.grad(loss, argnums=(0, 1))(theta, mult)
-    g_fwd = jax.jacfwd(loss)(theta, mult)
+    # One reverse pass for the named parameters and the loss-multiplier field; its program's value
+    # is also the loss the finite differences take (two compilations: this and jacfwd's).
+    value_and_grad = eqx.filter_jit(jax.value_and_grad(loss, argnums=(0, 1)))
+    _, (g_rev, g_mult) = value_and_grad(theta, mult)
+    loss = lambda th, m: value_and_grad(th, m)[0]  # noqa: E731
+    g_fwd = jax.jacfwd(_loss_fn(sphere_1k, base, names))(theta, mult)
     for i, name in enumerate(names):
         h = 1e-4 * abs(values[i])
         e = np.zeros(len(names))
@@ -81,8 +97,7 @@ def _one_step_grads(model, params, state):
     return jax.grad(f)(params)
 
 
-@pytest.mark.parametrize("contraction", sorted(CONTRACTIONS))
-@pytest.mark.parametrize("mode", ["physical", "constant", "random"])
+@pytest.mark.parametrize("mode, contraction", _cases(NAN_IN_MAKE_TEST))
 def test_no_nan_gradients_at_rest_floor_and_clamp(sphere_1k, apple_fruit, mode, contraction):
     p = wj.make_params(sphere_1k, apple_fruit, mode=mode, **CONTRACTIONS[contraction], rate=1e-5, dt=3600.0, dtype=jnp.float64)
     rest = wj.init_state(sphere_1k, p)

@@ -32,7 +32,8 @@ CAMERAS = [camera_from_description(3.0, 20.0, 30.0, 0.8, 256, 256, name="a"),
            camera_from_description(2.6, -35.0, 200.0, 0.7, 256, 256, target=(0.05, 0.0, 0.0), name="b")]
 
 
-@pytest.mark.parametrize("name", sorted(MESHES))
+# The blob (two overlapping spheres) in make validate; the sphere and the torus in make test.
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n == "blob" else n for n in sorted(MESHES)])
 def test_matches_pyrender(name):
     mesh = MESHES[name]
     for cam in CAMERAS:
@@ -82,7 +83,8 @@ def test_single_triangle_formula():
     np.testing.assert_allclose(out, expected, atol=1e-12)
 
 
-@pytest.mark.parametrize("aggregate", AGGREGATES)
+# SoftRas's in make validate: the tiles and the fallback are the same code for both aggregations.
+@pytest.mark.parametrize("aggregate", [pytest.param(a, marks=pytest.mark.slow) if a == "softras" else a for a in AGGREGATES])
 def test_tiling_is_exact_and_overflow_falls_back(aggregate):
     v, f, cam = _small_case()
     dense = np.asarray(_soft_silhouette_dense(v, f, cam, sigma=0.8, aggregate=aggregate))

@@ -168,6 +168,7 @@ def test_structured_jacobian_is_plain_jacfwd(monkeypatch):
         assert np.linalg.norm(jac[:, k] - fd) <= 1e-6 * np.linalg.norm(jac[:, k]), k
 
 
+@pytest.mark.slow  # make validate (~26 s: three refinements); the default band's pixels stay in make test (above)
 def test_the_band_fits_what_every_pixel_fits_and_a_missed_band_falls_back():
     """Fitting only the pixels near each mask's outline (``band``) takes the steps every pixel
     takes, where the pixels left out are saturated and equal to their targets: the same surface.

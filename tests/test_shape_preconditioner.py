@@ -56,7 +56,8 @@ def test_vcycle_is_symmetric_positive_definite(mesh, additive_fine, request):
         assert float(jnp.vdot(w, vcycle(w))) > 0
 
 
-@pytest.mark.parametrize("mesh", ["sphere_1k", "sphere_5k"])
+# The 5k sphere in make validate; the 1k sphere (the same bounds) in make test.
+@pytest.mark.parametrize("mesh", ["sphere_1k", pytest.param("sphere_5k", marks=pytest.mark.slow)])
 def test_amg_matches_jacobi_in_fewer_iterations(mesh, request, apple_fruit):
     model = request.getfixturevalue(mesh)
     x, f, t = _inputs(model, apple_fruit)

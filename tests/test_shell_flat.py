@@ -91,6 +91,7 @@ def test_amplitude_above_onset_follows_the_square_root_law(ratio):
         assert abs(amplitude / expected - 1) < 0.05  # measured: within 3 % at 24 vertices a wave
 
 
+@pytest.mark.slow  # make validate (~13 s); the onset and the amplitude above it stay in make test
 def test_wavelength_is_selected_from_noise_on_a_long_strip():
     th = FILM.theory
     waves = 10.5  # not a whole number of predicted waves: the strip does not dictate λ
