@@ -17,10 +17,11 @@ system-deps:
 	fi
 
 # uv (Astral's installer, from PyPI) resolves the same versions as pip from pyproject.toml and
-# installs them in a third of the time (a fresh clone here: 21 s against 64 s); pip if uv fails.
+# installs them in half the time (a fresh clone here: 30 s against 64 s); pip if uv fails. Bytecode
+# compiled at install, as pip does: where PYTHONDONTWRITEBYTECODE is set no process could cache it.
 $(STAMP): pyproject.toml | system-deps
 	$(PYTHON) -m venv $(VENV)
-	( $(PY) -m pip install -q uv && $(PY) -m uv pip install -q --python $(PY) -e '.[test]' ) || \
+	( $(PY) -m pip install -q uv && $(PY) -m uv pip install -q --compile-bytecode --python $(PY) -e '.[test]' ) || \
 	  ( $(PY) -m pip install -q --upgrade pip && $(PY) -m pip install -q -e '.[test]' )
 	touch $(STAMP)
 
