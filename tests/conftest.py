@@ -113,8 +113,11 @@ def _xla_optimisation(request):
     (``jax_disable_most_optimizations``): its tests are bound by compiling one-off
     programs, not by running them. Measured on the CI machine (2 workers, CPU-seconds):
     gradients 299 -> 165, rasteriser 187 -> 127, image offsets 167 -> 108, registration
-    166 -> 121, the reference implementation 100 -> 75; a runtime-bound module (the curve
-    fits: 128 -> 258) keeps them. The numbers tested are the same arithmetic, unfused."""
+    166 -> 121, the reference implementation 100 -> 75; one process, wall seconds: the polar
+    rotation 11.1 -> 7.1, the analytic rasteriser 10.0 -> 7.4, the fit targets 9.5 -> 6.9,
+    the shape preconditioners 20.2 -> 17.1, diffusion 8.6 -> 6.8, cameras 5.6 -> 4.1. A
+    runtime-bound module keeps them (the curve fits: 128 -> 258 CPU-s; the flat shell 40 -> 61 s,
+    the rollout counts 12 -> 20 s). The numbers tested are the same arithmetic, unfused."""
     with _xla_optimisations(getattr(request.module, "XLA_OPTIMISE", True)):
         yield
 

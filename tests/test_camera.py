@@ -8,6 +8,9 @@ from data_synthetic.pyrender_masks import pyrender_camera, render_color, render_
 from fitting import Camera, camera_from_description, look_at, orbit_cameras, project
 from wither_jax._errors import WitherInputError
 
+# Compile-bound: XLA's optimisations off for this module (tests/conftest.py).
+XLA_OPTIMISE = False
+
 
 def test_projection_matches_pyrender_matrix():
     cam = camera_from_description(2.5, 25.0, 40.0, 0.7, 160, 96, target=(0.1, -0.2, 0.3))

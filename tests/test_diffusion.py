@@ -10,6 +10,9 @@ from _crank import sphere_evaporation
 from conftest import MESHES
 from wither_jax._diffusion import diffuse
 
+# Compile-bound: XLA's optimisations off for this module (tests/conftest.py).
+XLA_OPTIMISE = False
+
 
 @pytest.mark.parametrize("dtype", [jnp.float32, jnp.float64])
 @pytest.mark.parametrize("dt", [1.0, 3600.0, 1e9])

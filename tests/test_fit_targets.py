@@ -10,6 +10,9 @@ import wither_jax as wj
 import fitting
 from wither_jax import WitherInputError
 
+# Compile-bound: XLA's optimisations off for this module (tests/conftest.py).
+XLA_OPTIMISE = False
+
 
 def _write(tmp_path, text, name="c.csv"):
     p = tmp_path / name

@@ -41,6 +41,7 @@ CASES = {
 # "shape+volume": the shape mean followed by volume-projection sweeps.
 CONTRACTIONS = {"shape": dict(contraction="shape"), "solve": dict(contraction="solve"), "thesis": dict(contraction="thesis"),
                 "shape+volume": dict(contraction="shape", volume_iterations=8)}
+MODES = ("constant", "physical", "random")
 
 
 def _cases(make_test):
@@ -49,7 +50,6 @@ def _cases(make_test):
             for c in sorted(CONTRACTIONS) for m in MODES]
 
 
-MODES = ("constant", "physical", "random")
 # `make test` checks each parameter's derivative through each contraction's own derivative
 # once: every physical-mode parameter through the three contractions, the constant mode's rate
 # through one (it reaches the contraction only through the water content, as Ks does). The

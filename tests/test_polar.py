@@ -4,6 +4,9 @@ import numpy as np
 
 from wither_jax import polar_rotation
 
+# Compile-bound: XLA's optimisations off for this module (tests/conftest.py).
+XLA_OPTIMISE = False
+
 
 def _svd_polar(f):
     u, _, vt = np.linalg.svd(f)

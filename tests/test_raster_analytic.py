@@ -19,6 +19,10 @@ import pytest
 
 from fitting import camera_from_description, hard_silhouette, soft_silhouette
 
+# Compile-bound: XLA's optimisations off for this module (tests/conftest.py).
+XLA_OPTIMISE = False
+
+
 SIZE = 160
 YFOV = 0.6
 F = 0.5 * SIZE / math.tan(0.5 * YFOV)  # focal length, px

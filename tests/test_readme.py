@@ -1,5 +1,11 @@
 """The README's examples, run as written (in a scratch folder, paths into the checkout).
 
+The Python block runs in a new interpreter; the `wither` commands through the command's own
+entry point (`wither_cli.main`, which `wither` and `python -m wither_cli` call) in this process,
+in float32 as a user's process runs them (this process's float64 is switched off around them):
+a new process per command cost ~3 s of imports each (the exit status of a real `wither`
+process: tests/test_cli.py).
+
 Run here: the Python block and each `wither` command, except those that take many minutes, which
 other tests and `make demo` run with the same flags: the skin-shell runs and their renders
 (`make demo`'s raisin; a shorter grape in tests/test_shell_cli.py) and the silhouette fit
@@ -7,13 +13,16 @@ other tests and `make demo` run with the same flags: the skin-shell runs and the
 person's own photos (tests/test_photos_fit.py runs it on rendered ones).
 """
 
-import os
+import contextlib
+import json
 import re
 import shlex
 import subprocess
 import sys
 from pathlib import Path
 
+import jax
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -42,11 +51,25 @@ def _commands():
     return out
 
 
-def _run(cmd, cwd):
-    env = dict(os.environ, PYOPENGL_PLATFORM="egl")
-    args = shlex.split(cmd)
-    args = [str(ROOT / a) if a.startswith("data_synthetic/") else a for a in args]
-    return subprocess.run([sys.executable, "-m", "wither_cli", *args[1:]], cwd=cwd, env=env, capture_output=True, text=True)
+@contextlib.contextmanager
+def _as_a_user_runs_it():
+    """float32 defaults, as in a `wither` process (the tests' conftest turns float64 on)."""
+    before = jax.config.values["jax_enable_x64"]
+    jax.config.update("jax_enable_x64", False)
+    try:
+        yield
+    finally:
+        jax.config.update("jax_enable_x64", before)
+
+
+def _run(cmd, capsys):
+    """Run one README command; returns (exit status, what it wrote to stderr)."""
+    from wither_cli import main
+
+    args = [str(ROOT / a) if a.startswith("data_synthetic/") else a for a in shlex.split(cmd)]
+    with _as_a_user_runs_it():
+        status = main(args[1:])
+    return status, capsys.readouterr().err
 
 
 def test_the_python_example_runs(tmp_path):
@@ -56,12 +79,16 @@ def test_the_python_example_runs(tmp_path):
     assert r.returncode == 0, r.stderr
 
 
-def test_the_commands_run_in_order(tmp_path):
+def test_the_commands_run_in_order(tmp_path, monkeypatch, capsys):
     commands = _commands()
     assert any(c.startswith("wither simulate") for c in commands) and any(c.startswith("wither render") for c in commands)
+    monkeypatch.chdir(tmp_path)
     for cmd in commands:
         if cmd.startswith("wither render") and not (tmp_path / shlex.split(cmd)[2]).is_dir():
             pytest.fail(f"README renders a run no example made: {cmd}")
-        r = _run(cmd, tmp_path)
-        assert r.returncode == 0, f"{cmd}\n{r.stderr[-2000:]}"
+        status, err = _run(cmd, capsys)
+        assert status == 0, f"{cmd}\n{err[-2000:]}"
     assert (tmp_path / "fits" / "ks" / "fit.json").is_file()
+    summary = json.loads((tmp_path / "runs" / "plum" / "summary.json").read_text())
+    frames = np.load(tmp_path / "runs" / "plum" / "frames.npz")
+    assert summary["inputs"]["dtype"] == "float32" and frames["positions"].dtype == np.float32

@@ -12,6 +12,9 @@ import pytest
 import wither_jax as wj
 from wither_jax import _shape_solve as ss
 
+# Compile-bound: XLA's optimisations off for this module (tests/conftest.py).
+XLA_OPTIMISE = False
+
 
 def _inputs(model, fruit, steps=3, warm=False):
     """(positions, F, targets) of the `solve` system of step ``steps + 1`` of skin-confined drying
