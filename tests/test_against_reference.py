@@ -106,7 +106,8 @@ def test_curve_matches_reference_hard_drying(sphere, apple):
     _assert_agree(jx, ref)
 
 
-@pytest.mark.parametrize("D", [0.0, 1e-7], ids=["no-diffusion", "diffusion"])
+# With diffusion in make test; without (the core's targets are the same code) in make validate.
+@pytest.mark.parametrize("D", [pytest.param(0.0, marks=pytest.mark.slow), 1e-7], ids=["no-diffusion", "diffusion"])
 @pytest.mark.parametrize("contraction", ["shape", "solve", "thesis"])
 def test_core_tets(sphere, apple, contraction, D):
     nodes, tets = sphere

@@ -32,8 +32,8 @@ CAMERAS = [camera_from_description(3.0, 20.0, 30.0, 0.8, 256, 256, name="a"),
            camera_from_description(2.6, -35.0, 200.0, 0.7, 256, 256, target=(0.05, 0.0, 0.0), name="b")]
 
 
-# The blob (two overlapping spheres) in make validate; the sphere and the torus in make test.
-@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n == "blob" else n for n in sorted(MESHES)])
+# The blob (two overlapping spheres) and the torus in make validate; the sphere in make test.
+@pytest.mark.parametrize("name", [n if n == "sphere" else pytest.param(n, marks=pytest.mark.slow) for n in sorted(MESHES)])
 def test_matches_pyrender(name):
     mesh = MESHES[name]
     for cam in CAMERAS:
@@ -83,8 +83,12 @@ def test_single_triangle_formula():
     np.testing.assert_allclose(out, expected, atol=1e-12)
 
 
-# SoftRas's in make validate: the tiles and the fallback are the same code for both aggregations.
-@pytest.mark.parametrize("aggregate", [pytest.param(a, marks=pytest.mark.slow) if a == "softras" else a for a in AGGREGATES])
+# The fits' own aggregation (the contour) in make test, SoftRas's in make validate.
+CONTOUR_ONLY = [pytest.param(a, marks=pytest.mark.slow) if a == "softras" else a for a in AGGREGATES]
+
+
+# The tiles and the fallback are the same code for both aggregations.
+@pytest.mark.parametrize("aggregate", CONTOUR_ONLY)
 def test_tiling_is_exact_and_overflow_falls_back(aggregate):
     v, f, cam = _small_case()
     dense = np.asarray(_soft_silhouette_dense(v, f, cam, sigma=0.8, aggregate=aggregate))
@@ -131,7 +135,8 @@ def test_contour_forward_and_reverse_modes_agree():
     assert float(fwd) == pytest.approx(float(rev), rel=1e-9)
 
 
-@pytest.mark.parametrize("cull", [True, False])
+# Culled (as every fit rasterises) in make test; unculled in make validate.
+@pytest.mark.parametrize("cull", [True, pytest.param(False, marks=pytest.mark.slow)])
 def test_contour_forward_rule_is_jax_own_jvp(cull, monkeypatch):
     """The contour aggregation's hand-written JVP (each pixel's winning pair's gradient) equals
     JAX's JVP of the plain expression, pixel by pixel, for several tangents at once (float64,
@@ -168,7 +173,7 @@ def test_jit_loss_rebins_moving_vertices():
     assert float(loss(v)) < float(loss(v + jnp.asarray([0.1, 0.0, 0.0])))
 
 
-@pytest.mark.parametrize("aggregate", AGGREGATES)
+@pytest.mark.parametrize("aggregate", CONTOUR_ONLY)
 def test_gradient_matches_finite_differences(aggregate):
     v, f, cam = _small_case()
     target = np.asarray(hard_silhouette(v * 0.8, f, cam))
@@ -184,7 +189,7 @@ def test_gradient_matches_finite_differences(aggregate):
     assert abs(g - fd) <= 1e-4 * abs(fd)
 
 
-@pytest.mark.parametrize("aggregate", AGGREGATES)
+@pytest.mark.parametrize("aggregate", CONTOUR_ONLY)
 def test_gradient_is_finite_in_edge_cases(aggregate):
     cam = camera_from_description(2.0, 0.0, 0.0, 0.6, 32, 32)
     f_px = 16.0 / np.tan(0.3)  # focal length in pixels
