@@ -98,13 +98,27 @@ def without_typecheck():
 
 
 @contextlib.contextmanager
-def _xla_optimisations(on: bool):
-    before = jax.config.values["jax_disable_most_optimizations"]
-    jax.config.update("jax_disable_most_optimizations", not on)
+def jax_config(**values):
+    """Set JAX config values (``jax.config.update``) for the block; the old ones after it."""
+    before = {name: jax.config.values[name] for name in values}
+    for name, value in values.items():
+        jax.config.update(name, value)
     try:
         yield
     finally:
-        jax.config.update("jax_disable_most_optimizations", before)
+        for name, value in before.items():
+            jax.config.update(name, value)
+
+
+def _xla_optimisations(on: bool):
+    return jax_config(jax_disable_most_optimizations=not on)
+
+
+def slow_unless(values, keep):
+    """``parametrize`` values: those in ``keep`` run in `make test`, the others are marked slow
+    (`make validate`). A tuple is one case of several argument names."""
+    return [v if v in keep else pytest.param(*(v if isinstance(v, tuple) else (v,)), marks=pytest.mark.slow)
+            for v in values]
 
 
 @pytest.fixture(autouse=True, scope="module")

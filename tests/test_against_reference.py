@@ -18,6 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import slow_unless
 
 import wither_jax as wj
 from data_synthetic.sphere_meshes import read_tetgen, sphere_mesh
@@ -107,7 +108,7 @@ def test_curve_matches_reference_hard_drying(sphere, apple):
 
 
 # With diffusion in make test; without (the core's targets are the same code) in make validate.
-@pytest.mark.parametrize("D", [pytest.param(0.0, marks=pytest.mark.slow), 1e-7], ids=["no-diffusion", "diffusion"])
+@pytest.mark.parametrize("D", slow_unless([0.0, 1e-7], {1e-7}), ids=["no-diffusion", "diffusion"])
 @pytest.mark.parametrize("contraction", ["shape", "solve", "thesis"])
 def test_core_tets(sphere, apple, contraction, D):
     nodes, tets = sphere

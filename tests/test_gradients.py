@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import wither_jax as wj
+from conftest import slow_unless
 
 # Compile-bound: XLA's optimisations off for this module (tests/conftest.py).
 XLA_OPTIMISE = False
@@ -44,10 +45,8 @@ CONTRACTIONS = {"shape": dict(contraction="shape"), "solve": dict(contraction="s
 MODES = ("constant", "physical", "random")
 
 
-def _cases(make_test):
-    """Every (mode, contraction) pair; those not in ``make_test`` marked slow (`make validate`)."""
-    return [pytest.param(m, c, marks=() if (m, c) in make_test else pytest.mark.slow, id=f"{c}-{m}")
-            for c in sorted(CONTRACTIONS) for m in MODES]
+def _pairs(modes):
+    return [(m, c) for c in sorted(CONTRACTIONS) for m in modes]
 
 
 # `make test` checks each parameter's derivative through each contraction's own derivative
@@ -60,7 +59,8 @@ FD_IN_MAKE_TEST = {("physical", "shape"), ("physical", "solve"), ("physical", "t
 NAN_IN_MAKE_TEST = {("physical", c) for c in CONTRACTIONS} | {("constant", "shape"), ("random", "shape")}
 
 
-@pytest.mark.parametrize("mode, contraction", [p for p in _cases(FD_IN_MAKE_TEST) if p.values[0] in CASES])
+@pytest.mark.parametrize("mode, contraction", slow_unless(_pairs(sorted(CASES)), FD_IN_MAKE_TEST),
+                         ids=[f"{c}-{m}" for m, c in _pairs(sorted(CASES))])
 def test_gradients_match_finite_differences(sphere_1k, apple_fruit, mode, contraction):
     names, values, kw = CASES[mode]
     base = wj.make_params(sphere_1k, apple_fruit, **CONTRACTIONS[contraction], dtype=jnp.float64, **kw)
@@ -71,20 +71,20 @@ def test_gradients_match_finite_differences(sphere_1k, apple_fruit, mode, contra
     # is also the loss the finite differences take (two compilations: this and jacfwd's).
     value_and_grad = eqx.filter_jit(jax.value_and_grad(loss, argnums=(0, 1)))
     _, (g_rev, g_mult) = value_and_grad(theta, mult)
-    loss = lambda th, m: value_and_grad(th, m)[0]  # noqa: E731
-    g_fwd = jax.jacfwd(_loss_fn(sphere_1k, base, names))(theta, mult)
+    g_fwd = jax.jacfwd(loss)(theta, mult)
+    value = lambda th, m: value_and_grad(th, m)[0]  # noqa: E731
     for i, name in enumerate(names):
         h = 1e-4 * abs(values[i])
         e = np.zeros(len(names))
         e[i] = h
-        fd = (loss(theta + e, mult) - loss(theta - e, mult)) / (2 * h)
+        fd = (value(theta + e, mult) - value(theta - e, mult)) / (2 * h)
         scale = max(abs(float(fd)), 1e-12)
         assert abs(float(g_rev[i]) - float(fd)) <= 1e-4 * scale, (name, g_rev[i], fd)
         assert abs(float(g_fwd[i]) - float(fd)) <= 1e-4 * scale, (name, g_fwd[i], fd)
     # The loss-multiplier field: reverse-mode gradient along a random direction.
     direction = jnp.asarray(np.random.default_rng(1).normal(size=sphere_1k.n_faces))
     eps = 1e-4
-    fd = (loss(theta, mult + eps * direction) - loss(theta, mult - eps * direction)) / (2 * eps)
+    fd = (value(theta, mult + eps * direction) - value(theta, mult - eps * direction)) / (2 * eps)
     assert abs(float(jnp.vdot(g_mult, direction)) - float(fd)) <= 1e-4 * abs(float(fd))
 
 
@@ -97,7 +97,8 @@ def _one_step_grads(model, params, state):
     return jax.grad(f)(params)
 
 
-@pytest.mark.parametrize("mode, contraction", _cases(NAN_IN_MAKE_TEST))
+@pytest.mark.parametrize("mode, contraction", slow_unless(_pairs(MODES), NAN_IN_MAKE_TEST),
+                         ids=[f"{c}-{m}" for m, c in _pairs(MODES)])
 def test_no_nan_gradients_at_rest_floor_and_clamp(sphere_1k, apple_fruit, mode, contraction):
     p = wj.make_params(sphere_1k, apple_fruit, mode=mode, **CONTRACTIONS[contraction], rate=1e-5, dt=3600.0, dtype=jnp.float64)
     rest = wj.init_state(sphere_1k, p)

@@ -3,6 +3,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 import trimesh
+from conftest import slow_unless
 
 from data_synthetic.pyrender_masks import iou, render_mask
 from fitting import camera_from_description, hard_silhouette, soft_iou_loss, soft_silhouette, tile_occupancy
@@ -33,7 +34,7 @@ CAMERAS = [camera_from_description(3.0, 20.0, 30.0, 0.8, 256, 256, name="a"),
 
 
 # The blob (two overlapping spheres) and the torus in make validate; the sphere in make test.
-@pytest.mark.parametrize("name", [n if n == "sphere" else pytest.param(n, marks=pytest.mark.slow) for n in sorted(MESHES)])
+@pytest.mark.parametrize("name", slow_unless(sorted(MESHES), {"sphere"}))
 def test_matches_pyrender(name):
     mesh = MESHES[name]
     for cam in CAMERAS:
@@ -84,11 +85,11 @@ def test_single_triangle_formula():
 
 
 # The fits' own aggregation (the contour) in make test, SoftRas's in make validate.
-CONTOUR_ONLY = [pytest.param(a, marks=pytest.mark.slow) if a == "softras" else a for a in AGGREGATES]
+AGGREGATE_CASES = slow_unless(AGGREGATES, {"contour"})
 
 
 # The tiles and the fallback are the same code for both aggregations.
-@pytest.mark.parametrize("aggregate", CONTOUR_ONLY)
+@pytest.mark.parametrize("aggregate", AGGREGATE_CASES)
 def test_tiling_is_exact_and_overflow_falls_back(aggregate):
     v, f, cam = _small_case()
     dense = np.asarray(_soft_silhouette_dense(v, f, cam, sigma=0.8, aggregate=aggregate))
@@ -136,7 +137,7 @@ def test_contour_forward_and_reverse_modes_agree():
 
 
 # Culled (as every fit rasterises) in make test; unculled in make validate.
-@pytest.mark.parametrize("cull", [True, pytest.param(False, marks=pytest.mark.slow)])
+@pytest.mark.parametrize("cull", slow_unless([True, False], {True}))
 def test_contour_forward_rule_is_jax_own_jvp(cull, monkeypatch):
     """The contour aggregation's hand-written JVP (each pixel's winning pair's gradient) equals
     JAX's JVP of the plain expression, pixel by pixel, for several tangents at once (float64,
@@ -173,7 +174,7 @@ def test_jit_loss_rebins_moving_vertices():
     assert float(loss(v)) < float(loss(v + jnp.asarray([0.1, 0.0, 0.0])))
 
 
-@pytest.mark.parametrize("aggregate", CONTOUR_ONLY)
+@pytest.mark.parametrize("aggregate", AGGREGATE_CASES)
 def test_gradient_matches_finite_differences(aggregate):
     v, f, cam = _small_case()
     target = np.asarray(hard_silhouette(v * 0.8, f, cam))
@@ -189,7 +190,7 @@ def test_gradient_matches_finite_differences(aggregate):
     assert abs(g - fd) <= 1e-4 * abs(fd)
 
 
-@pytest.mark.parametrize("aggregate", CONTOUR_ONLY)
+@pytest.mark.parametrize("aggregate", AGGREGATE_CASES)
 def test_gradient_is_finite_in_edge_cases(aggregate):
     cam = camera_from_description(2.0, 0.0, 0.0, 0.6, 32, 32)
     f_px = 16.0 / np.tan(0.3)  # focal length in pixels

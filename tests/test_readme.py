@@ -13,7 +13,6 @@ other tests and `make demo` run with the same flags: the skin-shell runs and the
 person's own photos (tests/test_photos_fit.py runs it on rendered ones).
 """
 
-import contextlib
 import json
 import re
 import shlex
@@ -21,9 +20,9 @@ import subprocess
 import sys
 from pathlib import Path
 
-import jax
 import numpy as np
 import pytest
+from conftest import jax_config
 
 ROOT = Path(__file__).resolve().parent.parent
 README = (ROOT / "README.md").read_text()
@@ -51,23 +50,12 @@ def _commands():
     return out
 
 
-@contextlib.contextmanager
-def _as_a_user_runs_it():
-    """float32 defaults, as in a `wither` process (the tests' conftest turns float64 on)."""
-    before = jax.config.values["jax_enable_x64"]
-    jax.config.update("jax_enable_x64", False)
-    try:
-        yield
-    finally:
-        jax.config.update("jax_enable_x64", before)
-
-
 def _run(cmd, capsys):
     """Run one README command; returns (exit status, what it wrote to stderr)."""
     from wither_cli import main
 
     args = [str(ROOT / a) if a.startswith("data_synthetic/") else a for a in shlex.split(cmd)]
-    with _as_a_user_runs_it():
+    with jax_config(jax_enable_x64=False):  # as in a `wither` process (the conftest turns float64 on)
         status = main(args[1:])
     return status, capsys.readouterr().err
 
@@ -91,4 +79,5 @@ def test_the_commands_run_in_order(tmp_path, monkeypatch, capsys):
     assert (tmp_path / "fits" / "ks" / "fit.json").is_file()
     summary = json.loads((tmp_path / "runs" / "plum" / "summary.json").read_text())
     frames = np.load(tmp_path / "runs" / "plum" / "frames.npz")
-    assert summary["inputs"]["dtype"] == "float32" and frames["positions"].dtype == np.float32
+    # JAX's default integers are 32-bit only with float64 off (int64 here otherwise, measured).
+    assert summary["inputs"]["dtype"] == "float32" and frames["step"].dtype == np.int32

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import wither_jax as wj
 from wither_jax import _shape_solve as ss
+from conftest import slow_unless
 
 # Compile-bound: XLA's optimisations off for this module (tests/conftest.py).
 XLA_OPTIMISE = False
@@ -60,7 +61,7 @@ def test_vcycle_is_symmetric_positive_definite(mesh, additive_fine, request):
 
 
 # The 5k sphere in make validate; the 1k sphere (the same bounds) in make test.
-@pytest.mark.parametrize("mesh", ["sphere_1k", pytest.param("sphere_5k", marks=pytest.mark.slow)])
+@pytest.mark.parametrize("mesh", slow_unless(["sphere_1k", "sphere_5k"], {"sphere_1k"}))
 def test_amg_matches_jacobi_in_fewer_iterations(mesh, request, apple_fruit):
     model = request.getfixturevalue(mesh)
     x, f, t = _inputs(model, apple_fruit)
