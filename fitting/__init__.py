@@ -33,7 +33,7 @@ from ._silhouette_fit import (
 from ._registration import POSE_COMPONENTS, SCALED_POSE_COMPONENTS, Registration, apply_pose, initial_registration, triangulate_centroid
 
 # Camera calibration from photos of a printed ChArUco board.
-from ._board import BOARD_DPI, BoardSpec, board_image, board_points, read_board, write_board
+from ._board import BOARD_DPI, PRINTED_SIZE_M, BoardSpec, board_image, board_points, check_board_fields, read_board, write_board
 from ._calibration import MIN_CORNERS, MIN_PHOTOS, Calibration, Intrinsics, PhotoPose, calibrate, detect_board, read_cameras, read_photo, undistort, write_cameras
 
 # A rest mesh from photos: segmentation on the board, visual hull.
@@ -62,14 +62,14 @@ __all__ = [
     "SILHOUETTE_SMOOTHNESS", "FitSpace", "SilhouetteData", "SilhouetteFit", "SilhouetteObjective", "fit_silhouettes",
     "jacobian_by_columns", "plot_overlays", "silhouette_data", "silhouette_smoothness",
     "POSE_COMPONENTS", "SCALED_POSE_COMPONENTS", "Registration", "apply_pose", "initial_registration", "triangulate_centroid",
-    "BOARD_DPI", "BoardSpec", "board_image", "board_points", "read_board", "write_board",
+    "BOARD_DPI", "PRINTED_SIZE_M", "BoardSpec", "board_image", "board_points", "check_board_fields", "read_board", "write_board",
     "MIN_CORNERS", "MIN_PHOTOS", "Calibration", "Intrinsics", "PhotoPose", "calibrate", "detect_board", "read_cameras",
     "read_photo", "undistort", "write_cameras",
     "segment_photo", "write_overlay",
     "MIN_VIEWS", "visual_hull", "RefinedSurface", "harmonic_basis", "refine_surface",
-    "PHOTO_COLUMNS", "PhotoTable", "check_mass_units", "fit_view", "photo_names", "photo_observations", "plot_mass_fit",
+    "PHOTO_COLUMNS", "PhotoTable", "check_mass_units", "fit_view", "on_photo_clock", "photo_names", "photo_observations", "plot_mass_fit",
     "read_photo_table", "write_fit_overlays",
 ]
 
 # From a person's photos to a fit: the photo table, cropped views, overlays, scale checks.
-from ._photos import PHOTO_COLUMNS, PhotoTable, check_mass_units, fit_view, photo_names, photo_observations, plot_mass_fit, read_photo_table, write_fit_overlays
+from ._photos import PHOTO_COLUMNS, PhotoTable, check_mass_units, fit_view, on_photo_clock, photo_names, photo_observations, plot_mass_fit, read_photo_table, write_fit_overlays

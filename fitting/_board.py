@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from wither_jax import WitherInputError
+from wither_jax import WitherInputError, check_memory
 
 #: Printing resolution of ``board.png`` and of the raster in ``board.pdf`` (dots per inch, nominal:
 #: the exact value is rounded so that a square is a whole number of pixels; `write_board` returns it).
@@ -80,21 +80,7 @@ class BoardSpec:
     marker_m: float = 0.022
 
     def __post_init__(self):
-        sizes = _dictionary_sizes()
-        if self.dictionary not in sizes:
-            raise WitherInputError(f"unknown ArUco dictionary {self.dictionary!r}; use one of DICT_4X4_50 ... DICT_7X7_1000, DICT_ARUCO_ORIGINAL")
-        for name in ("squares_x", "squares_y"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not 2 <= value <= 100:
-                raise WitherInputError(f"{name} must be an integer in 2..100, got {value!r}")
-        for name in ("square_m", "marker_m"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)) or not (math.isfinite(value) and value > 0):
-                raise WitherInputError(f"{name} must be a positive number of metres, got {value!r}")
-        if not self.marker_m < self.square_m:
-            raise WitherInputError(f"the marker ({self.marker_m * 1000:g} mm) must be smaller than the square ({self.square_m * 1000:g} mm)")
-        if self.n_markers > sizes[self.dictionary]:
-            raise WitherInputError(f"a {self.squares_x}x{self.squares_y} board needs {self.n_markers} markers but {self.dictionary} holds {sizes[self.dictionary]}")
+        check_board_fields(self.dictionary, self.squares_x, self.squares_y, self.square_m, self.marker_m)
 
     @property
     def n_markers(self) -> int:
@@ -125,6 +111,50 @@ class BoardSpec:
         aruco = _cv2().aruco
         dictionary = aruco.getPredefinedDictionary(getattr(aruco, self.dictionary))
         return aruco.CharucoBoard((int(self.squares_x), int(self.squares_y)), float(self.square_m), float(self.marker_m), dictionary)
+
+
+#: The range of a printed square's and marker's side, metres: smaller cannot be printed and
+#: detected in a photo; larger is a poster, not a board (and millimetres typed as metres).
+PRINTED_SIZE_M = (0.001, 0.5)
+#: How `check_board_fields` says each field: its ``board.json`` key, sizes in metres.
+JSON_FIELDS = {"dictionary": "dictionary", "squares_x": "squares_x", "squares_y": "squares_y", "square_m": "square_m", "marker_m": "marker_m"}
+
+
+def check_board_fields(dictionary, squares_x, squares_y, square_m, marker_m, *, names=None, unit: str = "m") -> None:
+    """The checks of a `BoardSpec`'s fields, said in the words of whoever gave them.
+
+    Arguments:
+        dictionary, squares_x, squares_y, square_m, marker_m: as `BoardSpec`'s (sizes in metres).
+        names: how each field is called in the errors (default `JSON_FIELDS`: ``board.json``'s
+            keys; a command line names its flags).
+        unit: ``"m"`` or ``"mm"``: the unit sizes are shown in (the one they were given in).
+
+    Raises:
+        WitherInputError: an unknown dictionary, squares outside 2..100 a side, sizes that are not
+            numbers in `PRINTED_SIZE_M`, a marker not smaller than its square, or more markers
+            than the dictionary holds.
+    """
+    say = {**JSON_FIELDS, **(names or {})}
+    factor = {"m": 1.0, "mm": 1e3}[unit]
+    sizes = _dictionary_sizes()
+    if dictionary not in sizes:
+        raise WitherInputError(f"unknown ArUco dictionary {dictionary!r}; use one of DICT_4X4_50 ... DICT_7X7_1000, DICT_ARUCO_ORIGINAL")
+    for name, value in (("squares_x", squares_x), ("squares_y", squares_y)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not 2 <= value <= 100:
+            raise WitherInputError(f"{say[name]} must be an integer in 2..100, got {value!r}")
+    lo, hi = PRINTED_SIZE_M
+    for name, value in (("square_m", square_m), ("marker_m", marker_m)):
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)) or not (math.isfinite(value) and value > 0):
+            raise WitherInputError(f"{say[name]} must be a positive number of {'metres' if unit == 'm' else 'millimetres'}, got {value!r}")
+        if not lo <= value <= hi:
+            hint = " (the sizes are in metres: 30 mm is 0.03)" if unit == "m" and value > hi else ""
+            raise WitherInputError(f"{say[name]} is {value * factor:g} {unit}; a printed board's {'square' if name == 'square_m' else 'marker'} "
+                                   f"is {lo * factor:g} to {hi * factor:g} {unit}{hint}")
+    if not marker_m < square_m:
+        raise WitherInputError(f"the marker ({marker_m * 1000:g} mm, {say['marker_m']}) must be smaller than the square ({square_m * 1000:g} mm, {say['square_m']})")
+    n_markers = (squares_x * squares_y) // 2
+    if n_markers > sizes[dictionary]:
+        raise WitherInputError(f"a {squares_x}x{squares_y} board needs {n_markers} markers but {dictionary} holds {sizes[dictionary]}")
 
 
 def board_points(spec: BoardSpec, ids=None) -> np.ndarray:
@@ -228,13 +258,23 @@ def write_board(out_dir, spec: BoardSpec, dpi: int = BOARD_DPI) -> dict:
 
     if spec.n_corners < MIN_CORNERS:
         raise WitherInputError(f"a {spec.squares_x}x{spec.squares_y} board has {spec.n_corners} inner corners; calibration needs at least {MIN_CORNERS} in every photo")
-
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     inch = 0.0254
     n = max(8, round(spec.square_m / inch * dpi))
     exact_dpi = n / (spec.square_m / inch)
     margin = round(_MARGIN_M / inch * exact_dpi)
+    # OpenCV draws a marker of b x b bits and a 1-bit border in at least b + 2 pixels.
+    bits = _cv2().aruco.getPredefinedDictionary(getattr(_cv2().aruco, spec.dictionary)).markerSize
+    marker_px = int(n * spec.marker_m / spec.square_m)
+    if marker_px < bits + 2:
+        raise WitherInputError(f"the marker ({spec.marker_m * 1000:g} mm) is {marker_px} px at {exact_dpi:.0f} dpi; a {bits}x{bits} marker "
+                               f"needs at least {bits + 2} (make it at least {(bits + 2) / exact_dpi * inch * 1000:.2g} mm)")
+    width, height = spec.squares_x * n + 2 * margin, spec.squares_y * n + 2 * margin
+    # Measured: a 14k x 10k board (100 mm squares) peaked at 27 bytes a pixel (the PNG, the PDF's raster).
+    check_memory(32.0 * width * height, f"a {spec.size_m[0] * 1000:g} x {spec.size_m[1] * 1000:g} mm board at {exact_dpi:.0f} dpi "
+                 f"({width}x{height} px)", "print fewer or smaller squares")
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
     image = board_image(spec, n, margin)
     paths = {"png": out / "board.png", "pdf": out / "board.pdf", "json": out / "board.json"}
     _replace_atomically(paths["png"], lambda p: Image.fromarray(image).save(p, format="PNG", dpi=(exact_dpi, exact_dpi)))

@@ -199,6 +199,33 @@ def _rms(obj, img, rvec, tvec, intr: Intrinsics) -> float:
     return float(np.sqrt(np.mean(np.sum((proj.reshape(-1, 2) - img) ** 2, axis=1))))
 
 
+def check_distinct_photos(paths, where=None) -> None:
+    """Refuse a photo given twice (the same file, or a copy of its bytes): a repeat is no new view,
+    and calibrating on it weighs one pose twice (one photo three times gave fx 1445 for 912).
+
+    Arguments:
+        paths: the photo files (missing ones are left to the reader that opens them).
+        where: how to say photo ``k`` in the error (default: its path).
+
+    Raises:
+        WitherInputError: the first repeat, naming both.
+    """
+    import hashlib
+
+    where = where or (lambda k: str(paths[k]))
+    seen = {}
+    for k, p in enumerate(paths):
+        try:
+            digest = hashlib.sha256(Path(p).read_bytes()).hexdigest()
+        except OSError:
+            continue
+        if digest in seen:
+            j = seen[digest]
+            same = "is the same photo as" if Path(p).resolve() == Path(paths[j]).resolve() else "is a copy of"
+            raise WitherInputError(f"{where(k)} {same} {where(j)}; give each photo once (a repeat is no new view)")
+        seen[digest] = k
+
+
 def calibrate(photo_paths, spec: BoardSpec, *, intrinsics: Intrinsics | None = None, min_corners: int = MIN_CORNERS,
               tangential: bool = False, estimate_k3: bool = False) -> Calibration:
     """Calibrate a camera from photos of a ChArUco board, and pose every photo in the board frame.
@@ -228,8 +255,8 @@ def calibrate(photo_paths, spec: BoardSpec, *, intrinsics: Intrinsics | None = N
     Raises:
         WitherInputError: no photos, or fewer than `MIN_PHOTOS` when estimating intrinsics; a
             photo that cannot be read, is not the size of the first (or of ``intrinsics``),
-            shows no board, fewer than ``min_corners`` corners or only corners on one line
-            (one line, naming the file).
+            shows no board, fewer than ``min_corners`` corners or only corners on one line, or a
+            photo given twice (one line, naming the file).
     """
     cv2 = _cv2()
     paths = [str(p) for p in photo_paths]
@@ -239,6 +266,7 @@ def calibrate(photo_paths, spec: BoardSpec, *, intrinsics: Intrinsics | None = N
         raise WitherInputError(f"{len(paths)} photo(s) given; estimating the camera needs at least {MIN_PHOTOS} of the board from different angles")
     if min_corners < 4:
         raise WitherInputError(f"min_corners must be at least 4, got {min_corners}")
+    check_distinct_photos(paths)
     board = spec.cv_board()
     size = None if intrinsics is None else (intrinsics.width, intrinsics.height)
     size_from = "the given intrinsics"

@@ -86,6 +86,28 @@ def read_mask(path: str | os.PathLike) -> Bool[np.ndarray, "H W"]:
     return a.astype(float) > 0.5 * top
 
 
+def check_mask(mask, where: str) -> None:
+    """Refuse a mask no silhouette fit can use: an empty one, or one whose foreground covers the
+    image's whole border (all white, or inverted: the fruit black on white), where the fruit
+    would fill the view past every edge and the fit would match nothing it can see.
+
+    Arguments:
+        mask: (H, W) bool.
+        where: the mask as said in the error (a file, an observation).
+
+    Raises:
+        WitherInputError: naming ``where``.
+    """
+    m = np.asarray(mask, bool)
+    if not m.any():
+        raise WitherInputError(f"{where}: the mask is empty (no fruit pixel)")
+    if m.all():
+        raise WitherInputError(f"{where}: the mask is all fruit (every pixel white); a silhouette needs background around the fruit")
+    if m[0].all() and m[-1].all() and m[:, 0].all() and m[:, -1].all():
+        raise WitherInputError(f"{where}: the mask's foreground covers the whole border of the image; is it inverted "
+                               "(the fruit must be white on black)?")
+
+
 def _camera_to_json(cam: Camera) -> dict:
     return {
         "name": cam.name, "width": cam.width, "height": cam.height, "yfov": float(cam.yfov),
@@ -171,6 +193,7 @@ def load_manifest(path: str | os.PathLike) -> tuple[dict[str, Camera], list[Obse
                 f"{where}: mask {ob['mask']} is {mask.shape[1]}x{mask.shape[0]} but camera "
                 f"{cam.name!r} is {cam.width}x{cam.height}"
             )
+        check_mask(mask, f"{where}: {path.parent / ob['mask']}")
         observations.append(Observation(t, cam.name, mask, ob["mask"]))
     return cameras, observations
 

@@ -14,7 +14,7 @@ from skimage import color, filters, morphology
 from wither_jax import WitherInputError
 
 from ._camera import Camera, camera_from_description, orbit_cameras
-from ._manifest import write_manifest, write_mask
+from ._manifest import check_mask, write_manifest, write_mask
 
 
 def _as_rgb_float(image) -> np.ndarray:
@@ -196,7 +196,12 @@ def masks_from_photos(
     observations = []
     for i, (p, im, cam, t) in enumerate(zip(paths, images, cams, times)):
         rel = f"masks/{i:04d}_{p.stem}.png"
-        write_mask(out / rel, photo_to_mask(im, method=method, background=background))
+        try:
+            mask = photo_to_mask(im, method=method, background=background)
+            check_mask(mask, "the segmentation")
+        except WitherInputError as e:
+            raise WitherInputError(f"{p}: {e}") from None
+        write_mask(out / rel, mask)
         observations.append({"time_s": t, "camera": cam.name, "mask": rel})
     unique = list({c.name: c for c in cams}.values())
     manifest = out / "manifest.json"

@@ -30,10 +30,11 @@ import numpy as np
 
 from wither_jax import WitherInputError
 
-from ._calibration import Intrinsics, PhotoPose
+from ._calibration import Intrinsics, PhotoPose, check_distinct_photos
 from ._camera import Camera, camera_from_opencv
 from ._manifest import Observation
 from ._silhouette_loss import mask_outline
+from ._targets import CurveTarget, curve_target
 
 PHOTO_COLUMNS = ("path", "time_days")
 
@@ -46,11 +47,15 @@ class PhotoTable:
         paths: the photo files (resolved against the table's folder).
         times_s: when each was taken, seconds from the first photos.
         source: the table's path.
+        origin_s: the first photos' time on the table's own clock, s (``time_days`` x 86400):
+            what `on_photo_clock` takes off other times (the scale readings') to put them on
+            ``times_s``'s clock.
     """
 
     paths: tuple
     times_s: tuple
     source: str
+    origin_s: float = 0.0
 
     @property
     def rest_time_s(self) -> float:
@@ -73,7 +78,8 @@ def read_photo_table(path) -> PhotoTable:
 
     Raises:
         WitherInputError: an unreadable table, missing columns, a bad or negative time, a photo
-            that does not exist, or fewer than two photos at some time (one line, naming the row).
+            that does not exist or is given twice (the same file or a copy), or fewer than two
+            photos at some time (one line, naming the row).
     """
     path = Path(path)
     try:
@@ -100,12 +106,36 @@ def read_photo_table(path) -> PhotoTable:
             raise WitherInputError(f"{path}, line {n}: photo {row['path']!r} not found")
         paths.append(photo)
         times.append(t * 86400.0)
+    check_distinct_photos(paths, where=lambda k: f"{path}, line {k + 2}: photo {rows[k]['path']!r}")
     t0 = min(times)
     times = [t - t0 for t in times]
     for t in sorted(set(times)):
         if times.count(t) < 2:
-            raise WitherInputError(f"{path}: only one photo at day {t / 86400:g}; every day needs at least two views")
-    return PhotoTable(tuple(paths), tuple(times), str(path))
+            raise WitherInputError(f"{path}: only one photo at day {(t + t0) / 86400:g}; every day needs at least two views")
+    return PhotoTable(tuple(paths), tuple(times), str(path), t0)
+
+
+def on_photo_clock(curve: CurveTarget, table: PhotoTable) -> CurveTarget:
+    """``curve`` (the scale readings) on the photos' clock: its times less the first photos' time,
+    so that a reading and a photo of the same day are at the same time of the fit.
+
+    Arguments:
+        curve: the readings, on the clock of the photo table's ``time_days``.
+        table: the `PhotoTable`.
+
+    Returns:
+        The same readings, times shifted by ``-table.origin_s``.
+
+    Raises:
+        WitherInputError: a reading before the first photos (the fit starts at the fruit they show).
+    """
+    times = np.asarray(curve.times_s) - table.origin_s
+    if times[0] < -1e-6:
+        raise WitherInputError(f"{curve.source}: the first reading is at day {curve.times_s[0] / 86400:g}, before the first photos "
+                               f"(day {table.origin_s / 86400:g} of {table.source}); the fit starts at the fruit those photos show: "
+                               "drop the earlier readings, or number both files' days alike")
+    return curve_target(np.maximum(times, 0.0), curve.values, curve.quantity, curve.sigma, source=curve.source,
+                        value_column=curve.value_column)
 
 
 def fit_view(mask, intrinsics: Intrinsics, pose: PhotoPose, *, size: int = 128, margin: float = 0.25,

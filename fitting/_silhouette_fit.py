@@ -78,6 +78,7 @@ from jaxtyping import Array, Float
 from wither_jax import WitherInputError
 
 from ._camera import Camera
+from ._manifest import check_mask
 from ._objective import projected_scale
 from ._parameters import ParameterSpace
 from ._patches import SkinPatches, make_patches, smoothness_residuals
@@ -461,7 +462,7 @@ class SilhouetteObjective(eqx.Module):
             raise WitherInputError(f"image_offset must be True, False, 'camera' or 'shared', got {image_offset!r}")
         dt = float(params.dt)
         t_max = max(o.time_s for o in observations)
-        n_steps = max(1, math.ceil(t_max / dt - 1e-9))
+        n_steps = wj.steps_to_reach(t_max, dt, "the last observation's time")
         rows = []
         for o in observations:
             f = o.time_s / dt
@@ -579,8 +580,7 @@ def silhouette_data(cameras: dict, observations, dtype, *, sigma: float | None =
         if m.shape != (cam.height, cam.width):
             raise WitherInputError(f"observation {i} (camera {o.camera!r}, t = {o.time_s:g} s): mask is "
                                    f"{m.shape[1]}x{m.shape[0]} but the camera is {cam.width}x{cam.height}")
-        if not m.any():
-            raise WitherInputError(f"observation {i} (camera {o.camera!r}, t = {o.time_s:g} s): the mask is empty")
+        check_mask(m, f"observation {i} (camera {o.camera!r}, t = {o.time_s:g} s)")
         masks.append(jnp.asarray(m if sigma is None else soft_target(m, sigma), dtype))
         dist.append(jnp.asarray(boundary_distance_map(m), dtype))
         w.append(1.0 / math.sqrt(m.sum()))

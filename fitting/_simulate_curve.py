@@ -9,7 +9,6 @@ every target with the same number of points and the same horizon).
 
 from __future__ import annotations
 
-import math
 
 import equinox as eqx
 import jax.numpy as jnp
@@ -19,9 +18,9 @@ from wither_jax import WitherInputError
 
 
 def steps_for(times_s, dt: float) -> int:
-    """Number of steps of length ``dt`` that reach the last of ``times_s``."""
-    t_max = float(max(times_s))
-    return max(1, math.ceil(t_max / float(dt) - 1e-9))
+    """Number of steps of length ``dt`` that reach the last of ``times_s`` (`wither_jax.steps_to_reach`:
+    refused past what a rollout holds)."""
+    return wj.steps_to_reach(float(max(times_s)), float(dt), "the last target time")
 
 
 class CurveSimulator(eqx.Module):

@@ -1,7 +1,8 @@
 """Target curves: a fruit's mass or volume over time, read from CSV and validated.
 
 A target CSV has a header naming one time column and one value column, units
-in the name, and optionally a per-point uncertainty column in the value's unit::
+in the name, and optionally a per-point uncertainty column, in the value's unit
+(``sigma``) or in its own (``sigma_g``, ``sigma_kg``, ``sigma_ml``, ...)::
 
     # comments start with '#'
     time_days,mass_g,sigma
@@ -33,6 +34,8 @@ VALUE_UNITS = {
     "volume_cm3": ("volume_m3", 1e-6),
 }
 SIGMA_COLUMNS = ("sigma", "uncertainty", "std")
+#: Uncertainty columns with their own unit (``sigma_g`` beside ``mass_g`` or ``mass_kg``): name -> (quantity, factor to SI).
+SIGMA_UNITS = {f"sigma_{col.split('_', 1)[1]}": unit for col, unit in VALUE_UNITS.items()}
 QUANTITIES = ("mass_kg", "volume_m3")
 
 
@@ -150,10 +153,11 @@ def load_curve(path: str | os.PathLike) -> CurveTarget:
     header = [h.strip().lower() for h in rows[0]]
     time_cols = [h for h in header if h in TIME_UNITS]
     value_cols = [h for h in header if h in VALUE_UNITS]
-    sigma_cols = [h for h in header if h in SIGMA_COLUMNS]
-    unknown = [h for h in header if h not in TIME_UNITS and h not in VALUE_UNITS and h not in SIGMA_COLUMNS]
+    sigma_cols = [h for h in header if h in SIGMA_COLUMNS or h in SIGMA_UNITS]
+    unknown = [h for h in header if h not in TIME_UNITS and h not in VALUE_UNITS and h not in sigma_cols]
     if unknown:
-        _fail(src, f"unknown column {unknown[0]!r}; use one of {', '.join(TIME_UNITS)}, one of {', '.join(VALUE_UNITS)}, and optionally {'/'.join(SIGMA_COLUMNS)}")
+        _fail(src, f"unknown column {unknown[0]!r}; use one of {', '.join(TIME_UNITS)}, one of {', '.join(VALUE_UNITS)}, and optionally "
+                   f"{'/'.join(SIGMA_COLUMNS)} (in the value's unit) or one of {', '.join(SIGMA_UNITS)}")
     if len(set(header)) != len(header):
         _fail(src, "a column name appears twice")
     if len(time_cols) != 1:
@@ -181,7 +185,13 @@ def load_curve(path: str | os.PathLike) -> CurveTarget:
     quantity, factor = VALUE_UNITS[vcol]
     times = arr[:, header.index(tcol)] * TIME_UNITS[tcol]
     values = arr[:, header.index(vcol)] * factor
-    sigma = arr[:, header.index(sigma_cols[0])] * factor if sigma_cols else None
+    sigma = None
+    if sigma_cols:
+        scol = sigma_cols[0]
+        s_quantity, s_factor = SIGMA_UNITS.get(scol, (quantity, factor))
+        if s_quantity != quantity:
+            _fail(src, f"{scol} is an uncertainty of {s_quantity.split('_')[0]}, but the values ({vcol}) are {quantity.split('_')[0]}")
+        sigma = arr[:, header.index(scol)] * s_factor
     return curve_target(times, values, quantity, sigma, source=src, value_column=vcol)
 
 

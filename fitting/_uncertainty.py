@@ -91,10 +91,12 @@ def gauss_newton_uncertainty(jac, sigma2: float, labels: list[str], what: str, w
     if not identifiable:
         worst = np.linalg.eigh(jtj)[1][:, 0] if finite else np.zeros(p)
         combo = " and ".join(lab for lab, w in zip(labels, worst) if abs(w) > 0.3) or "some parameters"
-        msg = f"identifiability: J^T J is near singular (condition number {cond:.3g}); {what} does not determine {combo}"
+        plural = what.endswith("s")  # "the silhouettes", "the curve"
+        msg = f"identifiability: J^T J is near singular (condition number {cond:.3g}); {what} {'do' if plural else 'does'} not determine {combo}"
         if zero_cols:
-            msg += f" ({', '.join(zero_cols)} has no effect on {what})"
-        warnings.append(msg + "; its interval is not meaningful")
+            msg += f" ({', '.join(zero_cols)} {'have' if len(zero_cols) > 1 else 'has'} no effect on {what})"
+        many = " and " in combo or combo == "some parameters"
+        warnings.append(msg + f"; {'their intervals are' if many else 'its interval is'} not meaningful")
     cov = covariance(jtj, sigma2, meat)
     se = standard_errors(cov)
     if not identifiable:

@@ -51,7 +51,7 @@ def test_render_errors_are_one_line(run_dir, tmp_path, capsys):
     assert main(["render", str(run_dir), "--out", out, "--height", str(tmp_path / "h.png")]) == 2
     assert "--height needs --fresh and --withered" in _err(capsys)
     assert main(["render", str(run_dir), "--out", out, "--size", "8"]) == 2
-    assert "--size must be at least 16" in _err(capsys)
+    assert "--size must be 16..8192" in _err(capsys)
     assert main(["render", str(run_dir), "--out", str(run_dir)]) == 2
     assert "exists" in _err(capsys)
     assert not (tmp_path / "r").exists()

@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import json
-import re
 from pathlib import Path
 
 from wither_jax._errors import WitherInputError
+from ._output import said_as_flags
 
 
 def register(sub) -> None:
@@ -66,10 +66,9 @@ def check_out_flags(args) -> None:
 def said_with_flags(e: WitherInputError) -> WitherInputError:
     """A library message with its arguments said as flags (``use chunk=4 or less``: ``use --chunk 4 or
     less``; ``num_processes must be positive``: ``--num-processes must be positive``)."""
-    flags = {"chunk": "--chunk", "memory_gb": "--memory-gb"}
-    text = re.sub(r"(?<![\w./-])(chunk|memory_gb)=(\S+?)(?=[\s,;)]|$)", lambda m: f"{flags[m[1]]} {m[2]}", str(e))
-    text = re.sub(r"(?<![\w./-])(coordinator|num_processes|process_id)\b", lambda m: "--" + m[1].replace("_", "-"), text)
-    return WitherInputError(text.replace("resume=True", "--resume"))
+    return said_as_flags(e, {"chunk": "--chunk", "memory_gb": "--memory-gb", "resume": "--resume", "coordinator": "--coordinator",
+                             "num_processes": "--num-processes", "process_id": "--process-id"},
+                         bare=("coordinator", "num_processes", "process_id"))
 
 
 def run(args) -> int:

@@ -7,7 +7,7 @@ import re
 from pathlib import Path
 
 from wither_jax._errors import WitherInputError
-from ._output import atomic_output_dir
+from ._output import atomic_output_dir, check_output_dir, said_as_flags
 
 
 def register(sub) -> None:
@@ -38,14 +38,22 @@ def _squares(text: str) -> tuple[int, int]:
     return int(m.group(1)), int(m.group(2))
 
 
-def run_board(args) -> int:
-    from fitting import BoardSpec, write_board
+#: The board's fields as `wither board` takes them (`fitting.check_board_fields`).
+BOARD_FLAGS = {"dictionary": "--dictionary", "squares_x": "--squares (its width)", "squares_y": "--squares (its height)",
+               "square_m": "--square-mm", "marker_m": "--marker-mm"}
 
+
+def run_board(args) -> int:
+    from fitting import BoardSpec, check_board_fields, write_board
+
+    check_output_dir(args.out, args.overwrite)
     sx, sy = _squares(args.squares)
     for name, value in (("--square-mm", args.square_mm), ("--marker-mm", args.marker_mm)):
         if not (math.isfinite(value) and value > 0):
             raise WitherInputError(f"{name} must be a positive number of millimetres, got {value:g}")
-    spec = BoardSpec(args.dictionary, sx, sy, args.square_mm / 1000.0, args.marker_mm / 1000.0)
+    fields = (args.dictionary, sx, sy, args.square_mm / 1000.0, args.marker_mm / 1000.0)
+    check_board_fields(*fields, names=BOARD_FLAGS, unit="mm")
+    spec = BoardSpec(*fields)
     with atomic_output_dir(args.out, args.overwrite) as tmp:
         info = write_board(tmp, spec)
     w, h = spec.size_m
@@ -63,7 +71,10 @@ def run_calibrate(args) -> int:
         raise WitherInputError(f"output path {out} is a folder; give the cameras.json file to write")
     spec = read_board(args.board)
     min_corners = MIN_CORNERS if args.min_corners is None else args.min_corners
-    cal = calibrate(args.photos, spec, min_corners=min_corners, tangential=args.tangential, estimate_k3=args.k3)
+    try:
+        cal = calibrate(args.photos, spec, min_corners=min_corners, tangential=args.tangential, estimate_k3=args.k3)
+    except WitherInputError as e:
+        raise said_as_flags(e, {"min_corners": "--min-corners"}) from None
     write_cameras(out, cal)
     i = cal.intrinsics
     worst = max(cal.photos, key=lambda p: p.rms_px)

@@ -11,11 +11,12 @@ is still written, marked ``"converged": false``).
 
 from __future__ import annotations
 
+import math
 import sys
 
 from wither_jax._errors import WitherInputError
 from ._output import atomic_output_dir, check_output_dir
-from ._simulate_cmd import add_simulation_arguments, setup_run
+from ._simulate_cmd import add_simulation_arguments, check_run_flags, check_steps, setup_run
 
 
 
@@ -83,8 +84,8 @@ def check_fit_arguments(args) -> dict:
         raise WitherInputError("--multistart must be >= 0")
     if args.smoothness is None:
         return {}
-    if not args.smoothness >= 0:
-        raise WitherInputError("--smoothness must be >= 0")
+    if not (math.isfinite(args.smoothness) and args.smoothness >= 0):
+        raise WitherInputError(f"--smoothness must be a number >= 0, got {args.smoothness:g}")
     return {"smoothness": args.smoothness}
 
 
@@ -104,6 +105,8 @@ def run(args) -> int:
     solver_kw = check_fit_arguments(args)
     if args.save_every < 1:
         raise WitherInputError("--save-every must be at least 1")
+    check_run_flags(args)
+    check_steps(args, float(target.times_s[-1]), f"{args.target}: the last time")
     n_unknown = (args.patches if "loss_field" in names else 0) + len([n for n in names if n != "loss_field"]) + (0 if args.absolute else 1)
     if target.n <= n_unknown and "loss_field" not in names:
         raise WitherInputError(f"{target.source}: {target.n} points cannot determine {n_unknown} unknowns (with the size ratio); give more points")
@@ -143,8 +146,12 @@ def run_silhouette_fit(args) -> int:
     cameras, observations = fitting.load_manifest(args.silhouettes)
     solver_kw = check_fit_arguments(args)
     sigma = float(args.sigma)
-    if not sigma > 0:
-        raise WitherInputError("--sigma must be > 0")
+    if not (math.isfinite(sigma) and sigma > 0):
+        raise WitherInputError(f"--sigma must be a positive number of px^2, got {args.sigma:g}")
+    if not (math.isfinite(args.contour_weight) and args.contour_weight >= 0):
+        raise WitherInputError(f"--contour-weight must be a number >= 0, got {args.contour_weight:g}")
+    check_run_flags(args)
+    check_steps(args, max(o.time_s for o in observations), f"{args.silhouettes}: the last observation")
     model, fruit, params = setup_run(args)
     fit = fitting.fit_silhouettes(model, params, cameras, observations, names, method=args.solver, max_steps=args.max_steps,
                                   patches=args.patches, sigma=sigma,

@@ -22,7 +22,7 @@ from pathlib import Path
 from wither_jax._errors import WitherInputError
 from ._fit_cmd import EXIT_NOT_CONVERGED, _print_report
 from ._output import atomic_output_dir, check_output_dir
-from ._simulate_cmd import add_simulation_arguments, fruit_from_flags, setup_run
+from ._simulate_cmd import add_simulation_arguments, check_steps, fruit_from_flags, setup_run
 
 
 def register(sub) -> None:
@@ -83,11 +83,21 @@ def run(args) -> int:
         mass = fitting.load_curve(args.mass)
         if mass.quantity != "mass_kg":
             raise WitherInputError(f"{args.mass}: the scale readings need a mass column (mass_g or mass_kg), not a volume")
+        mass = fitting.on_photo_clock(mass, table)  # a reading and a photo of one day: one time of the fit
+    days = sorted({t / 86400 for t in table.times_s})
+    if len(days) < 2 and mass is None:
+        raise WitherInputError(f"{args.photos}: every photo is of one day (day {table.origin_s / 86400:g}); one day's silhouettes "
+                               f"show the fruit, not how it withers, and determine no {', '.join(names)}: add photos of later days, "
+                               "or scale readings with --mass")
     free_size = args.day_size == "free" or (args.day_size == "auto" and mass is not None)
     if free_size and mass is None:
         raise WitherInputError("--day-size free needs --mass: with each day's size free, the scale readings measure the physics")
     preset = fruit_from_flags(args)  # before any compute: an unknown fruit is refused here
     size_m = _fruit_size(args, preset)
+    last = max(table.times_s)
+    check_steps(args, last, f"{args.photos}: the last photos (day {(last + table.origin_s) / 86400:g})")
+    if mass is not None:
+        check_steps(args, float(mass.times_s[-1]), f"{args.mass}: the last reading (day {(mass.times_s[-1] + table.origin_s) / 86400:g})")
 
     t0 = time.perf_counter()
     n = len(table.paths)

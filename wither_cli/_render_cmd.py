@@ -59,8 +59,8 @@ def run(args) -> int:
         raise WitherInputError(f"--texture-size must be in 16..4096, got {args.texture_size}")
     if args.spots and args.no_spots:
         raise WitherInputError("give --spots or --no-spots, not both")
-    if args.size < 16:
-        raise WitherInputError(f"--size must be at least 16 pixels, got {args.size}")
+    if not 16 <= args.size <= 8192:
+        raise WitherInputError(f"--size must be 16..8192 pixels (the renderer's largest frame), got {args.size}")
     if not 1 <= args.views <= 36:
         raise WitherInputError(f"--views must be in 1..36, got {args.views}")
     if not (math.isfinite(args.fps) and args.fps > 0):

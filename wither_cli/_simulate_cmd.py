@@ -26,6 +26,8 @@ def add_mesh_arguments(p) -> None:
     p.add_argument("--size", type=float, default=None, help="rescale a surface so its largest extent is this many metres")
     p.add_argument("--edge-length", type=float, default=None, help="target tet edge length after scaling, m (default: 1/20 of the diagonal)")
     p.add_argument("--core", default=None, help="inner closed surface (pit/core): material 1")
+    p.add_argument("--allow-any-size", action="store_true",
+                   help="take a mesh of any size as it is (default: a mesh outside 1 mm .. 3 m across is refused as in other units)")
 
 
 def add_simulation_arguments(p, contraction: str = "shape") -> None:
@@ -144,16 +146,9 @@ def check_mesh_flags(args, mesh) -> None:
         raise WitherInputError("--size, --edge-length and --core apply to surface meshes, not to TetGen files")
 
 
-def setup_run(args):
-    """Model, fruit and Params from the shared flags (validated before any compute)."""
-    import jax
-
-    from wither_jax._loading import default_apple_path, load_model
-    from wither_jax._params import make_params
-
-    if args.float64:
-        # The CLI is an application: it may choose the precision (a library import never does).
-        jax.config.update("jax_enable_x64", True)
+def check_run_flags(args):
+    """The shared flags' checks that need no mesh (the fruit, the mesh flags, the physical
+    parameters), before any work; returns the `Fruit` and the physical flags given."""
     fruit = fruit_from_flags(args)
     for name in ("size", "edge_length", "scale"):
         v = getattr(args, name)
@@ -167,6 +162,34 @@ def setup_run(args):
     if args.mesh is None:
         if args.size is not None or args.edge_length is not None or args.core is not None:
             raise WitherInputError("--size, --edge-length and --core need a surface --mesh")
+    else:
+        check_mesh_flags(args, args.mesh)
+    return fruit, physical
+
+
+def check_steps(args, t_max_s: float, what: str) -> int:
+    """The steps of ``--dt`` that reach ``t_max_s`` (``what``: the time as said in the error),
+    refused past what a rollout holds (`wither_jax.steps_to_reach`), before any work."""
+    from wither_jax._bounds import steps_to_reach
+
+    if not (math.isfinite(args.dt) and args.dt > 0):
+        raise WitherInputError(f"--dt must be a positive number, got {args.dt}")
+    return steps_to_reach(t_max_s, args.dt, what)
+
+
+def setup_run(args):
+    """Model, fruit and Params from the shared flags (validated before any compute)."""
+    import jax
+
+    from wither_jax._bounds import check_fruit_size
+    from wither_jax._loading import default_apple_path, load_model
+    from wither_jax._params import make_params
+
+    if args.float64:
+        # The CLI is an application: it may choose the precision (a library import never does).
+        jax.config.update("jax_enable_x64", True)
+    fruit, physical = check_run_flags(args)
+    if args.mesh is None:
         # The embedded apple, rescaled to the fruit's typical size for other fruits.
         model = load_model(default_apple_path())
         if fruit.name != "apple" or args.scale is not None:
@@ -174,10 +197,12 @@ def setup_run(args):
 
             extent = float((model.rest_nodes.max(0) - model.rest_nodes.min(0)).max())
             factor = args.scale if args.scale is not None else fruit.diameter_m / extent
+            if not args.allow_any_size:
+                check_fruit_size(extent * factor, "the embedded apple rescaled by --scale" if args.scale is not None else f"the embedded apple at {fruit.name}'s size")
             model = Model.from_arrays(model.rest_nodes * factor, model.tets, model.material)
     else:
-        check_mesh_flags(args, args.mesh)
-        model = load_model(args.mesh, scale=args.scale, size=args.size, edge_length=args.edge_length, core=args.core)
+        model = load_model(args.mesh, scale=args.scale, size=args.size, edge_length=args.edge_length, core=args.core,
+                           any_size=args.allow_any_size)
     try:
         params = make_params(model, fruit, mode=args.mode, contraction=args.contraction,
                              volume_iterations=args.volume_iterations, dtype="float64" if args.float64 else "float32",
@@ -185,6 +210,16 @@ def setup_run(args):
     except ParameterError as e:  # also the fruit's own values (ks, water_content, density)
         raise flag_error(e) from None
     return model, fruit, params
+
+
+def check_rows_memory(model, n_steps: int, save_every: int) -> None:
+    """Refuse a run whose saved rows (positions and water of every node and tet, float32, on the
+    device and again on the host) would not fit in memory, before it starts."""
+    from wither_jax._bounds import check_memory
+
+    rows = n_steps // save_every + 2
+    check_memory(2 * rows * 4 * (3 * model.n_nodes + model.n_tets),
+                 f"saving {rows} rows of the {model.n_tets}-tet mesh", "save fewer rows with a larger --save-every")
 
 
 def flag_error(e: ParameterError) -> WitherInputError:
@@ -226,17 +261,18 @@ def run(args) -> int:
     from wither_jax._run_files import write_run
     from wither_jax._state import init_state
 
+    from wither_jax._bounds import MAX_STEPS
+
     out = check_output_dir(args.out, args.overwrite)
     if args.steps is not None:
-        if args.steps < 1:
-            raise WitherInputError("--steps must be at least 1")
+        if not 1 <= args.steps <= MAX_STEPS:
+            raise WitherInputError(f"--steps must be in 1..{MAX_STEPS} (what a run holds), got {args.steps}")
         n_steps = args.steps
     else:
         days = 30.0 if args.days is None else args.days
         if not (math.isfinite(days) and days > 0):
             raise WitherInputError(f"--days must be positive, got {days}")
-        if not (math.isfinite(args.dt) and args.dt > 0):
-            raise WitherInputError(f"--dt must be a positive number, got {args.dt}")
+        check_steps(args, days * SECONDS_PER_DAY, "--days")
         n_steps = max(1, round(days * SECONDS_PER_DAY / args.dt))
     save_every = args.save_every if args.save_every is not None else max(1, n_steps // 30)
     if save_every < 1:
@@ -252,6 +288,7 @@ def run(args) -> int:
                                                      "flesh_poisson", "skin_shrinkage", "skin_edge")):
         raise WitherInputError("the --skin-*/--flesh-* flags need --skin shell")
     model, fruit, params = setup_run(args)
+    check_rows_memory(model, n_steps, save_every)
     if args.skin == "shell":
         from wither_jax.shell import MAX_FACES, estimated_faces
 

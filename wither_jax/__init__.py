@@ -10,6 +10,7 @@ Five lines from mesh to curve::
 """
 
 from ._errors import WitherInputError as WitherInputError
+from ._bounds import FRUIT_SIZE_M as FRUIT_SIZE_M, MAX_STEPS as MAX_STEPS, check_fruit_size as check_fruit_size, check_memory as check_memory, steps_to_reach as steps_to_reach
 from ._fruits import Fruit as Fruit, builtin_fruits as builtin_fruits, load_fruit as load_fruit
 from ._run_files import package_versions as package_versions
 from ._loading import default_apple_path as default_apple_path, load_default_apple as load_default_apple, load_model as load_model

@@ -5,6 +5,9 @@ from __future__ import annotations
 from importlib import resources
 from pathlib import Path
 
+import numpy as np
+
+from ._bounds import check_fruit_size
 from ._errors import WitherInputError
 from ._fruits import Fruit, load_fruit
 from ._topology import Model
@@ -23,6 +26,7 @@ def load_model(
     edge_length: float | None = None,
     core: str | Path | None = None,
     cache_dir: str | Path | None = None,
+    any_size: bool = False,
 ) -> Model:
     """Load a mesh file as a `Model`.
 
@@ -36,6 +40,9 @@ def load_model(
         core: optional inner closed surface (pit, core): material 1.
         cache_dir: where tetrahedralised surfaces are cached (default: a
             ``.wither-cache`` folder beside the surface file).
+        any_size: take a mesh of any size; by default one whose largest extent
+            (after scaling) lies outside `wither_jax.FRUIT_SIZE_M` is refused
+            (in other units, most likely), before any tetrahedralisation.
 
     Returns:
         The `Model`.
@@ -43,12 +50,18 @@ def load_model(
     from ._tetgen import read_tetgen
 
     path = Path(path)
+    if path.is_dir():
+        from ._meshing import mesh_file
+
+        mesh_file(path)  # says it is a folder
     suffix = path.suffix.lower()
     if suffix in (".node", ".ele", ".face", ""):
         if size is not None or edge_length is not None or core is not None:
             raise WitherInputError("size, edge_length and core apply to surface meshes, not to TetGen files")
         mesh = read_tetgen(path)
         nodes = mesh.nodes * (1.0 if scale is None else float(scale))
+        if not any_size and np.all(np.isfinite(nodes)):  # non-finite nodes: `Model.from_arrays` says so
+            check_fruit_size(float(np.ptp(nodes, axis=0).max()), str(path))
         material = mesh.material
         if not set(material.tolist()) <= {0, 1}:
             material = (material != material.min()).astype(int)
@@ -56,10 +69,9 @@ def load_model(
     if suffix in (".obj", ".ply", ".stl", ".off"):
         from ._meshing import tetrahedralize_cached
 
-        if not path.is_file():
-            raise WitherInputError(f"mesh file not found: {path}")
         cache = Path(cache_dir) if cache_dir is not None else path.parent / ".wither-cache"
-        nodes, tets, material = tetrahedralize_cached(path, cache, scale=scale, size=size, edge_length=edge_length, core_path=core)
+        nodes, tets, material = tetrahedralize_cached(path, cache, scale=scale, size=size, edge_length=edge_length, core_path=core,
+                                                      any_size=any_size)
         return Model.from_arrays(nodes, tets, material)
     raise WitherInputError(f"unknown mesh format {path.suffix!r} ({path}); use .obj/.ply/.stl surfaces or TetGen .node/.ele")
 

@@ -25,6 +25,7 @@ import numpy as np
 import pytetwild
 import trimesh
 
+from ._bounds import check_fruit_size
 from ._errors import WitherInputError
 
 
@@ -33,6 +34,16 @@ CORE = 1
 
 # Bump when the output of `tetrahedralize` changes for the same input.
 _CACHE_VERSION = 1
+
+
+def mesh_file(path: str | os.PathLike, what: str = "mesh") -> Path:
+    """``path`` as a `Path` if it is a file; else the error that says what it is instead."""
+    path = Path(path)
+    if path.is_dir():
+        raise WitherInputError(f"{path}: is a folder, not a {what} file (.obj/.ply/.stl, or TetGen .node/.ele)")
+    if not path.is_file():
+        raise WitherInputError(f"{path}: {what} file not found")
+    return path
 
 
 def load_surface(path: str | os.PathLike, *, scale: float | None = None, size: float | None = None):
@@ -51,41 +62,126 @@ def load_surface(path: str | os.PathLike, *, scale: float | None = None, size: f
         A geometry-only `trimesh.Trimesh` (no UVs), outward wound.
 
     Raises:
-        WitherInputError: missing or unreadable file, empty mesh, a surface
-            that is not closed and manifold, or bad `scale` / `size`.
+        WitherInputError: missing or unreadable file (a truncated OBJ said as such), empty
+            mesh, NaN or infinite coordinates, a mesh too small to merge its seams (in other
+            units), a flat one, a surface that is not closed and manifold or that holds more than
+            one body, or bad `scale` / `size`.
     """
-    path = Path(path)
     if scale is not None and size is not None:
         raise WitherInputError("load_surface: give scale or size, not both")
     for name, val in (("scale", scale), ("size", size)):
         if val is not None and not (np.isfinite(val) and val > 0):
             raise WitherInputError(f"load_surface: {name} must be a positive number, got {val!r}")
-    if not path.is_file():
-        raise WitherInputError(f"{path}: surface file not found")
+    path = mesh_file(path, "surface")
     try:
-        mesh = trimesh.load(path, force="mesh", process=True)
+        # Unprocessed: processing drops NaN vertices and merges close ones, which would hide
+        # non-finite coordinates and a mesh in other units behind "not watertight".
+        raw = trimesh.load(path, force="mesh", process=False)
     except Exception as e:  # trimesh raises many types for bad files
-        raise WitherInputError(f"{path}: cannot read surface ({type(e).__name__}: {e})") from None
-    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
-        raise WitherInputError(f"{path}: no triangles found; is it a surface mesh (OBJ with 'f' lines)?")
-    # Seams split vertices by UV/normal; geometry alone decides closedness.
-    mesh.merge_vertices(merge_tex=True, merge_norm=True)
-    mesh = trimesh.Trimesh(mesh.vertices.copy(), mesh.faces.copy(), process=True)
-    return _checked(mesh, str(path), scale=scale, size=size)
+        raise WitherInputError(f"{path}: cannot read surface ({_obj_problem(path) or f'{type(e).__name__}: {e}'})") from None
+    if not isinstance(raw, trimesh.Trimesh) or len(raw.faces) == 0:
+        raise WitherInputError(f"{path}: no triangles found; " + (_obj_problem(path) or "is it a surface mesh (OBJ with 'f' lines)?"))
+    vertices = np.asarray(raw.vertices, dtype=np.float64)
+    bad = np.flatnonzero(~np.all(np.isfinite(vertices), axis=1))
+    if bad.size:
+        raise WitherInputError(f"{path}: vertex coordinates contain NaN or infinity (vertex {bad[0] + 1}"
+                               + (f" and {bad.size - 1} more)" if bad.size > 1 else ")"))
+    used = vertices[np.unique(raw.faces)]
+    extent = float(np.ptp(used, axis=0).max())
+    if size is not None:
+        if not extent > 0:
+            raise WitherInputError(f"{path}: every vertex is at one point; nothing to rescale to a size")
+        scale = float(size) / extent
+    if scale is not None:
+        vertices = vertices * float(scale)
+        extent *= float(scale)
+    # Seams split vertices by UV/normal: merging (trimesh's tolerance) joins them; a mesh so
+    # small that distinct vertices are that close would collapse.
+    if extent < 1e4 * trimesh.tol.merge:
+        raise WitherInputError(f"{path}: the mesh is {extent:.3g} m across, too small to mesh as it is (vertices closer than "
+                               f"{trimesh.tol.merge:g} merge); in other units? rescale it (--scale, or --size in metres)")
+    mesh = trimesh.Trimesh(vertices, np.asarray(raw.faces), process=True)
+    return _checked(mesh, str(path), truncated=_ends_mid_line(path))
 
 
-def _checked(mesh: trimesh.Trimesh, name: str, *, scale=None, size=None) -> trimesh.Trimesh:
+def _ends_mid_line(path: Path) -> bool:
+    """True for a text mesh whose last line has no newline (a file cut short, often)."""
+    try:
+        with open(path, "rb") as f:
+            f.seek(0, os.SEEK_END)
+            if f.tell() == 0:
+                return False
+            f.seek(-1, os.SEEK_END)
+            last = f.read(1)
+    except OSError:
+        return False
+    return path.suffix.lower() == ".obj" and last not in (b"\n", b"\r")
+
+
+def _obj_problem(path: Path) -> str | None:
+    """What is wrong with an OBJ's text, if that is what trimesh failed on (a truncated file,
+    most often): the first vertex without three coordinates, or face without three vertices
+    in range; None for another format or when nothing is found."""
+    if path.suffix.lower() != ".obj":
+        return None
+    try:
+        lines = path.read_bytes().decode("latin-1").splitlines()
+    except OSError:
+        return None
+    cut = " (the file ends there: truncated?)"
+    n_vertices = sum(1 for ln in lines if ln.split()[:1] == ["v"])
+    seen_faces = False
+    for lineno, line in enumerate(lines, start=1):
+        tokens = line.split("#", 1)[0].split()
+        last = cut if lineno == len(lines) else ""
+        if not tokens:
+            continue
+        if tokens[0] == "v":
+            try:
+                ok = len([float(t) for t in tokens[1:4]]) == 3
+            except ValueError:
+                ok = False
+            if not ok:
+                return f"line {lineno}: a vertex needs three coordinates, got {line.strip()!r}{last}"
+        elif tokens[0] == "f":
+            seen_faces = True
+            try:
+                refs = [int(t.split("/")[0]) for t in tokens[1:]]
+            except ValueError:
+                refs = []
+            if len(refs) < 3:
+                return f"line {lineno}: a face needs three vertex numbers, got {line.strip()!r}{last}"
+            bad = [r for r in refs if not (1 <= r <= n_vertices or -n_vertices <= r <= -1)]
+            if bad:
+                return f"line {lineno}: face refers to vertex {bad[0]}, but the file has {n_vertices} vertices{last}"
+    if not seen_faces:
+        return f"{n_vertices} vertices and no faces ('f' lines)" + (cut if n_vertices else "")
+    return None
+
+
+def _checked(mesh: trimesh.Trimesh, name: str, *, scale=None, size=None, truncated: bool = False) -> trimesh.Trimesh:
     if not np.all(np.isfinite(mesh.vertices)):
         raise WitherInputError(f"{name}: vertex coordinates contain NaN or infinity")
+    extents = mesh.extents if len(mesh.vertices) else np.zeros(3)
+    if not extents.max() > 0:
+        raise WitherInputError(f"{name}: every vertex is at one point; not a surface")
+    if extents.min() <= 1e-9 * extents.max():
+        axis = "xyz"[int(np.argmin(extents))]
+        raise WitherInputError(f"{name}: the surface is flat (no extent along {axis}); a fruit's surface must enclose a volume")
     if not mesh.is_watertight:
         raise WitherInputError(
-            f"{name}: surface is not watertight (has holes or non-manifold edges); close it first, "
-            "e.g. trimesh.repair.fill_holes(mesh), or remesh it (e.g. with a voxel remesher)"
+            f"{name}: surface is not watertight (has holes or non-manifold edges)"
+            + ("; the file ends mid-line: was it cut short (truncated)?" if truncated else
+               "; close it first, e.g. trimesh.repair.fill_holes(mesh), or remesh it (e.g. with a voxel remesher)")
         )
     if not mesh.is_winding_consistent:
         raise WitherInputError(
             f"{name}: faces are not consistently wound; try trimesh.repair.fix_winding(mesh)"
         )
+    bodies = mesh.body_count
+    if bodies > 1:
+        raise WitherInputError(f"{name}: the surface is {bodies} separate closed pieces; a mesh is one fruit (give each fruit "
+                               "a file of its own, and a stone or core inside it with --core)")
     if mesh.volume < 0:
         mesh.invert()
     if not mesh.volume > 0:
@@ -243,6 +339,7 @@ def tetrahedralize_cached(
     size: float | None = None,
     edge_length: float | None = None,
     core_path: str | os.PathLike | None = None,
+    any_size: bool = False,
 ):
     """`load_surface` + `tetrahedralize`, cached on disk.
 
@@ -258,15 +355,15 @@ def tetrahedralize_cached(
         scale, size: as in `load_surface`.
         edge_length: as in `tetrahedralize` (after scaling).
         core_path: optional inner surface file.
+        any_size: take a surface of any size; by default one whose largest extent (after
+            scaling) is outside `wither_jax.FRUIT_SIZE_M` is refused before fTetWild runs.
 
     Returns:
         ``(nodes, tets, material)`` as in `tetrahedralize`.
     """
-    obj_path = Path(obj_path)
-    if not obj_path.is_file():
-        raise WitherInputError(f"{obj_path}: surface file not found")
-    if core_path is not None and not Path(core_path).is_file():
-        raise WitherInputError(f"{core_path}: core surface file not found")
+    obj_path = mesh_file(obj_path, "surface")
+    if core_path is not None:
+        mesh_file(core_path, "core surface")
     settings = dict(
         version=_CACHE_VERSION,
         pytetwild=getattr(pytetwild, "__version__", "?"),
@@ -283,11 +380,18 @@ def tetrahedralize_cached(
         try:
             with np.load(target) as z:
                 if str(z["key"]) == key:
-                    return z["nodes"], z["tets"], z["material"]
+                    cached = z["nodes"], z["tets"], z["material"]
+                    if not any_size:
+                        check_fruit_size(float(np.ptp(cached[0], axis=0).max()), str(obj_path))
+                    return cached
+        except WitherInputError:
+            raise
         except Exception:
             pass  # unreadable or partial cache file: recompute and overwrite
 
     surface = load_surface(obj_path, scale=scale, size=size)
+    if not any_size:
+        check_fruit_size(float(surface.extents.max()), str(obj_path))
     core = None
     if core_path is not None:
         # Same transform as the outer surface, so the stone stays in place.

@@ -161,30 +161,81 @@ def write_run(out: Path, model: Model, curve: Curve, summary: dict, shell=None) 
         json.dump(summary, f, indent=2, sort_keys=False)
 
 
+#: The arrays of ``frames.npz`` (`write_run`) and the shape each must have: R rows, N nodes, T tets, F faces.
+FRAME_ARRAYS = {"step": ("R",), "time_s": ("R",), "positions": ("R", "N", 3), "phi": ("R", "T"), "rest_nodes": ("N", 3),
+                "tets": ("T", 4), "material": ("T",), "boundary_faces": ("F", 3), "face_owner": ("F",)}
+
+
+def read_npz(path: Path) -> dict:
+    """Every array of an ``.npz`` file, read now (a truncated or corrupt file is one error, naming it)."""
+    import zipfile
+
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return {k: z[k] for k in z.files}
+    except FileNotFoundError:
+        raise
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError) as e:
+        raise WitherInputError(f"cannot read {path} ({type(e).__name__}: {e}); is it truncated? write it again (wither simulate)") from None
+
+
+def check_frames(frames: dict, path: Path) -> None:
+    """Refuse a ``frames.npz`` without the arrays `FRAME_ARRAYS` names, in their shapes, with node
+    ids in range."""
+    missing = [k for k in FRAME_ARRAYS if k not in frames]
+    if missing:
+        raise WitherInputError(f"{path}: lacks {', '.join(missing)}; not a frames file of wither simulate")
+    dims: dict = {}
+    for k, shape in FRAME_ARRAYS.items():
+        a = frames[k]
+        ok = a.ndim == len(shape) and a.dtype.kind in "iuf"
+        for d, n in zip(shape, a.shape if ok else ()):
+            if isinstance(d, int):
+                ok = ok and n == d
+            else:
+                ok = ok and dims.setdefault(d, n) == n
+        if not ok:
+            raise WitherInputError(f"{path}: {k} has shape {a.shape} ({a.dtype}), expected ({', '.join(map(str, shape))}) "
+                                   f"with {', '.join(f'{d}={n}' for d, n in dims.items())}")
+    if dims["R"] < 1 or dims["T"] < 1:
+        raise WitherInputError(f"{path}: holds no rows or no tets")
+    for k in ("tets", "boundary_faces"):
+        ids = frames[k]
+        if ids.dtype.kind not in "iu" or ids.min() < 0 or ids.max() >= dims["N"]:
+            raise WitherInputError(f"{path}: {k} refers to nodes outside 0..{dims['N'] - 1}")
+
+
 def load_run(run_dir: str | Path) -> dict:
     """Read a run folder written by `write_run`.
 
     Returns:
         dict with ``summary`` (dict), ``curve`` (columns), ``frames`` (arrays) and
         ``shell`` (the arrays of ``skin_shell.npz``, or None for a texture skin).
+
+    Raises:
+        WitherInputError: a missing folder or file, or one that cannot be read (truncated,
+            corrupt, lacking a column or an array, arrays of inconsistent shapes), naming it.
     """
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
-        raise WitherInputError(f"run folder not found: {run_dir}")
+        raise WitherInputError(f"run folder not found: {run_dir}" if not run_dir.exists() else f"{run_dir} is not a folder; give a run folder of wither simulate")
     try:
         summary = json.loads((run_dir / "summary.json").read_text())
-        frames = dict(np.load(run_dir / "frames.npz"))
+        frames = read_npz(run_dir / "frames.npz")
         with open(run_dir / "curve.csv") as f:
             rows = list(csv.DictReader(f))
     except FileNotFoundError as e:
         raise WitherInputError(f"{run_dir} is not a complete run folder (missing {Path(e.filename).name}); make one with wither simulate") from None
     except (OSError, ValueError) as e:
         raise WitherInputError(f"cannot read run folder {run_dir}: {e}") from None
-    curve = {c: np.array([float(r[c]) for r in rows]) for c in CURVE_COLUMNS}
+    if not isinstance(summary, dict) or not all(isinstance(summary.get(k, {}), dict) for k in ("mesh", "skin")):
+        raise WitherInputError(f"{run_dir / 'summary.json'}: expected a JSON object (with objects for mesh and skin) as wither simulate writes")
+    check_frames(frames, run_dir / "frames.npz")
+    try:
+        curve = {c: np.array([float(r[c]) for r in rows]) for c in CURVE_COLUMNS}
+    except (KeyError, TypeError, ValueError) as e:
+        raise WitherInputError(f"{run_dir / 'curve.csv'}: a missing column or a non-numeric cell ({type(e).__name__}: {e})") from None
     shell = None
     if (run_dir / "skin_shell.npz").is_file():
-        try:
-            shell = dict(np.load(run_dir / "skin_shell.npz"))
-        except (OSError, ValueError) as e:
-            raise WitherInputError(f"cannot read {run_dir / 'skin_shell.npz'}: {e}") from None
+        shell = read_npz(run_dir / "skin_shell.npz")
     return {"summary": summary, "curve": curve, "frames": frames, "shell": shell}

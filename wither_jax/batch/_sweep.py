@@ -32,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._bounds import MAX_STEPS, steps_to_reach
 from .._errors import WitherInputError
 from .._toml_files import read_toml
 from .._fruits import Fruit, load_fruit
@@ -256,8 +257,11 @@ def parse_sweep(table: dict, base_dir: str | Path = ".") -> Sweep:
         raise WitherInputError("give either days or steps, not both")
     if "steps" in table:
         n_steps = _number("steps", table["steps"], integer=True, positive=True)
+        if n_steps > MAX_STEPS:
+            raise WitherInputError(f"steps must be at most {MAX_STEPS} (what a run holds), got {n_steps}")
     else:
         days = _number("days", table.get("days", 30.0), positive=True)
+        steps_to_reach(days * SECONDS_PER_DAY, dt, "days")
         n_steps = max(1, round(days * SECONDS_PER_DAY / dt))
     save_every = _number("save_every", table.get("save_every", max(1, n_steps // 30)), integer=True, positive=True)
     chunk = table.get("chunk")
