@@ -314,6 +314,7 @@ def read_board(path) -> BoardSpec:
     if not isinstance(data["dictionary"], str):
         raise WitherInputError(f"{path}: dictionary must be a string, got {data['dictionary']!r}")
     try:
+        check_board_fields(**{k: data[k] for k in _KEYS})  # before the dataclass: a string is said as such
         return BoardSpec(**{k: data[k] for k in _KEYS})
     except WitherInputError as e:
         raise WitherInputError(f"{path}: {e}") from None

@@ -140,7 +140,18 @@ def fruit_from_flags(args):
 
 
 def check_mesh_flags(args, mesh) -> None:
-    """Refuse ``--size``/``--edge-length``/``--core`` for a TetGen mesh (used as it is), before loading it."""
+    """The mesh flags' numbers, and ``--size``/``--edge-length``/``--core`` refused for a TetGen mesh
+    (used as it is) or without one (``mesh`` None: the embedded apple), before loading it."""
+    for name in ("size", "edge_length", "scale"):
+        v = getattr(args, name)
+        if v is not None and not (math.isfinite(v) and v > 0):
+            raise WitherInputError(f"--{name.replace('_', '-')} must be a positive number, got {v}")
+    if args.size is not None and args.scale is not None:
+        raise WitherInputError("give --scale or --size, not both")
+    if mesh is None:
+        if args.size is not None or args.edge_length is not None or args.core is not None:
+            raise WitherInputError("--size, --edge-length and --core need a surface --mesh")
+        return
     if Path(mesh).suffix.lower() in (".node", ".ele", ".face", "") and (
             args.size is not None or args.edge_length is not None or args.core is not None):
         raise WitherInputError("--size, --edge-length and --core apply to surface meshes, not to TetGen files")
@@ -150,20 +161,12 @@ def check_run_flags(args):
     """The shared flags' checks that need no mesh (the fruit, the mesh flags, the physical
     parameters), before any work; returns the `Fruit` and the physical flags given."""
     fruit = fruit_from_flags(args)
-    for name in ("size", "edge_length", "scale"):
-        v = getattr(args, name)
-        if v is not None and not (math.isfinite(v) and v > 0):
-            raise WitherInputError(f"--{name.replace('_', '-')} must be a positive number, got {v}")
     physical = {n: getattr(args, n) for n, row in PARAMETERS.items() if row.flag is not None}
     try:
         check_parameters({n: v for n, v in physical.items() if v is not None}, args.mode)  # before any mesh is loaded
     except ParameterError as e:
         raise flag_error(e) from None
-    if args.mesh is None:
-        if args.size is not None or args.edge_length is not None or args.core is not None:
-            raise WitherInputError("--size, --edge-length and --core need a surface --mesh")
-    else:
-        check_mesh_flags(args, args.mesh)
+    check_mesh_flags(args, args.mesh)
     return fruit, physical
 
 

@@ -65,7 +65,10 @@ def load_model(
         material = mesh.material
         if not set(material.tolist()) <= {0, 1}:
             material = (material != material.min()).astype(int)
-        return Model.from_arrays(nodes, mesh.tets, material)
+        try:
+            return Model.from_arrays(nodes, mesh.tets, material)
+        except WitherInputError as e:
+            raise WitherInputError(f"{path}: {e}") from None
     if suffix in (".obj", ".ply", ".stl", ".off"):
         from ._meshing import tetrahedralize_cached
 

@@ -82,25 +82,33 @@ def load_surface(path: str | os.PathLike, *, scale: float | None = None, size: f
     if not isinstance(raw, trimesh.Trimesh) or len(raw.faces) == 0:
         raise WitherInputError(f"{path}: no triangles found; " + (_obj_problem(path) or "is it a surface mesh (OBJ with 'f' lines)?"))
     vertices = np.asarray(raw.vertices, dtype=np.float64)
+    faces = np.asarray(raw.faces)
+    if faces.min() < 0 or faces.max() >= len(vertices):  # an unprocessed load does not check them
+        wrong = faces.max() if faces.max() >= len(vertices) else faces.min()
+        raise WitherInputError(f"{path}: a face refers to vertex {wrong + 1}, but the file has {len(vertices)} vertices; is it damaged or cut short?")
     bad = np.flatnonzero(~np.all(np.isfinite(vertices), axis=1))
     if bad.size:
         raise WitherInputError(f"{path}: vertex coordinates contain NaN or infinity (vertex {bad[0] + 1}"
                                + (f" and {bad.size - 1} more)" if bad.size > 1 else ")"))
-    used = vertices[np.unique(raw.faces)]
+    used = vertices[np.unique(faces)]
     extent = float(np.ptp(used, axis=0).max())
+    if not extent > 0:
+        raise WitherInputError(f"{path}: every vertex is at one point; not a surface")
     if size is not None:
-        if not extent > 0:
-            raise WitherInputError(f"{path}: every vertex is at one point; nothing to rescale to a size")
         scale = float(size) / extent
     if scale is not None:
         vertices = vertices * float(scale)
         extent *= float(scale)
+    reach = float(np.abs(vertices).max())
+    if reach > 1e9:  # merging rounds coordinates to multiples of trimesh.tol.merge in int64: 1e9 m is far inside that
+        raise WitherInputError(f"{path}: coordinates reach {reach:.3g} m, beyond any fruit (and what merging its seams can hold); "
+                               "in other units? rescale it (--scale, or --size in metres)")
     # Seams split vertices by UV/normal: merging (trimesh's tolerance) joins them; a mesh so
     # small that distinct vertices are that close would collapse.
     if extent < 1e4 * trimesh.tol.merge:
         raise WitherInputError(f"{path}: the mesh is {extent:.3g} m across, too small to mesh as it is (vertices closer than "
                                f"{trimesh.tol.merge:g} merge); in other units? rescale it (--scale, or --size in metres)")
-    mesh = trimesh.Trimesh(vertices, np.asarray(raw.faces), process=True)
+    mesh = trimesh.Trimesh(vertices, faces, process=True)
     return _checked(mesh, str(path), truncated=_ends_mid_line(path))
 
 

@@ -162,19 +162,19 @@ def write_run(out: Path, model: Model, curve: Curve, summary: dict, shell=None) 
 
 
 #: The arrays of ``frames.npz`` (`write_run`) and the shape each must have: R rows, N nodes, T tets, F faces.
-FRAME_ARRAYS = {"step": ("R",), "time_s": ("R",), "positions": ("R", "N", 3), "phi": ("R", "T"), "rest_nodes": ("N", 3),
-                "tets": ("T", 4), "material": ("T",), "boundary_faces": ("F", 3), "face_owner": ("F",)}
+FRAME_ARRAYS = {"rest_nodes": ("N", 3), "tets": ("T", 4), "material": ("T",), "boundary_faces": ("F", 3), "face_owner": ("F",),
+                "step": ("R",), "time_s": ("R",), "positions": ("R", "N", 3), "phi": ("R", "T")}
 
 
 def read_npz(path: Path) -> dict:
     """Every array of an ``.npz`` file, read now (a truncated or corrupt file is one error, naming it)."""
+    import io
     import zipfile
 
+    data = path.read_bytes()  # bytes: a file that fails to load leaves no handle open
     try:
-        with np.load(path, allow_pickle=False) as z:
+        with np.load(io.BytesIO(data), allow_pickle=False) as z:
             return {k: z[k] for k in z.files}
-    except FileNotFoundError:
-        raise
     except (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError) as e:
         raise WitherInputError(f"cannot read {path} ({type(e).__name__}: {e}); is it truncated? write it again (wither simulate)") from None
 
@@ -220,7 +220,10 @@ def load_run(run_dir: str | Path) -> dict:
     if not run_dir.is_dir():
         raise WitherInputError(f"run folder not found: {run_dir}" if not run_dir.exists() else f"{run_dir} is not a folder; give a run folder of wither simulate")
     try:
-        summary = json.loads((run_dir / "summary.json").read_text())
+        try:
+            summary = json.loads((run_dir / "summary.json").read_text())
+        except ValueError as e:  # JSON and UTF-8 errors
+            raise WitherInputError(f"{run_dir / 'summary.json'}: not valid JSON ({e}); write the run again (wither simulate)") from None
         frames = read_npz(run_dir / "frames.npz")
         with open(run_dir / "curve.csv") as f:
             rows = list(csv.DictReader(f))

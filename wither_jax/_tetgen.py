@@ -61,7 +61,7 @@ class TetgenMesh:
         """``(T,)`` int64 material id per tet (column 0 of the attributes, else 0)."""
         if self.tet_attributes.shape[1] == 0:
             return np.zeros(len(self.tets), dtype=np.int64)
-        return np.rint(self.tet_attributes[:, 0]).astype(np.int64)
+        return _as_ints(np.rint(self.tet_attributes[:, 0]))
 
 
 # ---------------------------------------------------------------- reading
@@ -148,8 +148,15 @@ def _is_float(tok: str) -> bool:
     return True
 
 
+def _as_ints(values: np.ndarray) -> np.ndarray:
+    """``values`` as int64 where each is a whole number int64 holds; -1 and a mismatch elsewhere
+    (no cast of NaN or 1e300, which NumPy warns about and turns into garbage)."""
+    whole = np.isfinite(values) & (np.abs(values) < 2.0**62)
+    return np.where(whole, np.where(whole, values, 0).astype(np.int64), -1)
+
+
 def _ids(path: Path, body, column: np.ndarray, what: str) -> np.ndarray:
-    ids = column.astype(np.int64)
+    ids = _as_ints(column)
     bad = np.flatnonzero(ids != column)
     if bad.size:
         raise WitherInputError(f"{path}:{body[bad[0]][0]}: {what} id is not an integer")
@@ -158,7 +165,7 @@ def _ids(path: Path, body, column: np.ndarray, what: str) -> np.ndarray:
 
 def _check_refs(path: Path, body, refs: np.ndarray, base: int, n_nodes: int, what: str):
     """Node references must be integers inside ``[base, base + n_nodes)``."""
-    as_int = refs.astype(np.int64)
+    as_int = _as_ints(refs)
     bad_rows = np.flatnonzero(np.any(as_int != refs, axis=1))
     if bad_rows.size:
         raise WitherInputError(
@@ -224,7 +231,7 @@ def _read_node(path: Path):
     table = table[order]
     nodes = np.ascontiguousarray(table[:, 1:4])
     attrs = np.ascontiguousarray(table[:, 4 : 4 + n_attr])
-    markers = table[:, 4 + n_attr].astype(np.int64) if n_mark else None
+    markers = _as_ints(table[:, 4 + n_attr]) if n_mark else None
     return nodes, attrs, markers, base
 
 
@@ -267,7 +274,7 @@ def _read_face(path: Path, base: int, n_nodes: int):
     ids = _ids(path, body, table[:, 0], "face")
     order = _check_unique(path, body, ids, "face")
     faces = _check_refs(path, body, table[:, 1:4], base, n_nodes, "face")
-    markers = table[order, 4].astype(np.int64) if n_mark else None
+    markers = _as_ints(table[order, 4]) if n_mark else None
     return faces[order], markers
 
 

@@ -301,6 +301,10 @@ def parse_sweep(table: dict, base_dir: str | Path = ".") -> Sweep:
     if mode != "physical" and "ks" in params:
         raise WitherInputError(f"parameters.ks only acts in physical mode; {mode} mode uses rate")
     axes = {n: _axis(n, params[n], method) for n in PARAMETERS if n in params}
+    # The count before the values are drawn (a 1e12-point grid must not be built to be refused).
+    planned = samples if method != "grid" else math.prod(len(a[1]) if a[0] != "range" else a[1][2] for a in axes.values())
+    if planned * len(names) > 10_000_000:
+        raise WitherInputError(f"sweep has {planned * len(names)} runs; split it into sweeps of at most 10 million")
     per_fruit = _expand(method, axes, samples, seed)
     r = len(next(iter(per_fruit.values()))) if per_fruit else 1
     n_runs = r * len(names)
