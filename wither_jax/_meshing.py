@@ -83,6 +83,8 @@ def load_surface(path: str | os.PathLike, *, scale: float | None = None, size: f
         raise WitherInputError(f"{path}: no triangles found; " + (_obj_problem(path) or "is it a surface mesh (OBJ with 'f' lines)?"))
     vertices = np.asarray(raw.vertices, dtype=np.float64)
     faces = np.asarray(raw.faces)
+    if vertices.ndim != 2 or vertices.shape[1] != 3 or faces.ndim != 2 or faces.shape[1] != 3:
+        raise WitherInputError(f"{path}: vertices are not x y z triples; " + (_obj_problem(path) or "is the file damaged or cut short?"))
     if faces.min() < 0 or faces.max() >= len(vertices):  # an unprocessed load does not check them
         wrong = faces.max() if faces.max() >= len(vertices) else faces.min()
         raise WitherInputError(f"{path}: a face refers to vertex {wrong + 1}, but the file has {len(vertices)} vertices; is it damaged or cut short?")
@@ -108,7 +110,10 @@ def load_surface(path: str | os.PathLike, *, scale: float | None = None, size: f
     if extent < 1e4 * trimesh.tol.merge:
         raise WitherInputError(f"{path}: the mesh is {extent:.3g} m across, too small to mesh as it is (vertices closer than "
                                f"{trimesh.tol.merge:g} merge); in other units? rescale it (--scale, or --size in metres)")
-    mesh = trimesh.Trimesh(vertices, faces, process=True)
+    try:
+        mesh = trimesh.Trimesh(vertices, faces, process=True)
+    except Exception as e:  # trimesh's merging raises many types on damaged input
+        raise WitherInputError(f"{path}: cannot process surface ({_obj_problem(path) or f'{type(e).__name__}: {e}'})") from None
     return _checked(mesh, str(path), truncated=_ends_mid_line(path))
 
 

@@ -124,14 +124,15 @@ def _table(path: Path, body, count: int, ncols: int, what: str, extra_ok: tuple[
         raise WitherInputError(
             f"{path}: {where}: header says {count} {what} but the file has {len(body)} rows"
         )
-    table = np.empty((count, ncols), dtype=np.float64)
-    for i, (lineno, tokens) in enumerate(body):
+    for lineno, tokens in body:  # before the table is made: a header's column count may be absurd
         n = len(tokens)
         if n != ncols and n - ncols not in extra_ok:
             raise WitherInputError(
                 f"{path}:{lineno}: expected {ncols} numbers per {what[:-1]} row "
                 f"(from the header), found {n}"
             )
+    table = np.empty((count, ncols), dtype=np.float64)
+    for i, (lineno, tokens) in enumerate(body):
         try:
             table[i] = [float(t) for t in tokens[:ncols]]
         except ValueError:
