@@ -554,6 +554,18 @@ def test_the_table_covers_every_command_and_file_kind():
 # ----------------------------------------------------------------- property tests of the readers
 
 
+#: The property tests of the readers: name -> (the check, its hypothesis strategies); each runs at
+#: both budgets (a fresh `given` each time: hypothesis settles a test's settings once).
+READERS = {}
+
+
+def reader(**strategies):
+    def register(check):
+        READERS[check.__name__[1:]] = (check, strategies)
+        return check
+    return register
+
+
 def _one_of_theirs(read, *args):
     """Call a reader: its result, or None when it refused with one `WitherInputError` line."""
     try:
@@ -567,7 +579,7 @@ NUMBERS = st.one_of(st.sampled_from(["0", "1", "-1", "2.5", "1e300", "-1e300", "
                     st.floats(allow_nan=True, allow_infinity=True).map(repr), st.integers(-10**20, 10**20).map(str))
 
 
-@given(header=st.lists(st.sampled_from(["time_days", "time_h", "time_s", "mass_g", "mass_kg", "volume_ml", "sigma", "sigma_g", "sigma_ml",
+@reader(header=st.lists(st.sampled_from(["time_days", "time_h", "time_s", "mass_g", "mass_kg", "volume_ml", "sigma", "sigma_g", "sigma_ml",
                                         "std", "note", "", "TIME_DAYS", " mass_g"]), min_size=0, max_size=4),
        rows=st.lists(st.lists(NUMBERS, min_size=0, max_size=5), max_size=6))
 def _curve_reader(tmp_path_factory, header, rows):
@@ -580,7 +592,7 @@ def _curve_reader(tmp_path_factory, header, rows):
         assert curve.n >= 2 and np.all(np.diff(curve.times_s) > 0) and np.all(curve.values > 0) and np.all(np.isfinite(curve.times_s))
 
 
-@given(rows=st.lists(st.tuples(st.sampled_from(["p0.jpg", "p1.jpg", "p2.jpg", "p3.jpg", "gone.jpg", "", "photos"]), NUMBERS), max_size=7),
+@reader(rows=st.lists(st.tuples(st.sampled_from(["p0.jpg", "p1.jpg", "p2.jpg", "p3.jpg", "gone.jpg", "", "photos"]), NUMBERS), max_size=7),
        header=st.sampled_from(["path,time_days", "time_days,path", "path", "path,time_days,extra", ""]))
 def _photo_table_reader(tmp_path_factory, rows, header):
     d = tmp_path_factory.mktemp("photos")
@@ -600,7 +612,7 @@ JSON_VALUES = st.recursive(st.one_of(st.none(), st.booleans(), st.integers(-10**
                            lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=8), inner, max_size=4), max_leaves=12)
 
 
-@given(edits=st.dictionaries(st.sampled_from(list(BOARD) + ["extra"]), JSON_VALUES | st.floats(1e-6, 1e3), max_size=3),
+@reader(edits=st.dictionaries(st.sampled_from(list(BOARD) + ["extra"]), JSON_VALUES | st.floats(1e-6, 1e3), max_size=3),
        drop=st.sets(st.sampled_from(list(BOARD)), max_size=2))
 def _board_reader(tmp_path_factory, edits, drop):
     doc = {k: v for k, v in {**BOARD, **edits}.items() if k not in drop}
@@ -613,7 +625,7 @@ def _board_reader(tmp_path_factory, edits, drop):
         assert PRINTED_SIZE_M[0] <= spec.marker_m < spec.square_m <= PRINTED_SIZE_M[1]
 
 
-@given(doc=st.one_of(JSON_VALUES, st.fixed_dictionaries({"cameras": st.lists(st.dictionaries(
+@reader(doc=st.one_of(JSON_VALUES, st.fixed_dictionaries({"cameras": st.lists(st.dictionaries(
     st.sampled_from(["name", "width", "height", "yfov", "pose", "znear", "zfar"]), JSON_VALUES | st.just(np.eye(4).tolist()), max_size=7), max_size=2),
     "observations": st.lists(st.dictionaries(st.sampled_from(["time_s", "camera", "mask"]),
                                              JSON_VALUES | st.sampled_from(["m.png", "c", 0.0, 1e300]), max_size=3), max_size=3)})))
@@ -651,7 +663,7 @@ def _spoil_text(text: str, data) -> str:
     return "".join(lines)
 
 
-@given(data=st.data())
+@reader(data=st.data())
 def _surface_reader(tmp_path_factory, data):
     from wither_jax._meshing import load_surface
 
@@ -662,7 +674,7 @@ def _surface_reader(tmp_path_factory, data):
         assert mesh.is_watertight and mesh.volume > 0 and mesh.body_count == 1 and np.all(np.isfinite(mesh.vertices))
 
 
-@given(suffix=st.sampled_from(["ply", "stl"]), cut=st.floats(0, 1), flip=st.lists(st.tuples(st.floats(0, 1), st.integers(0, 255)), max_size=4))
+@reader(suffix=st.sampled_from(["ply", "stl"]), cut=st.floats(0, 1), flip=st.lists(st.tuples(st.floats(0, 1), st.integers(0, 255)), max_size=4))
 def _binary_surface_readers(tmp_path_factory, suffix, cut, flip):
     from wither_jax._meshing import load_surface
 
@@ -679,7 +691,7 @@ def _binary_surface_readers(tmp_path_factory, suffix, cut, flip):
         assert mesh.is_watertight and mesh.volume > 0 and np.all(np.isfinite(mesh.vertices))
 
 
-@given(data=st.data(), which=st.sampled_from(["node", "ele"]))
+@reader(data=st.data(), which=st.sampled_from(["node", "ele"]))
 def _tetgen_reader(tmp_path_factory, data, which):
     import wither_jax as wj
 
@@ -692,7 +704,7 @@ def _tetgen_reader(tmp_path_factory, data, which):
         assert np.all(np.isfinite(model.rest_nodes)) and model.n_tets > 0
 
 
-@given(table=st.dictionaries(st.sampled_from(["method", "samples", "seed", "days", "steps", "dt", "save_every", "mode", "fruit", "chunk",
+@reader(table=st.dictionaries(st.sampled_from(["method", "samples", "seed", "days", "steps", "dt", "save_every", "mode", "fruit", "chunk",
                                               "dtype", "scale", "parameters", "phi_min"]),
                              JSON_VALUES | st.sampled_from(["lhs", "grid", "random", "apple", 1e300, 10**13, -1, 0.5,
                                                             {"ks": [1.0, 2.0]}, {"rh": {"min": 0.1, "max": 0.9, "num": 3}}]), max_size=5))
@@ -704,14 +716,12 @@ def _sweep_reader(tmp_path_factory, table):
         assert 1 <= sweep.n_steps <= 2**24 and sweep.n_runs >= 1
 
 
-READERS = {name[1:]: f for name, f in dict(globals()).items() if name.startswith("_") and hasattr(f, "hypothesis")}
-
-
 @pytest.mark.parametrize("budget", [BUDGET, pytest.param(BUDGET_SLOW, marks=pytest.mark.slow)])
 @pytest.mark.parametrize("reader", sorted(READERS))
 def test_reader_refuses_or_reads(reader, budget, tmp_path_factory):
     """Whatever the reader is given, it returns what the property checks or refuses in one line."""
-    settings(FUZZ, max_examples=budget)(READERS[reader])(tmp_path_factory)
+    check, strategies = READERS[reader]
+    settings(FUZZ, max_examples=budget)(given(**strategies)(check))(tmp_path_factory)
 
 
 def test_every_reader_is_fuzzed():
