@@ -128,7 +128,7 @@ def bench_size(frequency: int, reps: int, increment: float, solver: str, tol: fl
             return relax_with(SOLVERS[solver](), rest, fo, material, d, rs, max_steps=max_steps)
 
     # One energy + gradient evaluation, compiled (the arrays as arguments, as in relax).
-    fo = make_foundation(rest, v * (1 - eps))
+    fo = make_foundation(rest, v * (1 - eps), material=material)
     vg = jax.jit(jax.value_and_grad(lambda dd, r, fd, rs: shell_energy(r, fd, material, dd, rs)))
     d0 = jnp.asarray(np.random.default_rng(seed).normal(size=v.shape) * seed_h * material.thickness)
     jax.block_until_ready(vg(d0, rest, fo, rest_scale))
@@ -152,7 +152,7 @@ def bench_size(frequency: int, reps: int, increment: float, solver: str, tol: fl
     rows, warmup = [], []
     for k in range(warmup_rows + reps):
         eps *= 1.0 + increment
-        fo = make_foundation(rest, v * (1 - eps))
+        fo = make_foundation(rest, v * (1 - eps), material=material)
         jax.block_until_ready(fo)
         t, c = time.perf_counter(), time.process_time()
         if as_is:  # the lead's relax unchanged: until its own test or max_steps

@@ -87,7 +87,7 @@ def compute(frequency, ratios, substep, max_steps, first_steps, seed_h=1e-2, see
         steps, conv = 0, True
         for eps in sub:
             anchors = v * (1.0 - eps)
-            fo = make_foundation(rest, anchors)
+            fo = make_foundation(rest, anchors, material=material)
             d, info = relax(rest, fo, material, d, rest_scale, max_steps=first_steps if prev is None else max_steps)
             steps += int(info.steps)
             conv &= bool(info.converged)

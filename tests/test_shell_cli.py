@@ -17,13 +17,22 @@ def _wither(*args, cwd=None):
 
 
 @pytest.mark.parametrize("flags, message", [
-    (["--skin-thickness", "0"], "--skin-thickness must be a positive number"),
-    (["--skin-modulus", "-1e6"], "--skin-modulus must be a positive number"),
-    (["--flesh-modulus", "0"], "--flesh-modulus must be a positive number"),
-    (["--skin-poisson", "0.5"], "--skin-poisson must lie in (-1, 0.5)"),
-    (["--flesh-poisson", "-1"], "--flesh-poisson must lie in (-1, 0.5)"),
-    (["--skin-shrinkage", "1.5"], "--skin-shrinkage must lie in [0, 1]"),
+    (["--skin-thickness", "0"], "--skin-thickness must be positive, got 0"),
+    (["--skin-thickness", "1e3"], "--skin-thickness must be <= 0.01, got 1000"),  # a 1 km skin is absurd
+    (["--skin-modulus", "-1e6"], "--skin-modulus must be positive"),
+    (["--flesh-modulus", "0"], "--flesh-modulus must be positive"),
+    (["--skin-poisson", "0.5"], "--skin-poisson must be < 0.5"),
+    (["--flesh-poisson", "-1"], "--flesh-poisson must be > -1"),
+    (["--skin-shrinkage", "1.5"], "--skin-shrinkage must be <= 1"),
     (["--skin-edge", "1e-6"], "--skin-edge 1e-06 m needs ~"),
+    (["--turgor-pa", "-1"], "--turgor-pa must be positive"),
+    (["--turgor-pa", "1e300"], "--turgor-pa must be <= 5e+06"),
+    (["--cell-bulk-modulus-pa", "nan"], "--cell-bulk-modulus-pa must be a finite number"),
+    (["--wall-modulus-pa", "0"], "--wall-modulus-pa must be positive"),
+    (["--turgor-pa", "2e6"], "turgor_pa (2e+06) must be below cell_bulk_modulus_pa"),
+    (["--wall-modulus-pa", "5e5"], "wall_modulus_pa (500000) must not exceed flesh_modulus_pa"),
+    (["--skin-solver", "lbfgs"], "--skin-contact on needs --skin-solver newton"),
+    (["--skin-max-faces", "0"], "--skin-max-faces must lie in 1..400000"),
 ])
 def test_bad_shell_values_get_one_line_errors_before_compute(tmp_path, flags, message, capsys):
     # In this process (the command's `main`, as `python -m wither_cli` calls it; the exit status
@@ -40,6 +49,8 @@ def test_bad_shell_values_get_one_line_errors_before_compute(tmp_path, flags, me
 
 def test_shell_flags_without_the_shell_are_refused(tmp_path):
     r = _wither("simulate", "--skin-thickness", "1e-4", "--out", str(tmp_path / "run"))
+    assert r.returncode == 2 and "need --skin shell" in r.stderr
+    r = _wither("simulate", "--turgor-pa", "1e5", "--out", str(tmp_path / "run"))
     assert r.returncode == 2 and "need --skin shell" in r.stderr
 
 

@@ -32,7 +32,7 @@ def test_bending_of_a_wave_is_half_b_kappa_squared(kx, ky):
     length, width = strip.periods[0, 0], strip.periods[1, 1]
     k = np.array([2 * np.pi * kx / length, 2 * np.pi * ky / width])
     a = 1e-4
-    e = float(bending_energy(strip.rest, strip.foundation(0.0), FILM, _wave(strip, k, a)))
+    e = float(bending_energy(strip.rest, strip.foundation(0.0, FILM), FILM, _wave(strip, k, a)))
     continuum = 0.5 * FILM.theory.bending_stiffness * a**2 * np.linalg.norm(k) ** 4 * length * width / 2
     assert e == pytest.approx(continuum, rel=0.015)
 
@@ -43,7 +43,7 @@ def test_foundation_pushes_back_like_the_half_space_at_the_wrinkle_wavenumber():
     length, width = strip.periods[0, 0], strip.periods[1, 1]
     k = 2 * np.pi / length
     a = 1e-3 * FILM.thickness
-    e = float(foundation_energy(strip.rest, strip.foundation(0.0), FILM, _wave(strip, (k, 0.0), a)))
+    e = float(foundation_energy(strip.rest, strip.foundation(0.0, FILM), FILM, _wave(strip, (k, 0.0), a)))
     half_space = 0.5 * (th.flesh_bar * k / 2) * a**2 * length * width / 2
     assert e == pytest.approx(half_space, rel=5e-3)
 
@@ -53,7 +53,7 @@ def test_membrane_under_uniaxial_plane_strain_is_the_films():
     strip = flat_strip(1.0, 16, 8)
     eps = 0.01
     d = jnp.zeros((len(strip.vertices), 3))
-    e = float(membrane_energy(strip.rest, strip.foundation(eps), FILM, d, jnp.ones(len(strip.mesh.faces))))
+    e = float(membrane_energy(strip.rest, strip.foundation(eps, FILM), FILM, d, jnp.ones(len(strip.mesh.faces))))
     green = 0.5 * ((1 - eps) ** 2 - 1)
     assert e == pytest.approx(0.5 * th.skin_bar * FILM.thickness * green**2 * strip.periods[0, 0] * strip.periods[1, 1], rel=1e-10)
 
@@ -79,7 +79,7 @@ def test_amplitude_above_onset_follows_the_square_root_law(ratio):
     strip = flat_strip(th.wavelength_m, 24, 4)
     rng = np.random.default_rng(0)
     d0 = jnp.asarray(rng.normal(size=(len(strip.vertices), 3)) * 1e-3 * FILM.thickness)
-    d, info = relax(strip.rest, strip.foundation(ratio * th.onset_strain), FILM, d0, jnp.ones(len(strip.mesh.faces)))
+    d, info = relax(strip.rest, strip.foundation(ratio * th.onset_strain, FILM), FILM, d0, jnp.ones(len(strip.mesh.faces)))
     assert bool(info.converged) and float(info.energy) <= float(info.energy_start)
     z = np.asarray(d[:, 2])
     amplitude = 0.5 * (z.max() - z.min())
@@ -98,7 +98,7 @@ def test_wavelength_is_selected_from_noise_on_a_long_strip():
     strip = flat_strip(waves * th.wavelength_m, int(waves * 12), 4)
     rng = np.random.default_rng(1)
     d0 = jnp.asarray(rng.normal(size=(len(strip.vertices), 3)) * 1e-2 * FILM.thickness)
-    d, info = relax(strip.rest, strip.foundation(1.5 * th.onset_strain), FILM, d0, jnp.ones(len(strip.mesh.faces)),
+    d, info = relax(strip.rest, strip.foundation(1.5 * th.onset_strain, FILM), FILM, d0, jnp.ones(len(strip.mesh.faces)),
                     max_steps=20000)
     assert bool(info.converged)
     z = np.asarray(d[:, 2]).reshape(4, -1)

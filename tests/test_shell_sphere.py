@@ -50,7 +50,7 @@ def test_sphere_wrinkle_wavelength():
     eps = RATIO * eps_eq
     rest = ShellRest.build(ShellMesh.closed(f, len(v)), v)
     anchors = v * (1 - eps)
-    fo = make_foundation(rest, anchors)
+    fo = make_foundation(rest, anchors, material=mat)
     d0 = jnp.asarray(np.random.default_rng(1).normal(size=v.shape) * SEED * H)
     d, info = relax(rest, fo, mat, d0, jnp.ones(len(f)), max_steps=MAX_STEPS)
     d = np.asarray(d)

@@ -7,7 +7,7 @@ import time
 from pathlib import Path
 
 from wither_jax._errors import WitherInputError
-from wither_jax._parameter_table import PARAMETERS, ParameterError, check_parameters
+from wither_jax._parameter_table import PARAMETERS, SKIN_PARAMETERS, ParameterError, check_parameters
 from wither_jax._run_files import package_versions
 from ._output import atomic_output_dir, check_output_dir
 
@@ -69,46 +69,48 @@ def add_skin_arguments(p) -> None:
     p.add_argument("--skin", choices=("texture", "shell"), default="texture",
                    help="texture: the skin follows the flesh, wrinkles are a bump map (default); shell: a thin elastic "
                         "shell relaxed on the flesh at every saved row, so it buckles into wrinkles and folds")
-    p.add_argument("--skin-thickness", type=float, default=None, metavar="M", help="skin thickness h, m (default: the fruit's preset)")
-    p.add_argument("--skin-modulus", type=float, default=None, metavar="PA", help="skin Young's modulus, Pa (default: preset)")
-    p.add_argument("--flesh-modulus", type=float, default=None, metavar="PA", help="flesh Young's modulus, Pa (default: preset)")
-    p.add_argument("--skin-poisson", type=float, default=None, metavar="NU", help="skin Poisson ratio (default: preset)")
-    p.add_argument("--flesh-poisson", type=float, default=None, metavar="NU", help="flesh Poisson ratio (default: preset)")
-    p.add_argument("--skin-shrinkage", type=float, default=None, metavar="F",
-                   help="fraction of the flesh's surface shrink the skin follows; 0 = the skin keeps its rest area (default: preset)")
+    for row in SKIN_PARAMETERS.values():  # the mechanics: flag, help and bounds from the one table
+        p.add_argument(row.flag, type=float, default=None, metavar=row.units.upper() if row.units != "1" else "X",
+                       help=row.flag_help())
+    p.add_argument("--skin-solver", choices=("newton", "lbfgs"), default="newton",
+                   help="newton: Newton steps on the sparse Hessian, rows converged to force balance and stability "
+                        "(default); lbfgs: L-BFGS, for comparison")
+    p.add_argument("--skin-contact", choices=("on", "off"), default="on",
+                   help="on: the skin cannot pass through itself (IPC barrier and collision-free steps; default)")
     p.add_argument("--skin-edge", type=float, default=None, metavar="M",
                    help="skin mesh edge length, m (default: predicted wavelength / 8, capped at --skin-max-faces)")
     p.add_argument("--skin-max-faces", type=int, default=100_000, help="cap on the skin mesh's triangles (default: 100000)")
     p.add_argument("--skin-seed", type=int, default=0, help="seed of the symmetry-breaking perturbation (default: 0)")
 
 
-# The shell flags with a fruit preset: flag (as an attribute of args) -> the `Fruit` field.
-_SKIN_PRESETS = {"skin_thickness": "skin_thickness_m", "skin_modulus": "skin_modulus_pa", "skin_poisson": "skin_poisson",
-                 "flesh_modulus": "flesh_modulus_pa", "flesh_poisson": "flesh_poisson", "skin_shrinkage": "skin_shrinkage"}
+def _skin_flag_values(args) -> dict:
+    """The mechanics flags given, by `ShellSettings` field."""
+    return {name: getattr(args, row.flag[2:].replace("-", "_")) for name, row in SKIN_PARAMETERS.items()
+            if getattr(args, row.flag[2:].replace("-", "_")) is not None}
 
 
 def shell_settings(args, fruit):
     """`ShellSettings` from the flags and the fruit's preset (checked before any compute)."""
     from wither_jax.shell import ShellSettings
 
-    for flag in ("skin_thickness", "skin_modulus", "flesh_modulus", "skin_edge"):
-        v = getattr(args, flag)
-        if v is not None and not (math.isfinite(v) and v > 0):
-            raise WitherInputError(f"--{flag.replace('_', '-')} must be a positive number, got {v}")
-    for flag in ("skin_poisson", "flesh_poisson"):
-        v = getattr(args, flag)
-        if v is not None and not (-1.0 < v < 0.5):
-            raise WitherInputError(f"--{flag.replace('_', '-')} must lie in (-1, 0.5), got {v}")
-    if args.skin_shrinkage is not None and not (0.0 <= args.skin_shrinkage <= 1.0):
-        raise WitherInputError(f"--skin-shrinkage must lie in [0, 1], got {args.skin_shrinkage}")
-    missing = [f"--{flag.replace('_', '-')}" for flag, preset in _SKIN_PRESETS.items()
-               if getattr(args, flag) is None and getattr(fruit, preset, None) is None]
+    given = _skin_flag_values(args)
+    for name, value in given.items():
+        why = SKIN_PARAMETERS[name].problem(value)
+        if why is not None:
+            raise WitherInputError(f"{SKIN_PARAMETERS[name].flag} {why}")
+    if args.skin_edge is not None and not (math.isfinite(args.skin_edge) and 0 < args.skin_edge <= 0.05):
+        raise WitherInputError(f"--skin-edge must be a length in (0, 0.05] m, got {args.skin_edge}")
+    required = ("thickness_m", "skin_modulus_pa", "skin_poisson", "flesh_modulus_pa", "flesh_poisson", "skin_shrinkage")
+    missing = [SKIN_PARAMETERS[n].flag for n in required
+               if n not in given and getattr(fruit, "skin_" + n if n == "thickness_m" else n, None) is None]
     if missing:
         raise WitherInputError(f"fruit {fruit.name!r} has no skin preset for {', '.join(missing)}; give them as flags or in its fruits file")
-    return ShellSettings.from_fruit(fruit, thickness_m=args.skin_thickness, skin_modulus_pa=args.skin_modulus,
-                                    flesh_modulus_pa=args.flesh_modulus, skin_poisson=args.skin_poisson,
-                                    flesh_poisson=args.flesh_poisson, skin_shrinkage=args.skin_shrinkage,
-                                    edge_m=args.skin_edge, seed=args.skin_seed, max_faces=args.skin_max_faces)
+    if args.skin_solver == "lbfgs" and args.skin_contact == "on":
+        raise WitherInputError("--skin-contact on needs --skin-solver newton (give --skin-contact off with lbfgs)")
+    if not (1 <= args.skin_max_faces <= 400_000):
+        raise WitherInputError(f"--skin-max-faces must lie in 1..400000, got {args.skin_max_faces}")
+    return ShellSettings.from_fruit(fruit, **given, edge_m=args.skin_edge, seed=args.skin_seed, max_faces=args.skin_max_faces,
+                                    solver=args.skin_solver, contact=args.skin_contact == "on")
 
 
 def shell_surface(args, model):
@@ -287,9 +289,8 @@ def run(args) -> int:
         settings = shell_settings(args, fruit_from_flags(args))
         # The shell's energy is solved in float64 (the CLI is an application and may choose).
         jax.config.update("jax_enable_x64", True)
-    elif any(getattr(args, f) is not None for f in ("skin_thickness", "skin_modulus", "flesh_modulus", "skin_poisson",
-                                                     "flesh_poisson", "skin_shrinkage", "skin_edge")):
-        raise WitherInputError("the --skin-*/--flesh-* flags need --skin shell")
+    elif _skin_flag_values(args) or args.skin_edge is not None:
+        raise WitherInputError("the --skin-*/--flesh-*/--turgor-*/--cell-*/--wall-* flags need --skin shell")
     model, fruit, params = setup_run(args)
     check_rows_memory(model, n_steps, save_every)
     if args.skin == "shell":
@@ -307,7 +308,9 @@ def run(args) -> int:
     if args.skin == "shell":
         from wither_jax.shell import relax_run
 
+        mass = np.asarray(curve.observables.mass_kg, np.float64)
         shell = relax_run(model.rest_nodes, model.tets, np.asarray(curve.positions), surf_v, surf_f, settings,
+                          phi_rows=np.asarray(curve.phi), mass_loss_percent=100.0 * (1.0 - mass / mass[0]),
                           progress=not args.quiet, log=(lambda _m: None) if args.quiet else print)
         shell.summary["surface"] = surf_source
     wall = time.perf_counter() - t0
@@ -360,10 +363,14 @@ def run(args) -> int:
     )
     if shell is not None:
         sk = shell.summary
+        mm = (lambda v: "n/a (unconverged)" if v is None else f"{1e3 * v:.2f} mm")  # noqa: E731
+        solver = sk["solver"]
         print(f"skin shell: {sk['faces']} triangles, mismatch {100 * sk['mismatch_strain']:.1f} % "
-              f"(onset {100 * sk['predicted_onset_strain']:.2f} %), wavelength {1e3 * sk['wavelength_m']:.2f} mm "
-              f"(predicted {1e3 * sk['predicted_wavelength_m']:.2f} mm), amplitude {1e3 * sk['amplitude_m']:.3f} mm, "
-              f"{sk['solver']['iterations_total']} L-BFGS iterations, {sk['self_intersections']} self-intersections")
+              f"(onset {100 * sk['predicted_onset_strain']:.2f} %), wavelength {mm(sk['wavelength_m'])} "
+              f"(predicted {1e3 * sk['predicted_wavelength_m']:.2f} mm), amplitude {mm(sk['amplitude_m'])}, "
+              f"fold depth {mm(sk['fold_depth_m'])}, {solver['iterations_total']} {args.skin_solver} iterations, "
+              f"{'all rows converged' if solver['all_converged'] else 'NOT all rows converged'}, "
+              f"{sk['self_intersections']} self-intersections")
     print(f"wrote {out}/ (curve.csv, summary.json, frames.npz, surface_final.obj/.ply, curves.png"
           + (", skin_shell.npz)" if shell is not None else ")"))
     return 0

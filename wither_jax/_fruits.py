@@ -14,7 +14,8 @@ from ._toml_files import read_toml
 
 _KEYS = ("water_content", "ks", "density", "diameter_m")
 # Optional skin/flesh mechanics (all default to None).
-_POSITIVE = ("skin_thickness_m", "skin_modulus_pa", "flesh_modulus_pa")
+_POSITIVE = ("skin_thickness_m", "skin_modulus_pa", "flesh_modulus_pa", "turgor_pa", "cell_bulk_modulus_pa",
+             "wall_modulus_pa")
 _POISSON = ("skin_poisson", "flesh_poisson")
 _MECHANICS = _POSITIVE + _POISSON + ("skin_shrinkage",)
 _COLOUR_KEYS = {"fresh_lab", "fresh_source", "fresh_measured", "withered_lab", "withered_source", "withered_measured"}
@@ -38,6 +39,10 @@ class Fruit:
         flesh_poisson: flesh Poisson ratio, in (-1, 0.5) (None: not given).
         skin_shrinkage: fraction (0..1) of the flesh's surface shrink that the
             skin's rest size follows (None: not given).
+        turgor_pa: cell turgor P0 at harvest, Pa (None: the flesh keeps
+            ``flesh_modulus_pa`` whatever its water; `wither_jax._turgor`).
+        cell_bulk_modulus_pa: the cells' bulk elastic modulus ε_B, Pa.
+        wall_modulus_pa: Young's modulus of the flaccid flesh (no turgor), Pa.
         mechanics_source: where the mechanics numbers come from.
         colour_fresh_lab: mean CIE L*a*b* (D65) of the fresh skin, or None.
         colour_fresh_measured: True if ``colour_fresh_lab`` is a measurement (False: an estimate).
@@ -59,6 +64,9 @@ class Fruit:
     flesh_modulus_pa: float | None = None
     flesh_poisson: float | None = None
     skin_shrinkage: float | None = None
+    turgor_pa: float | None = None
+    cell_bulk_modulus_pa: float | None = None
+    wall_modulus_pa: float | None = None
     mechanics_source: str = ""
     colour_fresh_lab: tuple[float, float, float] | None = None
     colour_fresh_measured: bool = False
@@ -84,7 +92,7 @@ class Fruit:
         vals = (self.skin_thickness_m, self.skin_modulus_pa, self.skin_poisson, self.flesh_modulus_pa, self.flesh_poisson)
         if any(v is None for v in vals):
             return None
-        from .shell._theory import BucklingTheory
+        from ._buckling import BucklingTheory
 
         theory = BucklingTheory(*vals)
         return theory.wavelength_m, theory.onset_strain
@@ -156,6 +164,14 @@ def _parse(table: dict, origin: str) -> dict[str, Fruit]:
             if k == "skin_shrinkage" and not 0.0 <= v <= 1.0:
                 raise WitherInputError(f"{origin}: [{name}].{k} must be in [0, 1], got {v!r}")
             values[k] = float(v)
+        turgor_keys = ("turgor_pa", "cell_bulk_modulus_pa", "wall_modulus_pa")
+        given = [k for k in turgor_keys if k in values]
+        if given and len(given) < 3:
+            raise WitherInputError(f"{origin}: [{name}] gives {', '.join(given)} but not all of {', '.join(turgor_keys)}")
+        if given and not values["turgor_pa"] < values["cell_bulk_modulus_pa"]:
+            raise WitherInputError(f"{origin}: [{name}].turgor_pa must be below cell_bulk_modulus_pa (else turgor never falls to zero)")
+        if given and "flesh_modulus_pa" in values and not values["wall_modulus_pa"] <= values["flesh_modulus_pa"]:
+            raise WitherInputError(f"{origin}: [{name}].wall_modulus_pa must not exceed flesh_modulus_pa (the modulus at full turgor)")
         if "mechanics_source" in entry:
             values["mechanics_source"] = str(entry["mechanics_source"])
         if "colour" in entry:

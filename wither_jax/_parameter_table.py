@@ -247,3 +247,41 @@ def check_parameters(values: dict, mode: str = "physical") -> dict[str, float]:
     if mode != "physical" and "rate" in out and "dt" in out and out["rate"] * out["dt"] >= 1.0:
         raise ParameterError(("rate", "dt"), f"must be below 1 (got {out['rate'] * out['dt']:g}); use a smaller time step")
     return out
+
+
+def _skin_row(name, flag, units, lower, upper, *, help, source, lower_open=True, upper_open=False) -> Parameter:
+    return Parameter(name=name, units=units, default=None, default_text="the fruit's preset", lower=lower, upper=upper,
+                     lower_open=lower_open, upper_open=upper_open, log=False, modes=_ALL, help=help, source=source,
+                     flag=flag)
+
+
+_ABSURD = "refused past it as absurd for a fruit (not a physical limit)"
+
+#: The skin shell's and the flesh's mechanics (`wither_jax.shell.ShellSettings` field -> `Parameter`):
+#: the ``wither simulate --skin shell`` flags, their checks and help. Defaults are per fruit
+#: (``fruits.toml``; docs/fruit_presets.md, docs/turgor.md).
+SKIN_PARAMETERS: dict[str, Parameter] = {
+    p.name: p
+    for p in (
+        _skin_row("thickness_m", "--skin-thickness", "m", 0.0, 0.01, help="load-bearing skin thickness h",
+                  source=f"a fruit skin is tens of um to a few mm thick; 1 cm is {_ABSURD}"),
+        _skin_row("skin_modulus_pa", "--skin-modulus", "Pa", 0.0, 1e10, help="skin Young's modulus",
+                  source=f"fruit skins: MPa to tens of MPa; 10 GPa is {_ABSURD}"),
+        _skin_row("skin_poisson", "--skin-poisson", "1", -1.0, 0.5, upper_open=True, help="skin Poisson ratio",
+                  source="isotropic elasticity"),
+        _skin_row("flesh_modulus_pa", "--flesh-modulus", "Pa", 0.0, 1e9,
+                  help="flesh Young's modulus at full turgor (at harvest)", source=f"fruit flesh: kPa to MPa; 1 GPa is {_ABSURD}"),
+        _skin_row("flesh_poisson", "--flesh-poisson", "1", -1.0, 0.5, upper_open=True, help="flesh Poisson ratio",
+                  source="isotropic elasticity"),
+        _skin_row("skin_shrinkage", "--skin-shrinkage", "1", 0.0, 1.0, lower_open=False,
+                  help="fraction of the flesh's surface shrink the skin's rest size follows (0: it keeps its area)",
+                  source="definition"),
+        _skin_row("turgor_pa", "--turgor-pa", "Pa", 0.0, 5e6, help="cell turgor P0 at harvest",
+                  source=f"plant cells: 0.1-1 MPa, guard cells up to ~5 MPa; past that {_ABSURD}"),
+        _skin_row("cell_bulk_modulus_pa", "--cell-bulk-modulus-pa", "Pa", 0.0, 1e8,
+                  help="the cells' bulk elastic modulus (with P0 it sets the turgor-loss point 1 - P0/eps_B)",
+                  source=f"parenchyma: a few MPa, stiff cells tens of MPa; 100 MPa is {_ABSURD}"),
+        _skin_row("wall_modulus_pa", "--wall-modulus-pa", "Pa", 0.0, 1e9,
+                  help="Young's modulus of the flaccid flesh (no turgor)", source=f"below the turgid flesh's; 1 GPa is {_ABSURD}"),
+    )
+}

@@ -17,4 +17,4 @@ from ._mesh import ShellMesh as ShellMesh, hinge_table as hinge_table, periodic_
 from ._relax import RelaxInfo as RelaxInfo, relax as relax, relax_until_stationary as relax_until_stationary
 from ._skin_shell import MAX_FACES as MAX_FACES, ShellRun as ShellRun, ShellSettings as ShellSettings
 from ._skin_shell import estimated_faces as estimated_faces, refine_surface as refine_surface, relax_run as relax_run
-from ._theory import BucklingTheory as BucklingTheory, plane_strain_modulus as plane_strain_modulus
+from .._buckling import BucklingTheory as BucklingTheory, plane_strain_modulus as plane_strain_modulus

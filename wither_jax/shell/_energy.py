@@ -16,20 +16,29 @@ numbers and the solve keeps its precision in float32 too.
   normals gives half that: the piecewise-linear surface also kinks across edges
   parallel to the wave.) Its Gaussian-curvature part integrates to a constant
   on a closed skin.
+* Volume (a closed skin): ½ (K_b/V) ΔV², the flesh's cells resisting a change of
+  the volume the skin encloses (a rank-one term: the Newton solver adds it by
+  Sherman–Morrison, not into the sparse pattern).
 * Foundation (per vertex and triangle of the flesh surface): Winkler springs
   ½ K |d|² per area plus a Pasternak shear layer ½ G |∇d|², K and G from
-  `BucklingTheory` (the half-space's tangent at the wrinkle wavenumber).
+  `BucklingTheory` (the half-space's tangent at the wrinkle wavenumber) of the
+  flesh under each vertex (`bed_stiffness`: a softened flesh is a softer bed).
+
+Each term is a sum of an element energy (`membrane_element`, `hinge_element`,
+`shear_element`, and the springs per vertex): the Newton solver's Hessians are
+those functions' own (`jax.hessian`), not a second copy of the physics.
 """
 
 from __future__ import annotations
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, Int
 
 from ._mesh import ShellMesh
-from ._theory import BucklingTheory
+from .._buckling import BucklingTheory
 
 
 class ShellRest(eqx.Module):
@@ -70,7 +79,7 @@ class ShellRest(eqx.Module):
 
 
 class Foundation(eqx.Module):
-    """The flesh surface the skin lies on, for one relaxation.
+    """The flesh surface the skin lies on, and how stiffly it holds the skin, for one relaxation.
 
     Attributes:
         anchors: (V, 3) flesh-surface point under each skin vertex.
@@ -79,6 +88,11 @@ class Foundation(eqx.Module):
         area: (F,) anchor triangle areas.
         vertex_area: (V,) a third of the areas of the anchor triangles at each vertex.
         normals: (V, 3) unit normals of the anchor surface (area-weighted).
+        winkler: (V,) the bed's springs K at each vertex, Pa/m (`BucklingTheory.winkler_stiffness`
+            of the flesh under it).
+        shear: (F,) the bed's shear layer G on each face, N/m (the mean of its vertices').
+        volume_stiffness: K_b / V, Pa/m³: the flesh's resistance to a change of the
+            volume the skin encloses (0: none, as on a periodic patch).
     """
 
     anchors: Float[Array, "V 3"]
@@ -87,10 +101,48 @@ class Foundation(eqx.Module):
     area: Float[Array, " F"]
     vertex_area: Float[Array, " V"]
     normals: Float[Array, "V 3"]
+    winkler: Float[Array, " V"]
+    shear: Float[Array, " F"]
+    volume_stiffness: Float[Array, ""]
+
+    @property
+    def volume_weights(self) -> Float[Array, "V 3"]:
+        """(V, 3) A_v n_v: the volume the skin encloses changes by Σ A_v n_v · d_v."""
+        return self.vertex_area[:, None] * self.normals
+
+    @property
+    def push_back(self) -> Float[Array, " V"]:
+        """(V,) the force, N, with which the flesh resists a one-metre dent at each vertex (2 K A_v = ½ Ē_f k A_v)."""
+        return 2.0 * self.winkler * self.vertex_area
 
 
-def make_foundation(rest: ShellRest, anchors, periods=None) -> Foundation:
-    """The `Foundation` of anchor positions ``anchors`` (V, 3) (and ``periods`` (2, 3))."""
+def bed_stiffness(material: "ShellMaterial", flesh_modulus=None):
+    """The Pasternak bed's ``(K, G)`` for the skin of ``material`` on flesh of Young's modulus ``flesh_modulus``.
+
+    ``flesh_modulus`` (V,) per vertex, Pa, or None (the material's own): each
+    vertex's bed is the half-space's tangent at its own wrinkle wavenumber
+    k = (Ē_f / 4B)^(1/3), so K = Ē_f k / 4 and G = Ē_f / (4 k) (`BucklingTheory`).
+    Differentiable in ``flesh_modulus``.
+    """
+    th = material.theory
+    if flesh_modulus is None:
+        return jnp.asarray(th.winkler_stiffness), jnp.asarray(th.pasternak_shear)
+    e_bar = jnp.asarray(flesh_modulus) / (1.0 - material.flesh_poisson**2)
+    k = (e_bar / (4.0 * th.bending_stiffness)) ** (1.0 / 3.0)
+    return 0.25 * e_bar * k, 0.25 * e_bar / k
+
+
+def make_foundation(rest: ShellRest, anchors, periods=None, *, material: "ShellMaterial", flesh_modulus=None,
+                    bulk_modulus=None) -> Foundation:
+    """The `Foundation` of anchor positions ``anchors`` (V, 3) (and ``periods`` (2, 3)).
+
+    ``flesh_modulus``: (V,) Young's modulus of the flesh under each vertex, Pa
+    (None: ``material.flesh_modulus`` everywhere); see `bed_stiffness`.
+    ``bulk_modulus``: the flesh's volumetric stiffness K_b, Pa, on a closed skin:
+    the skin cannot lift off the flesh as a whole without changing the volume of
+    the flesh's cells (whose water sets it), which costs ½ K_b ΔV² / V, V the
+    volume the anchors enclose (None: no such term, as on an open or periodic patch).
+    """
     anchors = jnp.asarray(anchors, rest.area.dtype)
     periods = jnp.zeros((2, 3), anchors.dtype) if periods is None else jnp.asarray(periods, anchors.dtype)
     corners = anchors[rest.faces] + rest.face_wrap @ periods
@@ -99,7 +151,16 @@ def make_foundation(rest: ShellRest, anchors, periods=None) -> Foundation:
     face_n = jnp.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
     n = jnp.zeros_like(anchors).at[rest.faces.reshape(-1)].add(jnp.repeat(face_n, 3, axis=0))
     n = n / jnp.linalg.norm(n, axis=-1, keepdims=True)
-    return Foundation(anchors, periods, inv_metric, area, vertex_area, n)
+    k, g = bed_stiffness(material, None if flesh_modulus is None else jnp.asarray(flesh_modulus, anchors.dtype))
+    v = anchors.shape[0]
+    winkler = jnp.broadcast_to(jnp.asarray(k, anchors.dtype), (v,))
+    shear = jnp.broadcast_to(jnp.asarray(g, anchors.dtype), (v,))[rest.faces].mean(-1)
+    if bulk_modulus is None:
+        volume_stiffness = jnp.zeros((), anchors.dtype)
+    else:
+        volume = jnp.sum(jnp.einsum("fi,fi->f", corners[:, 0], jnp.cross(corners[:, 1], corners[:, 2]))) / 6.0
+        volume_stiffness = jnp.asarray(bulk_modulus, anchors.dtype) / volume
+    return Foundation(anchors, periods, inv_metric, area, vertex_area, n, winkler, shear, volume_stiffness)
 
 
 class ShellMaterial(eqx.Module):
@@ -145,45 +206,77 @@ def _dihedral(hc, xp):
     return xp.arctan2(s, c)
 
 
+# Element energies: each term of the shell energy is a sum of one of these over its elements, so
+# the total (`shell_energy`) and the per-element Hessians of the Newton solver (`_newton`) are the
+# same functions.
+
+def membrane_element(c, inv_metric, area, scale, lame_h) -> Float[Array, ""]:
+    """StVK membrane energy of one face, J: corners ``c`` (3, 3) now, rest ``inv_metric`` (2, 2) and
+    ``area``, rest-length factor ``scale``, ``lame_h`` = (α h, β h)."""
+    e1, e2 = c[1] - c[0], c[2] - c[0]
+    a = jnp.stack([jnp.stack([e1 @ e1, e1 @ e2]), jnp.stack([e1 @ e2, e2 @ e2])])
+    s2 = scale * scale
+    strain = 0.5 * (inv_metric @ a / s2 - jnp.eye(2, dtype=c.dtype))
+    tr = strain[0, 0] + strain[1, 1]
+    return area * s2 * (0.5 * lame_h[0] * tr * tr + lame_h[1] * jnp.sum(strain * strain.T))
+
+
+def hinge_element(c, weight, rest_angle, bending) -> Float[Array, ""]:
+    """Bending energy of one hinge [i, j, k, l], J: corners ``c`` (4, 3), ``weight`` |ē|²/Ā_e, rest angle θ̄, B."""
+    dtheta = _dihedral(c[None], jnp)[0] - rest_angle
+    return 0.5 * bending * weight * dtheta * dtheta
+
+
+def shear_element(dd, inv_metric, area, shear) -> Float[Array, ""]:
+    """Pasternak shear-layer energy of one face, J: ½ G A |∇d|² of its corners' displacements ``dd`` (3, 3)."""
+    g1, g2 = dd[1] - dd[0], dd[2] - dd[0]
+    m = inv_metric
+    return 0.5 * shear * area * jnp.sum(m[0, 0] * g1 * g1 + 2.0 * m[0, 1] * g1 * g2 + m[1, 1] * g2 * g2)
+
+
+def lame_h(material: ShellMaterial):
+    """(α h, β h) of the skin's StVK membrane, N/m."""
+    e, nu, h = material.skin_modulus, material.skin_poisson, material.thickness
+    return jnp.asarray([h * e * nu / (1.0 - nu * nu), h * e / (2.0 * (1.0 + nu))])
+
+
+def face_corners(rest: ShellRest, foundation: Foundation, d):
+    """(F, 3, 3) the skin's face corners at displacement ``d``."""
+    return foundation.anchors[rest.faces] + rest.face_wrap @ foundation.periods + d[rest.faces]
+
+
+def hinge_corners(rest: ShellRest, foundation: Foundation, d):
+    """(H, 4, 3) the skin's hinge corners at displacement ``d``."""
+    return foundation.anchors[rest.hinges] + rest.hinge_wrap @ foundation.periods + d[rest.hinges]
+
+
 def membrane_energy(rest: ShellRest, foundation: Foundation, material: ShellMaterial, d, rest_scale) -> Float[Array, ""]:
     """StVK membrane energy, J. ``rest_scale`` (F,) multiplies each face's rest lengths."""
-    corners = foundation.anchors[rest.faces] + rest.face_wrap @ foundation.periods
-    e1 = corners[:, 1] - corners[:, 0] + d[rest.faces[:, 1]] - d[rest.faces[:, 0]]
-    e2 = corners[:, 2] - corners[:, 0] + d[rest.faces[:, 2]] - d[rest.faces[:, 0]]
-    a = jnp.stack([jnp.stack([(e1 * e1).sum(-1), (e1 * e2).sum(-1)], -1),
-                   jnp.stack([(e1 * e2).sum(-1), (e2 * e2).sum(-1)], -1)], -2)
-    s2 = rest_scale * rest_scale
-    strain = 0.5 * (jnp.einsum("fij,fjk->fik", rest.inv_metric, a) / s2[:, None, None] - jnp.eye(2, dtype=d.dtype))
-    tr = strain[:, 0, 0] + strain[:, 1, 1]
-    tr2 = jnp.einsum("fij,fji->f", strain, strain)
-    e, nu, h = material.skin_modulus, material.skin_poisson, material.thickness
-    alpha = e * nu / (1.0 - nu * nu)
-    beta = e / (2.0 * (1.0 + nu))
-    return h * jnp.sum(rest.area * s2 * (0.5 * alpha * tr * tr + beta * tr2))
+    per_face = jax.vmap(membrane_element, (0, 0, 0, 0, None))
+    return jnp.sum(per_face(face_corners(rest, foundation, d), rest.inv_metric, rest.area, rest_scale, lame_h(material)))
 
 
 def bending_energy(rest: ShellRest, foundation: Foundation, material: ShellMaterial, d) -> Float[Array, ""]:
     """Hinge bending energy, J (uniform rest scaling leaves it unchanged)."""
-    hc = foundation.anchors[rest.hinges] + rest.hinge_wrap @ foundation.periods + d[rest.hinges]
-    theta = _dihedral(hc, jnp)
-    dtheta = theta - rest.rest_angle
-    return 0.5 * material.theory.bending_stiffness * jnp.sum(rest.hinge_weight * dtheta * dtheta)
+    per_hinge = jax.vmap(hinge_element, (0, 0, 0, None))
+    return jnp.sum(per_hinge(hinge_corners(rest, foundation, d), rest.hinge_weight, rest.rest_angle,
+                             material.theory.bending_stiffness))
 
 
 def foundation_energy(rest: ShellRest, foundation: Foundation, material: ShellMaterial, d) -> Float[Array, ""]:
-    """Pasternak foundation energy, J: ½ K Σ A_v |d_v|² + ½ G Σ A_t |∇d|²_t."""
-    th = material.theory
-    springs = 0.5 * th.winkler_stiffness * jnp.sum(foundation.vertex_area * (d * d).sum(-1))
-    f = rest.faces
-    g1 = d[f[:, 1]] - d[f[:, 0]]  # (F, 3): the change of each component along the two edges
-    g2 = d[f[:, 2]] - d[f[:, 0]]
-    m = foundation.inv_metric
-    grad2 = (m[:, 0, 0, None] * g1 * g1 + 2.0 * m[:, 0, 1, None] * g1 * g2 + m[:, 1, 1, None] * g2 * g2).sum(-1)
-    shear = 0.5 * th.pasternak_shear * jnp.sum(foundation.area * grad2)
-    return springs + shear
+    """Pasternak foundation energy, J: ½ Σ K_v A_v |d_v|² + ½ Σ G_t A_t |∇d|²_t."""
+    springs = 0.5 * jnp.sum(foundation.winkler * foundation.vertex_area * (d * d).sum(-1))
+    per_face = jax.vmap(shear_element)
+    return springs + jnp.sum(per_face(d[rest.faces], foundation.inv_metric, foundation.area, foundation.shear))
+
+
+def volume_energy(foundation: Foundation, d) -> Float[Array, ""]:
+    """½ (K_b / V) ΔV², ΔV = Σ A_v n_v · d_v: the flesh's cells resisting the skin's lifting off as a whole, J."""
+    dv = jnp.sum(foundation.volume_weights * d)
+    return 0.5 * foundation.volume_stiffness * dv * dv
 
 
 def shell_energy(rest: ShellRest, foundation: Foundation, material: ShellMaterial, d, rest_scale) -> Float[Array, ""]:
     """Total elastic energy of the skin at displacement ``d`` (V, 3) from its anchors, J."""
     return (membrane_energy(rest, foundation, material, d, rest_scale) + bending_energy(rest, foundation, material, d)
-            + foundation_energy(rest, foundation, material, d))
+            + foundation_energy(rest, foundation, material, d) + volume_energy(foundation, d))

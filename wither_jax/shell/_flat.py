@@ -30,10 +30,11 @@ class FlatStrip:
     periods: np.ndarray
     rest: ShellRest
 
-    def foundation(self, strain: float):
-        """The `Foundation` of the flesh compressed by ``strain`` along x."""
+    def foundation(self, strain: float, material: ShellMaterial, flesh_modulus=None):
+        """The `Foundation` of ``material``'s flesh compressed by ``strain`` along x (``flesh_modulus``: (V,) per vertex)."""
         squeeze = np.array([1.0 - strain, 1.0, 1.0])
-        return make_foundation(self.rest, self.vertices * squeeze, self.periods * squeeze)
+        return make_foundation(self.rest, self.vertices * squeeze, self.periods * squeeze, material=material,
+                               flesh_modulus=flesh_modulus)
 
 
 def flat_strip(length: float, nx: int, ny: int = 4, dtype="float64") -> FlatStrip:
@@ -45,7 +46,7 @@ def flat_strip(length: float, nx: int, ny: int = 4, dtype="float64") -> FlatStri
 
 
 def _lowest_eigenvalue(strip: FlatStrip, material: ShellMaterial, strain: float, hess) -> float:
-    foundation = strip.foundation(strain)
+    foundation = strip.foundation(strain, material)
     v = strip.vertices.shape[0]
     h = np.asarray(hess(strip.rest, foundation, jnp.zeros((v, 3), strip.rest.area.dtype)))
     h = h.reshape(3 * v, 3 * v)

@@ -33,9 +33,12 @@ class RelaxInfo(eqx.Module):
 def force_residual(rest: ShellRest, foundation: Foundation, material: ShellMaterial, d, rest_scale) -> Float[Array, ""]:
     """Largest per-vertex residual force, in units of the flesh's push-back on a one-``h`` dent."""
     g = jax.grad(lambda dd: shell_energy(rest, foundation, material, dd, rest_scale))(d)
-    th = material.theory
-    unit = foundation.vertex_area * th.thickness_m * 0.5 * th.flesh_bar * th.wavenumber
-    return jnp.max(jnp.linalg.norm(g, axis=-1) / unit)
+    return relative_force(g, foundation, material)
+
+
+def relative_force(g, foundation: Foundation, material: ShellMaterial) -> Float[Array, ""]:
+    """The largest of the forces ``g`` (V, 3), N, in units of the flesh's push-back on a one-``h`` dent at each vertex."""
+    return jnp.max(jnp.linalg.norm(g, axis=-1) / (foundation.push_back * material.thickness))
 
 
 @eqx.filter_jit
@@ -57,9 +60,8 @@ def relax(rest: ShellRest, foundation: Foundation, material: ShellMaterial, d0, 
         ``(d, info)``: the relaxed displacement (V, 3) and a `RelaxInfo`.
     """
     h = material.thickness
-    th = material.theory
     # Energies in units of the flesh's work on a one-h dent over the whole skin: O(1) numbers.
-    e_unit = 0.5 * (0.5 * th.flesh_bar * th.wavenumber) * h * h * jnp.sum(foundation.vertex_area)
+    e_unit = 0.5 * h * h * jnp.sum(foundation.push_back)
 
     def to_d(y):
         return y * h

@@ -19,8 +19,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._errors import WitherInputError
+from .._buckling import BucklingTheory
+from ._contact import default_contact
 from ._energy import ShellMaterial, ShellRest, make_foundation
 from ._mesh import ShellMesh
+from ._newton import CholeskyFactor, HessianPattern, NewtonSolver, newton_relax
 from ._relax import relax_until_stationary
 
 # The refined skin's triangle budget: 4 bytes x ~300 floats per face of solver state and
@@ -44,7 +47,13 @@ class ShellSettings:
         max_faces: the cap on the refined skin's triangles.
         substep: largest mismatch-strain increment per relaxation, in units of
             the onset strain (rows that jump more are sub-stepped).
-        max_steps: L-BFGS iteration cap per relaxation.
+        max_steps: L-BFGS iteration cap per relaxation (``solver="lbfgs"``).
+        turgor_pa, cell_bulk_modulus_pa, wall_modulus_pa: the flesh's turgor
+            model (`wither_jax._turgor`): its modulus falls from
+            ``flesh_modulus_pa`` at full water to ``wall_modulus_pa`` past the
+            turgor-loss point; None (all three): a constant ``flesh_modulus_pa``.
+        solver: "newton" (`newton_relax`, default) or "lbfgs" (`relax_until_stationary`).
+        contact: keep the skin from passing through itself (`SkinContact`; Newton only).
     """
 
     thickness_m: float
@@ -56,8 +65,13 @@ class ShellSettings:
     edge_m: float | None = None
     seed: int = 0
     max_faces: int = 100_000
-    substep: float = 1.0
+    substep: float = 4.0
     max_steps: int = 3000
+    turgor_pa: float | None = None
+    cell_bulk_modulus_pa: float | None = None
+    wall_modulus_pa: float | None = None
+    solver: str = "newton"
+    contact: bool = True
 
     def __post_init__(self):
         for name in ("thickness_m", "skin_modulus_pa", "flesh_modulus_pa"):
@@ -76,12 +90,65 @@ class ShellSettings:
             raise WitherInputError(f"max faces must lie in 1..{MAX_FACES}, got {self.max_faces!r}")
         if not (self.substep > 0 and self.max_steps >= 1):
             raise WitherInputError("substep must be positive and max_steps at least 1")
+        turgor = (self.turgor_pa, self.cell_bulk_modulus_pa, self.wall_modulus_pa)
+        if any(v is not None for v in turgor):
+            if any(v is None for v in turgor):
+                raise WitherInputError("the turgor model needs all of turgor_pa, cell_bulk_modulus_pa and wall_modulus_pa")
+            for name, v in zip(("turgor_pa", "cell_bulk_modulus_pa", "wall_modulus_pa"), turgor):
+                if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                    raise WitherInputError(f"{name} must be a positive number, got {v!r}")
+            if not self.turgor_pa < self.cell_bulk_modulus_pa:
+                raise WitherInputError(f"turgor_pa ({self.turgor_pa:g}) must be below cell_bulk_modulus_pa "
+                                       f"({self.cell_bulk_modulus_pa:g}): turgor must fall to zero before the water does")
+            if not self.wall_modulus_pa <= self.flesh_modulus_pa:
+                raise WitherInputError(f"wall_modulus_pa ({self.wall_modulus_pa:g}) must not exceed flesh_modulus_pa "
+                                       f"({self.flesh_modulus_pa:g}), the modulus at full turgor")
+        if self.solver not in ("newton", "lbfgs"):
+            raise WitherInputError(f"solver must be 'newton' or 'lbfgs', got {self.solver!r}")
+        if self.contact and self.solver != "newton":
+            raise WitherInputError("skin contact needs the Newton solver (contact off with lbfgs)")
+
+    @property
+    def softens(self) -> bool:
+        """Whether the flesh's modulus follows its water (the turgor model is set)."""
+        return self.turgor_pa is not None
+
+    def flesh_modulus_at(self, phi):
+        """The flesh's Young's modulus at relative water ``phi`` (array), Pa (`wither_jax._turgor.flesh_modulus`)."""
+        if not self.softens:
+            return np.full(np.shape(phi), float(self.flesh_modulus_pa))
+        from .._turgor import flesh_modulus
+
+        return np.asarray(flesh_modulus(np.asarray(phi, np.float64), self.flesh_modulus_pa, self.wall_modulus_pa,
+                                        self.turgor_pa, self.cell_bulk_modulus_pa))
+
+    @property
+    def bulk_modulus_pa(self) -> float:
+        """The flesh's volumetric stiffness K_b, Pa: its cells' bulk modulus ε_B with the turgor model, else
+        the elastic E_f / (3 (1 - 2 ν_f)) (`make_foundation`)."""
+        if self.softens:
+            return float(self.cell_bulk_modulus_pa)
+        return float(self.flesh_modulus_pa) / (3.0 * (1.0 - 2.0 * self.flesh_poisson))
+
+    @property
+    def turgor_loss_point(self) -> float | None:
+        """φ_tlp = 1 - P0/ε_B (None without the turgor model)."""
+        return None if not self.softens else 1.0 - self.turgor_pa / self.cell_bulk_modulus_pa
+
+    @property
+    def meshing_theory(self) -> BucklingTheory:
+        """The `BucklingTheory` whose wavelength the mesh must carry: the softest flesh's (E_wall) where it softens."""
+        e = self.wall_modulus_pa if self.softens else self.flesh_modulus_pa
+        return BucklingTheory(self.thickness_m, self.skin_modulus_pa, self.skin_poisson, e, self.flesh_poisson)
 
     @classmethod
     def from_fruit(cls, fruit, **overrides) -> "ShellSettings":
         """The fruit's preset (``fruits.toml``), with ``overrides`` (None values ignored)."""
         keys = ("thickness_m", "skin_modulus_pa", "skin_poisson", "flesh_modulus_pa", "flesh_poisson", "skin_shrinkage")
         preset = {k: getattr(fruit, "skin_" + k if k == "thickness_m" else k, None) for k in keys}
+        for k in ("turgor_pa", "cell_bulk_modulus_pa", "wall_modulus_pa"):
+            if getattr(fruit, k, None) is not None:
+                preset[k] = getattr(fruit, k)
         values = {**preset, **{k: v for k, v in overrides.items() if v is not None}}
         missing = [k for k in keys if values.get(k) is None]
         if missing:
@@ -107,7 +174,7 @@ def estimated_faces(vertices: np.ndarray, faces: np.ndarray, settings: ShellSett
     ``check=False`` only counts (a caller that words the refusal itself).
     """
     area = float(_area(np.asarray(vertices, np.float64), np.asarray(faces)).sum())
-    edge = settings.edge_m if settings.edge_m is not None else settings.material.theory.wavelength_m / 8.0
+    edge = settings.edge_m if settings.edge_m is not None else settings.meshing_theory.wavelength_m / 8.0
     n = int(area / (0.433 * edge * edge))  # equilateral triangles of side `edge`
     if check and settings.edge_m is not None and n > settings.max_faces:
         raise WitherInputError(f"edge_m = {settings.edge_m:g} m needs ~{n} triangles on this skin, more than max_faces = "
@@ -172,7 +239,7 @@ def refine_surface(vertices: np.ndarray, faces: np.ndarray, settings: ShellSetti
     mesh = trimesh.Trimesh(vertices, faces, process=True)  # merges UV-seam duplicates
     if not mesh.is_watertight:
         raise WitherInputError("the skin surface is not closed (watertight); the shell needs a closed skin")
-    lam = settings.material.theory.wavelength_m
+    lam = settings.meshing_theory.wavelength_m
     target = settings.edge_m if settings.edge_m is not None else lam / 8.0
     v0, f0 = np.asarray(mesh.vertices), np.asarray(mesh.faces)
     v, f = v0, f0
@@ -234,8 +301,18 @@ def _row_geometry(rest_area, anchors, faces, shrinkage):
     return skin, mismatch
 
 
+def _spread(values, weights=None) -> dict:
+    """min, mean, max of per-vertex values (and their area-weighted mean)."""
+    v = np.asarray(values, np.float64)
+    out = {"min": float(v.min()), "mean": float(v.mean()), "max": float(v.max())}
+    if weights is not None:
+        out["area_mean"] = float(np.sum(weights * v) / np.sum(weights))
+    return out
+
+
 def relax_run(rest_nodes, tets, node_rows, surface_vertices, surface_faces, settings: ShellSettings, *,
-              dtype: str = "float64", progress: bool = False, log=None) -> ShellRun:
+              phi_rows=None, mass_loss_percent=None, dtype: str = "float64", progress: bool = False,
+              log=None, solver: NewtonSolver | None = None) -> ShellRun:
     """Relax the skin shell at every saved row of a run.
 
     Arguments:
@@ -244,13 +321,19 @@ def relax_run(rest_nodes, tets, node_rows, surface_vertices, surface_faces, sett
         surface_vertices, surface_faces: the skin surface at rest (an OBJ's, or
             the tet boundary), refined to the shell mesh here.
         settings: `ShellSettings`.
-        dtype: the solve's float type ("float64" needs jax_enable_x64).
+        phi_rows: (R, T) each tet's relative water per row; needed where the
+            flesh softens (``settings.softens``): each skin vertex's foundation
+            then follows the modulus of the tet under it.
+        mass_loss_percent: (R,) the fruit's mass loss per row, reported with each row.
+        dtype: the solve's float type ("float64" needs jax_enable_x64; Newton needs it).
         progress: show a progress bar over rows.
         log: callable for one-line notes (what mesh was chosen); None: silent,
             but a mesh that the cap cut below 8 edges a wavelength warns.
+        solver: `NewtonSolver` settings (None: its defaults).
 
     Returns:
-        The `ShellRun`.
+        The `ShellRun`; a row whose relaxation did not converge (force balance and
+        stability) reports no pattern figures (None) and warns.
     """
     from ..skin._embedding import embed_points
 
@@ -259,6 +342,14 @@ def relax_run(rest_nodes, tets, node_rows, surface_vertices, surface_faces, sett
 
         if not jax.config.jax_enable_x64:
             raise WitherInputError("the shell's float64 solve needs jax_enable_x64 (wither simulate turns it on)")
+    if settings.solver == "newton" and dtype != "float64":
+        raise WitherInputError("the Newton shell solver needs dtype float64")
+    if settings.softens and phi_rows is None:
+        raise WitherInputError("a softening flesh (the turgor model) needs phi_rows, each tet's water per row")
+    extent = float(np.ptp(np.asarray(surface_vertices, np.float64), axis=0).max())
+    if not settings.thickness_m < 0.05 * extent:
+        raise WitherInputError(f"skin thickness {settings.thickness_m:g} m is {100 * settings.thickness_m / extent:.3g} % of the "
+                               f"fruit's size ({extent:g} m); a skin must be thinner than 5 % of it")
     verts, faces, edge, note, capped = refine_surface(np.asarray(surface_vertices), np.asarray(surface_faces), settings)
     if log is not None:
         log(note)
@@ -271,44 +362,96 @@ def relax_run(rest_nodes, tets, node_rows, surface_vertices, surface_faces, sett
     material = settings.material
     th = material.theory
     rest_area = _area(verts, faces)
+    vertex_area = np.bincount(faces.reshape(-1), np.repeat(rest_area / 3.0, 3), minlength=len(verts))
+    newton = solver if solver is not None else NewtonSolver()
+    pattern = HessianPattern(rest, len(verts)) if settings.solver == "newton" else None
+    factor = CholeskyFactor() if settings.solver == "newton" else None
+    contact = default_contact(verts, faces, material) if settings.contact else None
     rng = np.random.default_rng(settings.seed)
     # A seeded dimple field, 1 % of h along the rest normals, breaks the symmetry.
     import trimesh
 
     normals = trimesh.Trimesh(verts, faces, process=False).vertex_normals
-    d = jnp.asarray(rng.standard_normal(len(verts))[:, None] * 0.01 * settings.thickness_m * normals, dtype)
+    d = np.asarray(rng.standard_normal(len(verts))[:, None] * 0.01 * settings.thickness_m * normals, np.float64)
+    if contact is not None and contact.intersects(verts + d):
+        raise WitherInputError("the refined skin intersects itself at rest; refine the surface or coarsen --skin-edge")
     rows_out, positions, anchors_out = [], [], []
     prev_nodes = np.asarray(node_rows[0], np.float64)
+    n_rows = len(node_rows)
+    phi = (np.ones((n_rows, len(tets))) if phi_rows is None else np.asarray(phi_rows, np.float64))
+    prev_phi = phi[0]
     prev_mismatch = 0.0
-    iterator = range(len(node_rows))
+    iterator = range(n_rows)
     if progress:
         from tqdm.auto import tqdm
 
         iterator = tqdm(iterator, desc="skin shell", unit="row", leave=False)
     t_all = time.perf_counter()
+    any_unconverged = False
     for r in iterator:
         nodes = np.asarray(node_rows[r], np.float64)
         _, mismatch = _row_geometry(rest_area, emb.deform(tets, nodes), faces, settings.skin_shrinkage)
-        n_sub = max(1, math.ceil(abs(mismatch - prev_mismatch) / (settings.substep * th.onset_strain)))
-        steps, t0 = 0, time.perf_counter()
+        modulus = settings.flesh_modulus_at(phi[r][emb.tet])
+        local = BucklingTheory(settings.thickness_m, settings.skin_modulus_pa, settings.skin_poisson, 1.0, settings.flesh_poisson)
+        onset_here = float(np.min(_onset(local, modulus)))
+        n_sub = max(1, math.ceil(abs(mismatch - prev_mismatch) / (settings.substep * onset_here)))
+        steps, t0, escapes, lowest = 0, time.perf_counter(), 0, float("nan")
         for s in range(1, n_sub + 1):
             w = s / n_sub
             anchors = emb.deform(tets, (1 - w) * prev_nodes + w * nodes)
             scale, _ = _row_geometry(rest_area, anchors, faces, settings.skin_shrinkage)
-            foundation = make_foundation(rest, jnp.asarray(anchors, dtype))
-            d, info, n = relax_until_stationary(rest, foundation, material, d, jnp.asarray(scale, dtype),
-                                                max_steps=settings.max_steps)
-            steps += n
-        x = anchors + np.asarray(d, np.float64)
+            sub_modulus = settings.flesh_modulus_at(((1 - w) * prev_phi + w * phi[r])[emb.tet])
+            foundation = make_foundation(rest, jnp.asarray(anchors, dtype), material=material,
+                                         flesh_modulus=jnp.asarray(sub_modulus, dtype), bulk_modulus=settings.bulk_modulus_pa)
+            if settings.solver == "newton":
+                d, info = newton_relax(rest, foundation, material, d, jnp.asarray(scale, dtype), pattern, newton,
+                                       contact=contact, factor=factor)
+                steps += info.iterations
+                escapes += info.escapes
+                lowest = info.lowest_eigenvalue
+                residual, ok, energy, energy_start = info.force_residual, info.converged, info.energy, info.energy_start
+            else:
+                dj, li, n = relax_until_stationary(rest, foundation, material, jnp.asarray(d, dtype), jnp.asarray(scale, dtype),
+                                                   max_steps=settings.max_steps)
+                d = np.asarray(dj, np.float64)
+                steps += n
+                residual, energy, energy_start = float(li.force_residual), float(li.energy), float(li.energy_start)
+                ok = bool(li.converged) and residual < 1e-3
+            converged = ok  # the row's state is its last substep's (earlier ones are the path to it)
+        # A skin that moved a quarter of the fruit off its flesh has left any sane state.
+        bounded = bool(np.all(np.isfinite(d)) and np.max(np.linalg.norm(d, axis=1)) < 0.25 * extent)
+        converged = converged and bounded
+        x = anchors + d
         positions.append(x)
         anchors_out.append(anchors)
-        rows_out.append({"row": r, "mismatch_strain": mismatch, "substeps": n_sub, "iterations": steps,
-                         "force_residual": float(info.force_residual), "converged": bool(info.converged),
-                         "energy_j": float(info.energy), "energy_start_j": float(info.energy_start),
-                         "seconds": time.perf_counter() - t0})
-        prev_nodes, prev_mismatch = nodes, mismatch
+        k_v = _wavenumber(local, modulus)
+        predicted_lambda = 2.0 * np.pi / k_v
+        row = {"row": r, "mismatch_strain": mismatch,
+               "mass_loss_percent": None if mass_loss_percent is None else float(mass_loss_percent[r]),
+               "flesh_modulus_pa": _spread(modulus, vertex_area),
+               "predicted_wavelength_m": _spread(predicted_lambda, vertex_area),
+               "predicted_onset_strain": _spread(_onset(local, modulus), vertex_area),
+               "substeps": n_sub, "iterations": steps, "escapes": escapes,
+               "force_residual": residual, "lowest_eigenvalue": lowest, "converged": bool(converged),
+               "energy_j": energy, "energy_start_j": energy_start, "seconds": time.perf_counter() - t0}
+        k_mean = float(np.sum(vertex_area * k_v) / np.sum(vertex_area))
+        pattern_figures = measure_pattern(x, anchors, faces, k_mean)
+        row["self_intersections"] = pattern_figures.pop("self_intersections")
+        if converged:
+            row.update(pattern_figures)
+        else:
+            any_unconverged = True
+            row.update({k: None for k in pattern_figures})
+        rows_out.append(row)
+        prev_nodes, prev_mismatch, prev_phi = nodes, mismatch, phi[r]
     wall = time.perf_counter() - t_all
-    pattern = measure_pattern(positions[-1], anchors_out[-1], faces, th.wavenumber)
+    if any_unconverged:
+        bad = [x["row"] for x in rows_out if not x["converged"]]
+        warnings.warn(f"skin shell: rows {bad} did not converge (force balance and stability); their pattern "
+                      f"figures are not reported", stacklevel=2)
+    last = rows_out[-1]
+    method = {"newton": "Newton on the assembled sparse Hessian (CHOLMOD supernodal Cholesky), float64",
+              "lbfgs": "L-BFGS (optimistix)" + (", energy in float64" if dtype == "float64" else "")}[settings.solver]
     summary = {
         "model": "shell",
         "thickness_m": settings.thickness_m,
@@ -317,18 +460,22 @@ def relax_run(rest_nodes, tets, node_rows, surface_vertices, surface_faces, sett
         "flesh_modulus_pa": settings.flesh_modulus_pa,
         "flesh_poisson": settings.flesh_poisson,
         "skin_shrinkage": settings.skin_shrinkage,
+        "turgor": None if not settings.softens else {
+            "turgor_pa": settings.turgor_pa, "cell_bulk_modulus_pa": settings.cell_bulk_modulus_pa,
+            "wall_modulus_pa": settings.wall_modulus_pa, "turgor_loss_point_water_fraction": settings.turgor_loss_point},
+        "contact": None if contact is None else {"dhat_m": contact.dhat, "stiffness_n_per_m": contact.stiffness},
         "seed": settings.seed,
         "faces": int(len(faces)),
         "vertices": int(len(verts)),
         "edge_m": edge,
         "edge_capped": capped,
         "note": note,
-        "predicted_wavelength_m": th.wavelength_m,
-        "predicted_onset_strain": th.onset_strain,
-        "mismatch_strain": rows_out[-1]["mismatch_strain"],
-        **pattern,
-        "solver": {"method": "L-BFGS (optimistix), energy in float64" if dtype == "float64" else "L-BFGS (optimistix)",
-                   "rows": len(rows_out), "iterations_total": int(sum(x["iterations"] for x in rows_out)),
+        "predicted_wavelength_m": last["predicted_wavelength_m"]["area_mean"],
+        "predicted_onset_strain": last["predicted_onset_strain"]["area_mean"],
+        "mismatch_strain": last["mismatch_strain"],
+        **{k: last[k] for k in ("wavelength_m", "amplitude_m", "amplitude_peak_m", "fold_depth_m", "folded_faces",
+                                "self_intersections")},
+        "solver": {"method": method, "rows": len(rows_out), "iterations_total": int(sum(x["iterations"] for x in rows_out)),
                    "all_converged": bool(all(x["converged"] for x in rows_out)),
                    "max_force_residual": float(max(x["force_residual"] for x in rows_out)),
                    "wall_s": wall, "per_row": rows_out},
@@ -337,20 +484,36 @@ def relax_run(rest_nodes, tets, node_rows, surface_vertices, surface_faces, sett
     return ShellRun(verts, faces, np.stack(positions), np.stack(anchors_out), rows_out, summary)
 
 
+def _wavenumber(unit_theory, modulus):
+    """k₀ per vertex of the skin of ``unit_theory`` on flesh of Young's modulus ``modulus`` (V,), 1/m."""
+    e_bar = np.asarray(modulus) / (1.0 - unit_theory.flesh_poisson**2)
+    return (e_bar / (4.0 * unit_theory.bending_stiffness)) ** (1.0 / 3.0)
+
+
+def _onset(unit_theory, modulus):
+    """ε_c per vertex: ¼ (3 Ē_f / Ē_s)^(2/3)."""
+    e_bar = np.asarray(modulus) / (1.0 - unit_theory.flesh_poisson**2)
+    return 0.25 * (3.0 * e_bar / unit_theory.skin_bar) ** (2.0 / 3.0)
+
+
 def measure_pattern(x, anchors, faces, wavenumber) -> dict:
     """Wavelength and amplitude of the skin's deflection from the flesh under it, and its folds.
 
     The deflection is high-passed below 0.3 k₀ (the fruit's own shape change is not a wrinkle).
+    ``amplitude_m`` is √2 × its area-weighted RMS (a sinusoid's amplitude), ``fold_depth_m``
+    the crest-to-trough depth of its folds (the 0.5 to 99.5 percentile span).
     """
     from . import _measure
 
     w = _measure.normal_deflection(x - anchors, anchors, faces)
     cutoff = 0.3 * wavenumber
-    rms_amp, half_ptp = _measure.amplitude(_measure.high_pass(anchors, faces, w, cutoff))
+    w_hp = _measure.high_pass(anchors, faces, w, cutoff)
+    rms_amp, half_ptp = _measure.amplitude(w_hp, _measure.mass_matrix(anchors, faces).diagonal())
     return {
         "wavelength_m": float(_measure.wavelength(anchors, faces, w, cutoff)),
         "amplitude_m": rms_amp,
         "amplitude_peak_m": half_ptp,
+        "fold_depth_m": float(np.percentile(w_hp, 99.5) - np.percentile(w_hp, 0.5)),
         "folded_faces": int(_measure.folded_faces(x, anchors, faces)),
         "self_intersections": int(_measure.self_intersections(x, faces)),
     }

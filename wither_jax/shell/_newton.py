@@ -1,0 +1,388 @@
+"""Projected Newton for the skin shell: element Hessians in JAX, one sparse Cholesky per iteration.
+
+Each element's Hessian is `jax.hessian` of the element energies of `_energy`
+(the same functions `shell_energy` sums), projected to positive semi-definite
+per element (clamped eigenvalues: Teran, Sifakis, Irving & Fedkiw, SCA 2005),
+and summed into a CSR matrix whose pattern is built once per mesh
+(`HessianPattern`). The direction solves that matrix by CHOLMOD's Cholesky
+(through cholespy); a backtracking line search on the energy (bounded by
+continuous collision detection when the skin has `contact`) takes the step.
+
+A row is converged only when both hold: the largest vertex force is below
+``force_tol`` of the flesh's push-back on a one-``h`` dent, and the state is
+stable: the lowest eigenvalue of the true (unprojected) Hessian, found by
+LOBPCG preconditioned with the projected factor, is not negative. A state that
+balances its forces on a saddle (the flat skin past onset) is pushed along
+that eigenvector and relaxed again.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import math
+import os
+import sys
+import time
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import scipy.sparse as sp
+
+from .._errors import WitherInputError
+from ._energy import (Foundation, ShellMaterial, ShellRest, face_corners, hinge_corners, hinge_element, lame_h,
+                      membrane_element, shear_element, shell_energy)
+from ._relax import relative_force
+
+
+@dataclass(frozen=True)
+class NewtonSolver:
+    """How a skin row is relaxed by projected Newton.
+
+    Attributes:
+        force_tol: the largest vertex force at a solution, in units of the flesh's
+            push-back on a one-``h`` dent (`relative_force`).
+        max_iterations: Newton iterations per relaxation (escapes included).
+        max_step_h: the largest vertex move of one step, in skin thicknesses
+            (pattern formation takes a few steps, not one blind jump).
+        stability_tol: the lowest Hessian eigenvalue allowed at a solution, in
+            units of the flesh's springs (K A_v, the unstressed skin's softest mode):
+            above ``-stability_tol`` the state is stable.
+        max_escapes: pushes off saddles per relaxation.
+        escape_h: the push, as the largest vertex move, in skin thicknesses.
+        check_stability: compute the lowest eigenvalue at the solution (False:
+            ``stable`` is reported as unknown, None, and the row cannot count as converged).
+    """
+
+    force_tol: float = 1e-4
+    max_iterations: int = 200
+    max_step_h: float = 1.0
+    stability_tol: float = 1e-6
+    max_escapes: int = 8
+    escape_h: float = 0.25
+    check_stability: bool = True
+
+    def __post_init__(self):
+        if not (self.force_tol > 0 and self.max_iterations >= 1 and self.max_step_h > 0 and self.stability_tol >= 0
+                and self.max_escapes >= 0 and self.escape_h > 0):
+            raise WitherInputError(f"invalid Newton settings: {self}")
+
+
+@dataclass
+class NewtonInfo:
+    """How one Newton relaxation went (plain Python numbers).
+
+    Attributes:
+        iterations: Newton iterations (each one factorisation).
+        energy, energy_start: final and starting energy, J.
+        force_residual: the final largest relative vertex force (`relative_force`).
+        lowest_eigenvalue: the true Hessian's lowest eigenvalue at the end, in units
+            of the flesh's springs (K A_v); NaN if not computed.
+        stable: lowest_eigenvalue >= -stability_tol (None: not checked).
+        escapes: saddles left along their negative eigenvector.
+        converged: force_residual < force_tol and stable, with finite values.
+        contact_pairs: barrier pairs active at the end (0 without contact).
+        seconds: wall time.
+        factor_seconds: of which sparse Cholesky (analysis and factorisation).
+    """
+
+    iterations: int
+    energy: float
+    energy_start: float
+    force_residual: float
+    lowest_eigenvalue: float
+    stable: bool | None
+    escapes: int
+    converged: bool
+    contact_pairs: int = 0
+    seconds: float = 0.0
+    factor_seconds: float = 0.0
+
+
+_DEBUG = False
+
+
+class HessianPattern:
+    """The fixed sparsity of the shell's Hessian on one mesh, and where each element entry goes.
+
+    Built once per mesh (NumPy): DOF 3 v + c for vertex v, component c (ipctk's
+    order). ``slot`` maps the flattened per-face (F, 9, 9), per-hinge (H, 12, 12)
+    and per-vertex-diagonal (3 V) entries to the CSR data array.
+    """
+
+    def __init__(self, rest: ShellRest, n_vertices: int):
+        faces = np.asarray(rest.faces, np.int64)
+        hinges = np.asarray(rest.hinges, np.int64)
+        comp = np.arange(3)
+        face_dofs = (3 * faces[:, :, None] + comp).reshape(len(faces), 9)
+        hinge_dofs = (3 * hinges[:, :, None] + comp).reshape(len(hinges), 12)
+        diag = np.arange(3 * n_vertices)
+        rows = np.concatenate([np.repeat(face_dofs, 9, axis=1).ravel(), np.repeat(hinge_dofs, 12, axis=1).ravel(), diag])
+        cols = np.concatenate([np.tile(face_dofs, (1, 9)).ravel(), np.tile(hinge_dofs, (1, 12)).ravel(), diag])
+        n = 3 * n_vertices
+        keys, slot = np.unique(rows * n + cols, return_inverse=True)
+        self.n = n
+        self.nnz = len(keys)
+        self.indices = (keys % n).astype(np.int32)
+        self.indptr = np.searchsorted(keys // n, np.arange(n + 1)).astype(np.int32)
+        self.slot = jnp.asarray(slot.reshape(-1).astype(np.int32))
+
+    def matrix(self, data) -> sp.csr_matrix:
+        """The CSR matrix of ``data`` (nnz,)."""
+        return sp.csr_matrix((np.asarray(data, np.float64), self.indices, self.indptr), shape=(self.n, self.n))
+
+
+@functools.partial(jax.jit, static_argnames=("nnz",))
+def _derivatives(rest: ShellRest, foundation: Foundation, material: ShellMaterial, d, rest_scale, slot, *, nnz: int):
+    """Energy, gradient (V, 3) and the Hessian's CSR data (element Hessians summed into the pattern's slots)."""
+    energy, grad = jax.value_and_grad(lambda dd: shell_energy(rest, foundation, material, dd, rest_scale))(d)
+    lam = lame_h(material)
+
+    def face_hessian(c, dd, inv_metric, area, scale, inv_metric_anchor, area_anchor, shear):
+        hm = jax.hessian(lambda x: membrane_element(x, inv_metric, area, scale, lam))(c)
+        hs = jax.hessian(lambda x: shear_element(x, inv_metric_anchor, area_anchor, shear))(dd)
+        return (hm + hs).reshape(9, 9)
+
+    bending = material.theory.bending_stiffness
+    hf = jax.vmap(face_hessian)(face_corners(rest, foundation, d), d[rest.faces], rest.inv_metric, rest.area, rest_scale,
+                                foundation.inv_metric, foundation.area, foundation.shear)
+    hh = jax.vmap(lambda c, w, a: jax.hessian(lambda x: hinge_element(x, w, a, bending))(c).reshape(12, 12))(
+        hinge_corners(rest, foundation, d), rest.hinge_weight, rest.rest_angle)
+    springs = jnp.repeat(foundation.winkler * foundation.vertex_area, 3)
+
+    data = jax.ops.segment_sum(jnp.concatenate([hf.reshape(-1), hh.reshape(-1), springs]), slot, num_segments=nnz)
+    return energy, grad, data
+
+
+@jax.jit
+def _energy(rest, foundation, material, d, rest_scale):
+    return shell_energy(rest, foundation, material, d, rest_scale)
+
+
+class NotPositiveDefinite(Exception):
+    """The matrix has no Cholesky factor."""
+
+
+class CholeskyFactor:
+    """CHOLMOD's supernodal Cholesky (through CVXOPT) of symmetric CSR matrices, its analysis reused.
+
+    ``factor(a)`` factorises ``a`` (its lower triangle is read), reusing the
+    symbolic analysis (fill-reducing ordering, elimination tree) of the last
+    matrix with the same sparsity; raises `NotPositiveDefinite`. ``solve(b)``
+    then solves with the last factor.
+    """
+
+    def __init__(self):
+        self._key = None
+        self._symbolic = None
+        self.seconds = 0.0
+
+    def factor(self, a: sp.csr_matrix) -> "CholeskyFactor":
+        import cvxopt
+        from cvxopt import cholmod
+
+        t0 = time.perf_counter()
+        c = a.tocoo()
+        n = a.shape[0]
+        m = cvxopt.spmatrix(np.asarray(c.data, np.float64), cvxopt.matrix(c.row.astype(np.int64)),
+                            cvxopt.matrix(c.col.astype(np.int64)), (n, n))
+        key = (n, c.nnz, hash(c.row.tobytes()), hash(c.col.tobytes()))
+        try:
+            if key != self._key:
+                cholmod.options["supernodal"] = 2
+                self._symbolic = cholmod.symbolic(m, uplo="L")
+                self._key = key
+            cholmod.numeric(m, self._symbolic)
+        except ArithmeticError as e:  # CHOLMOD: "not positive definite"
+            raise NotPositiveDefinite(str(e)) from None
+        finally:
+            self.seconds += time.perf_counter() - t0
+        self._n = n
+        return self
+
+    def solve(self, b):
+        import cvxopt
+        from cvxopt import cholmod
+
+        x = cvxopt.matrix(np.array(b, np.float64).reshape(self._n, -1))
+        cholmod.solve(self._symbolic, x)
+        return np.asarray(x).reshape(np.shape(b))
+
+
+class RankOneUpdate:
+    """Solves with A + c u uᵀ from a factor of A (Sherman–Morrison): the volume term's dense part."""
+
+    def __init__(self, factor: CholeskyFactor, u, c: float):
+        self.factor, self.u, self.c = factor, np.asarray(u, np.float64).reshape(-1), float(c)
+        self._au = factor.solve(self.u) if self.c else None
+
+    def solve(self, b):
+        x = self.factor.solve(b)
+        if not self.c:
+            return x
+        return x - self._au * (self.c * float(self.u @ x) / (1.0 + self.c * float(self.u @ self._au)))
+
+
+def eigenvalue_near(a, factor, sigma: float):
+    """The eigenvalue of the symmetric ``a`` nearest ``sigma``, and its eigenvector, by shift-invert Lanczos.
+
+    ``a``: a matrix or LinearOperator; ``factor``: solves with ``a - sigma I`` (so
+    ``sigma`` below the lowest eigenvalue finds the lowest one).
+    """
+    from scipy.sparse.linalg import LinearOperator, eigsh
+
+    n = a.shape[0]
+    op = LinearOperator((n, n), matvec=lambda x: factor.solve(np.asarray(x).reshape(-1)), dtype=np.float64)
+    w, v = eigsh(a, k=1, sigma=sigma, which="LM", OPinv=op, tol=1e-6, maxiter=200)
+    return float(w[0]), np.asarray(v[:, 0])
+
+
+def newton_relax(rest: ShellRest, foundation: Foundation, material: ShellMaterial, d0, rest_scale, pattern: HessianPattern,
+                 solver: NewtonSolver = NewtonSolver(), contact=None, factor: CholeskyFactor | None = None):
+    """Minimise the shell energy over the skin's displacement by Newton's method.
+
+    Each iteration factorises the Hessian H (its sparse part; the volume term's
+    rank-one part by Sherman–Morrison); where H is not positive definite
+    it factorises H + μ K̄ I instead, with the smallest μ of a growing search
+    (Levenberg-Marquardt's shift; K̄ the mean spring K A_v), so that directions
+    of negative curvature get long steps rather than none. Steps are capped at
+    ``max_step_h`` skin thicknesses per vertex and taken by Armijo backtracking
+    (and no farther than continuous collision detection allows, with contact).
+    Near a stable minimum μ = 0: pure Newton, quadratic convergence.
+
+    At a force balance the lowest eigenvalue of H is found by shift-invert
+    Lanczos on the last factor; a saddle (below ``-stability_tol``) is left
+    along its eigenvector, to whichever side is lower, and relaxed again.
+
+    Arguments:
+        rest, foundation, material, rest_scale: the shell (see `shell_energy`), float64.
+        d0: (V, 3) starting displacement, m (a warm start, or a seeded perturbation).
+        pattern: the mesh's `HessianPattern`.
+        solver: `NewtonSolver` settings.
+        contact: a `SkinContact` (barrier and collision-free steps), or None.
+        factor: a `CholeskyFactor` to reuse (its symbolic analysis) across rows.
+
+    Returns:
+        ``(d (V, 3) NumPy, NewtonInfo)``.
+    """
+    if rest.area.dtype != jnp.float64:
+        raise WitherInputError("the Newton shell solver needs float64 (jax_enable_x64)")
+    t_start = time.perf_counter()
+    factor = CholeskyFactor() if factor is None else factor
+    factor_start = factor.seconds
+    h = float(material.thickness)
+    unit = float(np.mean(np.asarray(foundation.winkler * foundation.vertex_area)))  # K̄: eigenvalues in these units
+    d = np.asarray(d0, np.float64)
+    v = d.shape[0]
+    anchors = np.asarray(foundation.anchors)
+    eye = sp.identity(3 * v, format="csr")
+    u = np.asarray(foundation.volume_weights, np.float64).reshape(-1)
+    c_volume = float(foundation.volume_stiffness)  # the volume term's Hessian c u uᵀ (dense: not in the pattern)
+
+    def full_operator(a):
+        from scipy.sparse.linalg import LinearOperator
+
+        return LinearOperator(a.shape, matvec=lambda x: a @ np.ravel(x) + c_volume * u * float(u @ np.ravel(x)),
+                              dtype=np.float64)
+
+    def total(dd):
+        e = float(_energy(rest, foundation, material, jnp.asarray(dd), rest_scale))
+        if contact is not None:
+            e += contact.energy(anchors + dd)
+        return e
+
+    def derivs(dd):
+        e, g, data = _derivatives(rest, foundation, material, jnp.asarray(dd), rest_scale, pattern.slot, nnz=pattern.nnz)
+        e, g, a = float(e), np.asarray(g, np.float64).reshape(-1), pattern.matrix(data)
+        if contact is not None:
+            x = anchors + dd
+            e += contact.energy(x)
+            g = g + contact.gradient(x)
+            a = (a + contact.hessian(x)).tocsr()
+        return e, g, a
+
+    def residual(g):
+        return float(relative_force(jnp.asarray(g.reshape(v, 3)), foundation, material))
+
+    def factor_shifted(a, mu):
+        """Factor a + μ K̄ I for the smallest μ in {0} ∪ {μ_start · 4^k}; returns μ."""
+        try:
+            factor.factor(a)
+            return 0.0
+        except NotPositiveDefinite:
+            pass
+        mu = max(mu, 1e-4)
+        while True:
+            try:
+                factor.factor(a + (mu * unit) * eye)
+                return mu
+            except NotPositiveDefinite:
+                mu *= 4.0
+                if mu > 1e12:
+                    raise
+
+    def line_search(e, g, p, alpha):
+        """Armijo backtracking along p from step alpha: (d, energy), or None."""
+        if contact is not None:
+            free = contact.max_step(anchors + d, anchors + d + alpha * p)
+            alpha *= 1.0 if free >= 1.0 else 0.9 * free  # stop short of first contact
+        slope = min(float(g @ p.reshape(-1)), 0.0)
+        for _ in range(40):
+            trial = d + alpha * p
+            et = total(trial)
+            if math.isfinite(et) and et <= e + 1e-4 * alpha * slope:
+                if _DEBUG:
+                    print(f"    accepted alpha {alpha:.3e}")
+                return trial, et
+            alpha *= 0.5
+        return None
+
+    e_start = total(d)
+    iterations = escapes = 0
+    mu = 0.0
+    lowest, stable, finite = float("nan"), None, True
+    while True:
+        e, g, a = derivs(d)
+        res = residual(g)
+        if not (math.isfinite(e) and math.isfinite(res)):
+            finite = False
+            break
+        mu = factor_shifted(a, mu / 4.0)
+        inverse = RankOneUpdate(factor, u, c_volume)
+        if res < solver.force_tol:
+            lam, vec = eigenvalue_near(full_operator(a), inverse, -mu * unit)
+            lowest = lam / unit
+            stable = bool(lowest >= -solver.stability_tol)
+            if stable or escapes >= solver.max_escapes:
+                break
+            # A saddle: leave it along its negative eigenvector, to whichever side is lower.
+            vec = vec.reshape(v, 3) * (solver.escape_h * h / np.max(np.linalg.norm(vec.reshape(v, 3), axis=1)))
+            pushes = [r for r in (line_search(e, g, s * vec, 1.0) for s in (1.0, -1.0)) if r is not None]
+            if not pushes:
+                break
+            d = min(pushes, key=lambda r: r[1])[0]
+            escapes += 1
+            stable = None
+            continue
+        if iterations >= solver.max_iterations:
+            break
+        iterations += 1
+        p = -inverse.solve(g).reshape(v, 3)
+        alpha = min(1.0, solver.max_step_h * h / max(float(np.max(np.linalg.norm(p, axis=1))), 1e-300))
+        step = line_search(e, g, p, alpha)
+        if step is None:
+            break  # no descent at machine precision: the residual decides convergence below
+        d = step[0]
+        if _DEBUG:
+            print(f"  it {iterations} res {res:.3e} mu {mu:.2e} alpha {alpha:.2e} e {step[1]:.9e}")
+    e_end = total(d)
+    res_end = residual(derivs(d)[1]) if finite else float("inf")
+    finite = finite and bool(np.all(np.isfinite(d)))
+    converged = bool(finite and res_end < solver.force_tol and stable is True)
+    info = NewtonInfo(iterations=iterations, energy=e_end, energy_start=e_start, force_residual=res_end,
+                      lowest_eigenvalue=lowest, stable=stable, escapes=escapes, converged=converged,
+                      contact_pairs=contact.active_pairs(anchors + d) if contact is not None else 0,
+                      seconds=time.perf_counter() - t_start, factor_seconds=factor.seconds - factor_start)
+    return d, info
