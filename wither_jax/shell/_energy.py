@@ -221,9 +221,14 @@ def membrane_element(c, inv_metric, area, scale, lame_h) -> Float[Array, ""]:
     return area * s2 * (0.5 * lame_h[0] * tr * tr + lame_h[1] * jnp.sum(strain * strain.T))
 
 
+def dihedral_angle(c) -> Float[Array, ""]:
+    """The signed dihedral angle of one hinge [i, j, k, l] with corners ``c`` (4, 3) (0 when flat)."""
+    return _dihedral(c[None], jnp)[0]
+
+
 def hinge_element(c, weight, rest_angle, bending) -> Float[Array, ""]:
     """Bending energy of one hinge [i, j, k, l], J: corners ``c`` (4, 3), ``weight`` |ē|²/Ā_e, rest angle θ̄, B."""
-    dtheta = _dihedral(c[None], jnp)[0] - rest_angle
+    dtheta = dihedral_angle(c) - rest_angle
     return 0.5 * bending * weight * dtheta * dtheta
 
 

@@ -32,8 +32,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from .._errors import WitherInputError
-from ._energy import (Foundation, ShellMaterial, ShellRest, face_corners, hinge_corners, hinge_element, lame_h,
-                      membrane_element, shear_element, shell_energy)
+from ._energy import (Foundation, ShellMaterial, ShellRest, dihedral_angle, face_corners, hinge_corners, hinge_element,
+                      lame_h, membrane_element, shear_element, shell_energy)
 from ._relax import relative_force
 
 
@@ -134,9 +134,15 @@ class HessianPattern:
         return sp.csr_matrix((np.asarray(data, np.float64), self.indices, self.indptr), shape=(self.n, self.n))
 
 
-@functools.partial(jax.jit, static_argnames=("nnz",))
-def _derivatives(rest: ShellRest, foundation: Foundation, material: ShellMaterial, d, rest_scale, slot, *, nnz: int):
-    """Energy, gradient (V, 3) and the Hessian's CSR data (element Hessians summed into the pattern's slots)."""
+@functools.partial(jax.jit, static_argnames=("nnz", "exact_bending"))
+def _derivatives(rest: ShellRest, foundation: Foundation, material: ShellMaterial, d, rest_scale, slot, *, nnz: int,
+                 exact_bending: bool = True):
+    """Energy, gradient (V, 3) and the Hessian's CSR data (element Hessians summed into the pattern's slots).
+
+    ``exact_bending=False`` takes the hinges' Gauss-Newton part B w ∇θ ∇θᵀ only (it drops
+    B w (θ - θ̄) ∇²θ, small where the skin's dihedral angles stay near their rest values, and
+    is 12x cheaper: 15 against 184 ms at 30k hinges); the membrane's and the foundation's are exact.
+    """
     energy, grad = jax.value_and_grad(lambda dd: shell_energy(rest, foundation, material, dd, rest_scale))(d)
     lam = lame_h(material)
 
@@ -148,10 +154,14 @@ def _derivatives(rest: ShellRest, foundation: Foundation, material: ShellMateria
     bending = material.theory.bending_stiffness
     hf = jax.vmap(face_hessian)(face_corners(rest, foundation, d), d[rest.faces], rest.inv_metric, rest.area, rest_scale,
                                 foundation.inv_metric, foundation.area, foundation.shear)
-    hh = jax.vmap(lambda c, w, a: jax.hessian(lambda x: hinge_element(x, w, a, bending))(c).reshape(12, 12))(
-        hinge_corners(rest, foundation, d), rest.hinge_weight, rest.rest_angle)
+    corners = hinge_corners(rest, foundation, d)
+    if exact_bending:
+        hh = jax.vmap(lambda c, w, a: jax.hessian(lambda x: hinge_element(x, w, a, bending))(c).reshape(12, 12))(
+            corners, rest.hinge_weight, rest.rest_angle)
+    else:
+        dtheta = jax.vmap(jax.grad(lambda x: dihedral_angle(x)))(corners).reshape(-1, 12)
+        hh = (bending * rest.hinge_weight)[:, None, None] * dtheta[:, :, None] * dtheta[:, None, :]
     springs = jnp.repeat(foundation.winkler * foundation.vertex_area, 3)
-
     data = jax.ops.segment_sum(jnp.concatenate([hf.reshape(-1), hh.reshape(-1), springs]), slot, num_segments=nnz)
     return energy, grad, data
 
@@ -184,17 +194,24 @@ class CholeskyFactor:
         from cvxopt import cholmod
 
         t0 = time.perf_counter()
-        c = a.tocoo()
+        a = a.tocsr()
+        a.sum_duplicates()  # canonical: sorted, unique entries
         n = a.shape[0]
-        m = cvxopt.spmatrix(np.asarray(c.data, np.float64), cvxopt.matrix(c.row.astype(np.int64)),
-                            cvxopt.matrix(c.col.astype(np.int64)), (n, n))
-        key = (n, c.nnz, hash(c.row.tobytes()), hash(c.col.tobytes()))
+        key = (n, a.nnz, hash(a.indptr.tobytes()), hash(a.indices.tobytes()))
         try:
             if key != self._key:
+                rows = np.repeat(np.arange(n, dtype=np.int64), np.diff(a.indptr))
+                cols = a.indices.astype(np.int64)
+                lower = np.flatnonzero(rows >= cols)
+                self._take = lower[np.lexsort((rows[lower], cols[lower]))]  # CHOLMOD's column-major order
+                self._m = cvxopt.spmatrix(a.data[self._take], cvxopt.matrix(rows[self._take]),
+                                          cvxopt.matrix(cols[self._take]), (n, n))
                 cholmod.options["supernodal"] = 2
-                self._symbolic = cholmod.symbolic(m, uplo="L")
+                self._symbolic = cholmod.symbolic(self._m, uplo="L")
                 self._key = key
-            cholmod.numeric(m, self._symbolic)
+            else:  # the same pattern: new values, the analysis kept
+                self._m.V = cvxopt.matrix(np.ascontiguousarray(a.data[self._take], np.float64))
+            cholmod.numeric(self._m, self._symbolic)
         except ArithmeticError as e:  # CHOLMOD: "not positive definite"
             raise NotPositiveDefinite(str(e)) from None
         finally:
@@ -293,8 +310,9 @@ def newton_relax(rest: ShellRest, foundation: Foundation, material: ShellMateria
             e += contact.energy(anchors + dd)
         return e
 
-    def derivs(dd):
-        e, g, data = _derivatives(rest, foundation, material, jnp.asarray(dd), rest_scale, pattern.slot, nnz=pattern.nnz)
+    def derivs(dd, exact=False):
+        e, g, data = _derivatives(rest, foundation, material, jnp.asarray(dd), rest_scale, pattern.slot, nnz=pattern.nnz,
+                                  exact_bending=exact)
         e, g, a = float(e), np.asarray(g, np.float64).reshape(-1), pattern.matrix(data)
         if contact is not None:
             x = anchors + dd
@@ -307,12 +325,14 @@ def newton_relax(rest: ShellRest, foundation: Foundation, material: ShellMateria
         return float(relative_force(jnp.asarray(g.reshape(v, 3)), foundation, material))
 
     def factor_shifted(a, mu):
-        """Factor a + μ K̄ I for the smallest μ in {0} ∪ {μ_start · 4^k}; returns μ."""
-        try:
-            factor.factor(a)
-            return 0.0
-        except NotPositiveDefinite:
-            pass
+        """Factor a + μ K̄ I for the smallest μ tried of {0} (only when the last μ was small) ∪ {μ_start · 4^k};
+        returns μ."""
+        if mu < 1e-3:
+            try:
+                factor.factor(a)
+                return 0.0
+            except NotPositiveDefinite:
+                pass
         mu = max(mu, 1e-4)
         while True:
             try:
@@ -349,9 +369,10 @@ def newton_relax(rest: ShellRest, foundation: Foundation, material: ShellMateria
         if not (math.isfinite(e) and math.isfinite(res)):
             finite = False
             break
-        mu = factor_shifted(a, mu / 4.0)
-        inverse = RankOneUpdate(factor, u, c_volume)
-        if res < solver.force_tol:
+        if res < solver.force_tol:  # a force balance: is it stable? (the exact Hessian, bending included)
+            e, g, a = derivs(d, exact=True)
+            mu = factor_shifted(a, 0.0)
+            inverse = RankOneUpdate(factor, u, c_volume)
             lam, vec = eigenvalue_near(full_operator(a), inverse, -mu * unit)
             lowest = lam / unit
             stable = bool(lowest >= -solver.stability_tol)
@@ -368,6 +389,8 @@ def newton_relax(rest: ShellRest, foundation: Foundation, material: ShellMateria
             continue
         if iterations >= solver.max_iterations:
             break
+        mu = factor_shifted(a, mu / 8.0)
+        inverse = RankOneUpdate(factor, u, c_volume)
         iterations += 1
         p = -inverse.solve(g).reshape(v, 3)
         alpha = min(1.0, solver.max_step_h * h / max(float(np.max(np.linalg.norm(p, axis=1))), 1e-300))

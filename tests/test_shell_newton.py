@@ -1,0 +1,139 @@
+"""The skin shell's Newton solver: its Hessian is the energy's, it finds the same minimisers as L-BFGS,
+it leaves saddles, it keeps folds from crossing, and a step in the flesh's modulus gives each side
+its own wavelength."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from wither_jax.shell import _measure as ms
+from wither_jax.shell._contact import SkinContact
+from wither_jax.shell._energy import ShellMaterial, ShellRest, make_foundation, shell_energy
+from wither_jax.shell._flat import flat_strip
+from wither_jax.shell._mesh import ShellMesh, geodesic_sphere
+from wither_jax.shell._newton import CholeskyFactor, HessianPattern, NewtonSolver, _derivatives, newton_relax
+from wither_jax.shell._relax import relax
+
+FILM = ShellMaterial(1e-4, 10e6, 0.3, 10e3, 0.45)
+
+
+def test_assembled_hessian_is_the_energys_own():
+    v, f = geodesic_sphere(3)
+    mat = ShellMaterial(0.02, 2e3, 0.3, 1.0, 0.45)
+    rest = ShellRest.build(ShellMesh.closed(f, len(v)), v)
+    rng = np.random.default_rng(0)
+    fo = make_foundation(rest, v * 0.97, material=mat, flesh_modulus=jnp.asarray(rng.uniform(0.5, 2.0, len(v))))
+    d = jnp.asarray(rng.normal(size=v.shape) * 0.01)
+    scale = jnp.asarray(rng.uniform(0.98, 1.02, len(f)))
+    pattern = HessianPattern(rest, len(v))
+    _, g, data = _derivatives(rest, fo, mat, d, scale, pattern.slot, nnz=pattern.nnz)
+    dense = np.asarray(jax.hessian(lambda x: shell_energy(rest, fo, mat, x, scale))(d)).reshape(3 * len(v), 3 * len(v))
+    g_ref = np.asarray(jax.grad(lambda x: shell_energy(rest, fo, mat, x, scale))(d)).reshape(-1)
+    assert np.allclose(np.asarray(g).reshape(-1), g_ref, rtol=1e-12, atol=1e-12 * np.abs(g_ref).max())
+    assert np.abs(pattern.matrix(data).toarray() - dense).max() <= 1e-10 * np.abs(dense).max()
+
+
+@pytest.mark.parametrize("ratio", [0.9, 1.25, 1.5, 2.0])
+def test_newton_finds_the_lbfgs_minimiser_and_the_amplitude_law(ratio):
+    th = FILM.theory
+    strip = flat_strip(th.wavelength_m, 24, 4)
+    d0 = jnp.asarray(np.random.default_rng(0).normal(size=(len(strip.vertices), 3)) * 1e-3 * FILM.thickness)
+    fo = strip.foundation(ratio * th.onset_strain, FILM)
+    ones = jnp.ones(len(strip.mesh.faces))
+    d, info = newton_relax(strip.rest, fo, FILM, d0, ones, HessianPattern(strip.rest, len(strip.vertices)))
+    assert info.converged and info.stable and info.force_residual < 1e-4 and info.lowest_eigenvalue >= -1e-6
+    d_ref, info_ref = relax(strip.rest, fo, FILM, d0, ones)
+    amp, amp_ref = 0.5 * np.ptp(d[:, 2]), 0.5 * float(np.ptp(np.asarray(d_ref[:, 2])))
+    assert info.energy <= float(info_ref.energy) * (1 + 1e-6)  # as low as L-BFGS's, or lower
+    if ratio < 1:
+        assert amp < 1e-3 * FILM.thickness and info.escapes == 0
+    else:
+        assert abs(amp / amp_ref - 1) < 0.02 and abs(info.energy / float(info_ref.energy) - 1) < 0.02
+        assert abs(amp / th.amplitude_m(ratio * th.onset_strain) - 1) < 0.05  # measured: 1.5 %, 0.8 %, 0.7 %
+
+
+def test_a_flat_skin_past_onset_is_a_saddle_that_newton_leaves():
+    th = FILM.theory
+    strip = flat_strip(th.wavelength_m, 24, 4)
+    fo = strip.foundation(1.5 * th.onset_strain, FILM)
+    flat = jnp.zeros((len(strip.vertices), 3))  # an exact equilibrium: zero force, but unstable
+    d, info = newton_relax(strip.rest, fo, FILM, flat, jnp.ones(len(strip.mesh.faces)),
+                           HessianPattern(strip.rest, len(strip.vertices)))
+    assert info.escapes >= 1 and info.converged and info.stable
+    assert 0.5 * np.ptp(d[:, 2]) == pytest.approx(th.amplitude_m(1.5 * th.onset_strain), rel=0.05)
+    # Not allowed to call the flat state converged when it cannot escape.
+    d, info = newton_relax(strip.rest, fo, FILM, flat, jnp.ones(len(strip.mesh.faces)),
+                           HessianPattern(strip.rest, len(strip.vertices)), NewtonSolver(max_escapes=0))
+    assert not info.converged and info.stable is False and info.lowest_eigenvalue < 0
+
+
+def test_contact_keeps_two_sheets_apart():
+    # Two triangles 1 mm apart, the upper pushed through the lower in one step: the barrier grows
+    # without bound and continuous collision detection cuts the step before the crossing.
+    v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0.2, 0.2, 1e-3], [1.2, 0.2, 1e-3], [0.2, 1.2, 1e-3]], float)
+    f = np.array([[0, 1, 2], [3, 4, 5]])
+    c = SkinContact(v, f, dhat=2e-3, stiffness=1.0)
+    far, near = v.copy(), v.copy()
+    far[3:, 2] = 5e-3
+    near[3:, 2] = 1e-4
+    assert c.energy(far) == 0.0 and c.energy(near) > c.energy(v) > 0.0
+    through = v.copy()
+    through[3:, 2] = -1e-3
+    t = c.max_step(v, through)  # the sheets meet at t = 0.5 of the straight path
+    stopped = v + 0.9 * t * (through - v)
+    assert 0.4 < t < 0.5 and not c.intersects(stopped) and np.all(stopped[3:, 2] > 0)
+
+
+@pytest.mark.slow  # make validate (~1 min): a sphere's skin folded far past onset, with and without contact
+def test_a_folded_skin_with_contact_never_intersects_itself():
+    v, f = geodesic_sphere(12)
+    edge = float(np.mean(np.linalg.norm(v[f] - v[np.roll(f, 1, axis=1)], axis=-1)))
+    h = 0.05 * 8 * edge
+    mat = ShellMaterial(h, 3.0 * (1 / (2 * np.pi * 0.05)) ** 3 * 0.91 / 0.8, 0.3, 1.0, 0.45)
+    rest = ShellRest.build(ShellMesh.closed(f, len(v)), v)
+    from wither_jax.shell._contact import default_contact
+
+    contact = default_contact(v, f, mat)
+    pattern, factor = HessianPattern(rest, len(v)), CholeskyFactor()
+    d = np.random.default_rng(0).normal(size=v.shape) * 1e-2 * h
+    for eps in np.linspace(0.05, 0.45, 9):
+        fo = make_foundation(rest, v * (1 - eps), material=mat, bulk_modulus=10.0)
+        d, info = newton_relax(rest, fo, mat, d, jnp.ones(len(f)), pattern, contact=contact, factor=factor)
+        x = np.asarray(fo.anchors) + d
+        assert ms.self_intersections(x, f) == 0 and not contact.intersects(x)
+    assert info.converged and info.contact_pairs > 0  # folds touch, and do not cross
+
+
+def _two_moduli_strip(ratio_e: float):
+    """A periodic strip compressed along x whose flesh is E_f on y < W/2 and ratio_e E_f above."""
+    th = FILM.theory
+    length = 2 * th.wavelength_m  # 2 waves of the soft side, 4 of the stiff (λ ∝ E_f^(-1/3))
+    strip = flat_strip(length, 48, 128)  # each side 2.3 soft wavelengths wide
+    y = strip.vertices[:, 1]
+    upper = y >= 0.5 * strip.periods[1, 1]
+    modulus = np.where(upper, ratio_e * FILM.flesh_modulus, FILM.flesh_modulus)
+    return strip, upper, modulus
+
+
+@pytest.mark.slow  # make validate (~40 s)
+def test_a_step_in_the_flesh_modulus_gives_each_side_its_own_wavelength():
+    strip, upper, modulus = _two_moduli_strip(8.0)
+    th = FILM.theory
+    eps = 1.15 * 4.0 * th.onset_strain  # past the stiff side's onset (4 ε_c of the soft's)
+    fo = strip.foundation(eps, FILM, flesh_modulus=jnp.asarray(modulus))
+    d0 = jnp.asarray(np.random.default_rng(2).normal(size=(len(strip.vertices), 3)) * 1e-2 * FILM.thickness)
+    d, info = newton_relax(strip.rest, fo, FILM, d0, jnp.ones(len(strip.mesh.faces)),
+                           HessianPattern(strip.rest, len(strip.vertices)), NewtonSolver(max_iterations=400))
+    assert info.converged
+    z = d[:, 2].reshape(128, 48)
+    rows = upper.reshape(128, 48)[:, 0]
+    length = strip.periods[0, 0]
+    found = {}
+    for name, sel in (("soft", ~rows), ("stiff", rows)):
+        band = z[sel][16:-16]  # away from the step and the seam
+        spectrum = np.abs(np.fft.rfft(band - band.mean(1, keepdims=True), axis=1)).mean(0)
+        found[name] = length / int(np.argmax(spectrum[1:]) + 1)
+    print(f"\nwavelengths: soft {found['soft'] / th.wavelength_m:.3f} λ_soft, stiff {found['stiff'] / (th.wavelength_m / 2):.3f} λ_stiff")
+    assert found["soft"] == pytest.approx(th.wavelength_m, rel=0.10)
+    assert found["stiff"] == pytest.approx(th.wavelength_m / 2.0, rel=0.10)
