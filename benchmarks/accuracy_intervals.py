@@ -30,7 +30,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import fitting  # noqa: E402
-from fitting._uncertainty import Z95, cluster_meat, covariance, standard_errors  # noqa: E402
+from fitting.solvers._uncertainty import Z95, cluster_meat, covariance, standard_errors  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 from data_synthetic import make_silhouette_targets as mst  # noqa: E402
@@ -45,7 +45,7 @@ def errors_by_covariance(fit, tiles):
     coordinates, at the fit (the image offsets' columns take part in the covariance, then are dropped)."""
     obj = dataclasses.replace(fit.objective, autodiff="forward")
     x = jnp.asarray(fit.report.x)
-    r, jac = fitting.jacobian_by_columns(obj, x, fit.data)
+    r, jac = fitting.silhouettes.jacobian_by_columns(obj, x, fit.data)
     n, p = fit.report.stats["n_informative_pixels"], jac.shape[1]
     jtj = jac.T @ jac
     out = {"gauss-newton": standard_errors(covariance(jtj, float(r @ r) / (n - p)))}

@@ -35,7 +35,7 @@ from data_synthetic import make_silhouette_targets as mst  # noqa: E402
 
 
 def areas(model, positions, cams):
-    return np.array([float(fitting.hard_silhouette(positions, model.boundary_faces, c, max_faces_per_tile=256).sum())
+    return np.array([float(fitting.silhouettes.hard_silhouette(positions, model.boundary_faces, c, max_faces_per_tile=256).sum())
                      for c in cams])
 
 

@@ -23,8 +23,8 @@ import jax.numpy as jnp
 import numpy as np
 import trimesh
 
-from fitting import camera_from_description, pair_capacity, soft_iou_loss, soft_silhouette, tile_occupancy, tile_pairs  # noqa: E402
-from fitting._raster import _soft_silhouette_dense  # noqa: E402
+from fitting.silhouettes import camera_from_description, pair_capacity, soft_iou_loss, soft_silhouette, tile_occupancy, tile_pairs  # noqa: E402
+from fitting.silhouettes._raster import _soft_silhouette_dense  # noqa: E402
 
 
 def _mesh(subdivisions: int):
@@ -70,7 +70,7 @@ def _case(subdivisions, size, reps, sigma, with_dense, cull, aggregate="contour"
 
 def _forward_mode(subdivisions, size, reps, sigma, cull, n_tangents=16):
     """(rule ms, plain JAX ms, largest difference / largest value) of ``n_tangents`` JVPs of one silhouette."""
-    import fitting._raster as raster
+    import fitting.silhouettes._raster as raster
 
     v, f = _mesh(subdivisions)
     cam = camera_from_description(3.0, 20.0, 30.0, 0.8, size, size)

@@ -1,7 +1,7 @@
 """Synthetic "photos" of a printed ChArUco board (tests only): pyrender, a distorting lens, noise, JPEG.
 
 The board is a textured plane (the print, with a white paper margin) lying on a table in the
-board frame of `fitting._board` (origin at the chessboard centre, z up). A hand-held camera
+board frame of `fitting.photos._board` (origin at the chessboard centre, z up). A hand-held camera
 (random distance, elevation, azimuth, aim and roll; seeded) renders an ideal pinhole image with
 pyrender's `IntrinsicsCamera`, supersampled 2x and padded; the distorted photo is resampled from it
 through the inverse of OpenCV's radial model (k1, k2), solved here by fixed-point iteration (not
@@ -24,7 +24,7 @@ os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 
 import numpy as np  # noqa: E402
 
-from fitting._board import BoardSpec, board_image  # noqa: E402
+from fitting.photos._board import BoardSpec, board_image  # noqa: E402
 from wither_jax.skin._renderer import look_at_z_up  # noqa: E402
 
 GL_TO_CV = np.diag([1.0, -1.0, -1.0])
@@ -320,7 +320,7 @@ def drying_experiment(folder, days=(0, 4, 8), views: int = 6, seed: int = 3, pla
     spec = fitting.BoardSpec(**EXPERIMENT_BOARD)
     paths, truths, placed = withering_fruit_photos(folder / "photos", spec, surfaces, placements, n=views, seed=seed,
                                                    distance=distance, **EXPERIMENT_LENS)
-    fitting.write_board(folder / "board", spec)
+    fitting.photos.write_board(folder / "board", spec)
     with open(folder / "photos.csv", "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["path", "time_days"])

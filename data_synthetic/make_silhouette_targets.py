@@ -15,7 +15,7 @@
 * boundary jitter: every pixel within 1 px of the mask's boundary flips with
   probability `jitter` (seeded), i.e. a random 1 px erosion/dilation.
 
-The manifest follows `fitting._manifest` (cameras in pyrender's convention,
+The manifest follows `fitting.silhouettes._manifest` (cameras in pyrender's convention,
 masks as PNGs relative to it); ``truth.json`` beside it records the truth.
 Only the small default target (2 views x 4 times at 96^2) is stored in git;
 tests regenerate what they need.
@@ -39,7 +39,8 @@ ROOT = HERE.parent
 
 from data_synthetic import make_fruits as mf  # noqa: E402
 import wither_jax as wj  # noqa: E402
-from fitting import Observation, camera_from_description, write_manifest, write_mask  # noqa: E402
+from fitting import Observation  # noqa: E402
+from fitting.silhouettes import camera_from_description, write_manifest, write_mask  # noqa: E402
 
 PEAR_OBJ = HERE / "fruits" / "pear" / "surface.obj"
 TEST_MESHES = HERE / "meshes" / "tests"  # committed tet meshes of `fit_model` / `truth_model` (make_test_meshes.py)

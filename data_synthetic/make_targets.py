@@ -35,7 +35,7 @@ import jax  # noqa: E402
 jax.config.update("jax_enable_x64", True)  # an application script may choose the precision
 
 import wither_jax as wj  # noqa: E402
-from fitting import curve_target, simulate_curve, write_curve  # noqa: E402
+from fitting.curves import curve_target, simulate_curve, write_curve  # noqa: E402
 
 OUT = HERE / "targets"
 SEED = 20240612

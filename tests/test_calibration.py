@@ -15,8 +15,8 @@ import pytest
 from PIL import Image
 
 from data_synthetic.board_photos import one_line_error, render_photos
-from fitting import (BoardSpec, Intrinsics, calibrate, detect_board, read_board, read_cameras, read_photo, undistort,
-                     write_board, board_points)
+from fitting import BoardSpec, calibrate
+from fitting.photos import Intrinsics, detect_board, read_board, read_cameras, read_photo, undistort, write_board, board_points
 from wither_jax import WitherInputError
 from wither_cli import main
 

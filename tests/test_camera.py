@@ -5,7 +5,8 @@ import pytest
 import trimesh
 
 from data_synthetic.pyrender_masks import pyrender_camera, render_color, render_mask
-from fitting import Camera, camera_from_description, look_at, orbit_cameras, project
+from fitting import Camera, look_at, orbit_cameras
+from fitting.silhouettes import camera_from_description, project
 from wither_jax._errors import WitherInputError
 
 # Compile-bound: XLA's optimisations off for this module (tests/conftest.py).
@@ -119,7 +120,7 @@ def test_principal_offset_shifts_the_projection_as_pyrender_intrinsics():
 
 
 def test_pixel_conventions_round_trip():
-    from fitting._camera import opencv_to_pixels, opengl_to_pixels, pixels_to_opencv, pixels_to_opengl
+    from fitting.silhouettes._camera import opencv_to_pixels, opengl_to_pixels, pixels_to_opencv, pixels_to_opengl
 
     pts = np.random.default_rng(2).uniform(-5, 70, size=(7, 2))
     np.testing.assert_allclose(np.asarray(pixels_to_opencv(opencv_to_pixels(pts))), pts, rtol=0, atol=1e-12)
@@ -130,7 +131,7 @@ def test_pixel_conventions_round_trip():
 
 
 def test_pixel_conventions_bad_inputs(without_typecheck):
-    from fitting._camera import opencv_to_pixels, opengl_to_pixels
+    from fitting.silhouettes._camera import opencv_to_pixels, opengl_to_pixels
 
     with pytest.raises(WitherInputError, match="shape"):
         opencv_to_pixels(np.zeros((3, 3)))
@@ -142,7 +143,7 @@ def test_opencv_pinhole_lands_on_the_same_pixel():
     """A point projected by an OpenCV pinhole written out by hand -- u = K (R X + t), pixel centres
     at integers, y down -- lands, after `opencv_to_pixels`, where `project` puts it with the camera
     `camera_from_opencv` builds, to 1e-9 px; `camera_to_opencv` gives K, R, t back."""
-    from fitting._camera import camera_from_opencv, camera_to_opencv, opencv_to_pixels
+    from fitting.silhouettes._camera import camera_from_opencv, camera_to_opencv, opencv_to_pixels
 
     W, H = 640, 480
     fx = fy = 512.3
@@ -180,7 +181,7 @@ def test_opencv_pinhole_lands_on_the_same_pixel():
     (np.eye(2), "3x3"),
 ])
 def test_bad_opencv_intrinsics(K, match, without_typecheck):
-    from fitting._camera import camera_from_opencv
+    from fitting.silhouettes._camera import camera_from_opencv
 
     with pytest.raises(WitherInputError, match=match):
         camera_from_opencv(K, 64, 48)

@@ -173,7 +173,7 @@ def test_silhouette_fits_default_to_the_silhouette_prior_weight(tmp_path, monkey
 
     seen = _silhouette_fit_kwargs(tmp_path, monkeypatch, ["--fit", "loss_field", *argv])
     assert seen["smoothness"] == (None if expected == "default" else expected)
-    assert fitting.SILHOUETTE_SMOOTHNESS < 1e-3
+    assert fitting.silhouettes.SILHOUETTE_SMOOTHNESS < 1e-3
     assert seen["intervals"] == "cluster" and seen["target"] == "soft"
 
 

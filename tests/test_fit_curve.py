@@ -83,7 +83,7 @@ def test_rate_and_diffusivity_from_volume_curve_constant_mode(coarse):
     kw = dict(mode="constant", dt=43200.0, dtype="float64")
     truth = wj.make_params(model, fruit, rate=2e-6, diffusivity=2e-10, **kw)
     times = np.array([0, 1, 2, 3.5, 5, 7, 9, 12, 15, 19, 24, 30]) * 86400.0
-    v = np.asarray(fitting.simulate_curve(model, truth, times, "volume_m3"))
+    v = np.asarray(fitting.curves.simulate_curve(model, truth, times, "volume_m3"))
     sigma = 0.002 * v
     y = v + sigma * np.random.default_rng(7).standard_normal(v.shape)
     target = fitting.curve_target(times, y, "volume_m3", sigma)
@@ -115,7 +115,7 @@ def test_loss_field_by_bfgs_with_smoothness(coarse):
 
 def test_projected_scale_is_the_least_squares_ratio_of_numpy_or_jax_inputs():
     """The report calls it on NumPy predictions (the slow photo fit met this through the type checker)."""
-    from fitting._objective import projected_scale
+    from fitting.curves._objective import projected_scale
 
     p, w = np.array([1.0, 2.0, 4.0]), np.array([1.0, 0.5, 2.0])
     y = 1.7 * p + np.array([0.01, -0.02, 0.005])

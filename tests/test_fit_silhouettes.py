@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import fitting
-from fitting._uncertainty import Z95
+from fitting.solvers._uncertainty import Z95
 from wither_jax import WitherInputError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -51,10 +51,10 @@ def test_default_smoothness_scales_with_the_masks_pixels():
     misfit is normalised by mask area), averaged over the observations' cameras."""
     cams = {c.name: c for c in mst.cameras(128, 1) + [dataclasses.replace(c, name="big") for c in mst.cameras(256, 1)]}
     obs = lambda *names: [fitting.Observation(0.0, n, np.zeros((cams[n].height, cams[n].width), bool), "") for n in names]
-    assert fitting.silhouette_smoothness(cams, obs("view0")) == fitting.SILHOUETTE_SMOOTHNESS
-    assert fitting.silhouette_smoothness(cams, obs("big", "big")) == pytest.approx(fitting.SILHOUETTE_SMOOTHNESS / 4, rel=1e-12)
+    assert fitting.silhouette_smoothness(cams, obs("view0")) == fitting.silhouettes.SILHOUETTE_SMOOTHNESS
+    assert fitting.silhouette_smoothness(cams, obs("big", "big")) == pytest.approx(fitting.silhouettes.SILHOUETTE_SMOOTHNESS / 4, rel=1e-12)
     # one 128^2 and one 256^2 mask: 128^2 / mean(128^2, 256^2) = 2/5
-    assert fitting.silhouette_smoothness(cams, obs("view0", "big")) == pytest.approx(fitting.SILHOUETTE_SMOOTHNESS * 0.4, rel=1e-12)
+    assert fitting.silhouette_smoothness(cams, obs("view0", "big")) == pytest.approx(fitting.silhouettes.SILHOUETTE_SMOOTHNESS * 0.4, rel=1e-12)
 
 
 def test_malformed_manifest_is_one_line(tmp_path):
@@ -102,14 +102,14 @@ def test_loss_field_intervals_from_the_regularised_jacobian(models):
     finite and holds its value."""
     import dataclasses
 
-    from fitting._silhouette_fit import _jac
+    from fitting.silhouettes._fit import _jac
 
     _, model = models
     cams, obs = fitting.load_manifest(ROOT / "data_synthetic" / "targets" / "pear_silhouettes" / "manifest.json")
     patches = fitting.make_patches(model, 4, seed=0)
     fit = fitting.fit_silhouettes(model, _params(model), cams, obs, ("loss_field",), patches=patches, max_steps=4)
     # 96^2 masks: the 128^2 default weight scaled by (128/96)^2.
-    assert fit.objective.smoothness == pytest.approx(fitting.SILHOUETTE_SMOOTHNESS * (128 / 96) ** 2, rel=1e-12)
+    assert fit.objective.smoothness == pytest.approx(fitting.silhouettes.SILHOUETTE_SMOOTHNESS * (128 / 96) ** 2, rel=1e-12)
     v, ci = np.asarray(fit.report.values["loss_field"]), np.asarray(fit.report.ci95["loss_field"])
     assert ci.shape == (4, 2) and np.all(np.isfinite(ci)), ci
     assert np.all((ci[:, 0] < v) & (v < ci[:, 1])), (v, ci)
@@ -123,7 +123,7 @@ def test_loss_field_intervals_from_the_regularised_jacobian(models):
 
     fwd = dataclasses.replace(fit.objective, autodiff="forward")
     x = jnp.asarray(fit.report.x)
-    r1, j1 = fitting.jacobian_by_columns(fwd, x, fit.data)
+    r1, j1 = fitting.silhouettes.jacobian_by_columns(fwd, x, fit.data)
     r2, j2 = (np.asarray(a) for a in _jac(fwd, x, fit.data))
     assert j1.shape == (r1.size, 4 + fit.objective.n_nuisance) and fit.objective.n_nuisance == 4 and np.abs(j1).max() > 0
     np.testing.assert_allclose(r1, r2, rtol=0, atol=1e-12)

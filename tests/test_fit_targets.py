@@ -35,7 +35,7 @@ def test_units_sigma_comments_and_irregular_times(tmp_path):
 
 def test_write_then_read_round_trip(tmp_path):
     t = fitting.curve_target([0, 86400, 3 * 86400], [0.15, 0.149, 0.147], "mass_kg", [1e-3] * 3, value_column="mass_g")
-    fitting.write_curve(tmp_path / "r.csv", t, comment="made here")
+    fitting.curves.write_curve(tmp_path / "r.csv", t, comment="made here")
     back = fitting.load_curve(tmp_path / "r.csv")
     np.testing.assert_allclose(back.values, t.values)
     np.testing.assert_allclose(back.sigma, t.sigma)
@@ -100,7 +100,7 @@ def test_parameter_space_maps_log_and_linear(model):
     assert space.at_bounds(np.array([0.0, 0.0, 100.0])) == ["rh"]
     with pytest.raises(WitherInputError, match="no effect in physical mode"):
         fitting.ParameterSpace.create("rate", params)
-    starts = fitting.latin_hypercube_starts(space, 8, seed=3)
+    starts = fitting.solvers.latin_hypercube_starts(space, 8, seed=3)
     lo, hi = space.start_box()
     assert starts.shape == (8, 3) and np.all(starts >= lo) and np.all(starts <= hi)
     # A Latin hypercube puts one start in each of the 8 strata of every axis.
@@ -118,9 +118,9 @@ def test_patches_seeded_adjacent_and_smooth(model):
     skin = np.asarray(wj.face_areas(jnp.asarray(model.rest_nodes), jnp.asarray(model.boundary_faces)))
     np.testing.assert_allclose(a.area.sum(), skin.sum(), rtol=1e-9)
     m = jnp.arange(32.0)
-    np.testing.assert_array_equal(fitting.patch_to_faces(a, m), np.asarray(a.face_patch, float))
-    assert float(jnp.sum(fitting.smoothness_residuals(a, jnp.zeros(32) + 0.3, 1.0) ** 2)) == 0.0
-    assert float(jnp.sum(fitting.smoothness_residuals(a, m, 1.0) ** 2)) > 0.0
+    np.testing.assert_array_equal(fitting.parameters.patch_to_faces(a, m), np.asarray(a.face_patch, float))
+    assert float(jnp.sum(fitting.parameters.smoothness_residuals(a, jnp.zeros(32) + 0.3, 1.0) ** 2)) == 0.0
+    assert float(jnp.sum(fitting.parameters.smoothness_residuals(a, m, 1.0) ** 2)) > 0.0
     with pytest.raises(WitherInputError, match="patches"):
         fitting.make_patches(model, 0)
     params = wj.make_params(model, wj.load_fruit("apple"), dtype="float64")
@@ -138,7 +138,7 @@ def test_column_scales_leave_rounding_sized_columns_alone(dtype):
     eps = np.finfo(dtype).eps
     noise = big * 1e-2 * np.sqrt(eps) + 1e-3 * np.sqrt(eps) * rng.standard_normal(31)  # ~1e-2 of the floor
     real = big * 1e2 * np.sqrt(eps)  # 100x the floor
-    d = fitting.column_scales(np.stack([big, noise, real, np.zeros(31)], axis=1).astype(dtype))
+    d = fitting.solvers.column_scales(np.stack([big, noise, real, np.zeros(31)], axis=1).astype(dtype))
     norm = lambda v: np.linalg.norm(v.astype(dtype).astype(np.float64))  # noqa: E731
     np.testing.assert_allclose(d, [norm(big), 1.0, norm(real), 1.0], rtol=1e-6)
 
@@ -148,7 +148,7 @@ def test_fit_csvs_hold_plain_numbers_that_read_back(tmp_path):
     numbers (not ``np.float32(...)``) that read back to the same float64 values."""
     curve = {"time_s": np.array([0.0, 43200.0, 86400.0], np.float32),
              "volume_m3": np.array([1e-4, 9.9e-5, 9.8e-5], np.float32), "mass_kg": np.array([0.1, 0.099, 0.0981])}
-    fitting.write_silhouette_curve(tmp_path / "c.csv", curve)
+    fitting.curves.write_silhouette_curve(tmp_path / "c.csv", curve)
     text = (tmp_path / "c.csv").read_text()
     assert text.startswith("time_days,volume_m3,mass_kg\n") and "np." not in text
     back = np.loadtxt(tmp_path / "c.csv", delimiter=",", skiprows=1)
@@ -183,7 +183,7 @@ def test_levenberg_marquardt_stops_where_the_loss_is_flat(amp, monkeypatch):
     # reductions are both below rtol of the loss, at the same minimum.
     import optimistix as optx
 
-    from fitting import _solve
+    from fitting.solvers import _solve
 
     rng = np.random.default_rng(0)
     a, b = rng.standard_normal((12, 2)), rng.standard_normal(12)
@@ -207,7 +207,7 @@ def test_levenberg_marquardt_stops_where_the_loss_is_flat(amp, monkeypatch):
 def test_every_method_reaches_the_least_squares_minimum(method):
     # Least squares runs the solver's loop alone, calling the objective back from the host;
     # BFGS keeps the gradient inside its program: both reach the linear problem's minimum.
-    from fitting import _solve
+    from fitting.solvers import _solve
 
     rng = np.random.default_rng(0)
     a, b = rng.standard_normal((12, 2)), rng.standard_normal(12)

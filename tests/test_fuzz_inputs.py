@@ -618,7 +618,7 @@ def _board_reader(tmp_path_factory, edits, drop):
     doc = {k: v for k, v in {**BOARD, **edits}.items() if k not in drop}
     path = tmp_path_factory.mktemp("board") / "b.json"
     path.write_text(json.dumps(doc))
-    from fitting import PRINTED_SIZE_M, read_board
+    from fitting.photos import PRINTED_SIZE_M, read_board
 
     spec = _one_of_theirs(read_board, path)
     if spec is not None:  # a board that can be printed
@@ -735,7 +735,8 @@ def test_every_reader_is_fuzzed():
 def test_readings_are_put_on_the_photos_clock(base, tmp_path):
     """Photos on days 3 and 5, readings on days 3, 4 and 5: the fit sees them at 0, 1 and 2 days
     (before: photos at 0 and 2 days, readings at 3, 4 and 5: Ks 1.37 instead of 34)."""
-    from fitting import load_curve, on_photo_clock, read_photo_table
+    from fitting import load_curve, read_photo_table
+    from fitting.photos import on_photo_clock
 
     table = read_photo_table(_photos(tmp_path, base, [(p, t + 3) for p, t in TWO_DAYS])[2])
     assert sorted(set(table.times_s)) == [0.0, 2 * 86400.0] and table.origin_s == 3 * 86400.0

@@ -18,7 +18,7 @@ import trimesh
 
 import fitting
 import wither_jax as wj
-from fitting._silhouette_fit import SilhouetteObjective, _jac, silhouette_data
+from fitting.silhouettes._fit import SilhouetteObjective, _jac, silhouette_data
 from wither_jax import WitherInputError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -58,7 +58,7 @@ def _our_masks(model, positions, cams, shifts=None, jitter_seed=None):
     for t, pos in zip(TIMES, positions):
         for name, cam in cams.items():
             c = cam if shifts is None else dataclasses.replace(cam, principal_offset=shifts[name])
-            m = np.asarray(fitting.hard_silhouette(pos, faces, c))
+            m = np.asarray(fitting.silhouettes.hard_silhouette(pos, faces, c))
             if rng is not None:
                 m = mst.jitter_boundary(m, rng, 0.3)
             obs.append(fitting.Observation(t, name, m, ""))
@@ -135,7 +135,7 @@ def test_recovers_a_planted_shift(case):
         (lx, hx), (ly, hy) = entry["ci95_px"]
         assert lx < entry["value_px"][0] < hx and ly < entry["value_px"][1] < hy
     np.testing.assert_array_equal(np.asarray(fit.report.x)[1:], np.concatenate([fit.image_offset[n] for n in PLANTED]))
-    json_text = fitting.fit_json(fit.report)["stats"]["image_offset"]
+    json_text = fitting.curves.fit_json(fit.report)["stats"]["image_offset"]
     assert json_text["cameras"]["view0"]["value_px"] == pytest.approx(fit.image_offset["view0"].tolist())
 
 
@@ -172,7 +172,7 @@ def _pyrender_depth_mask(mesh, cam):
 def _disc_offset():
     """pyrender's depth-mask centroid minus the analytic centre of a disc facing the camera
     (radius 39 px at 160^2), mean of three sub-pixel placements, px (x right, y down)."""
-    cam = fitting.camera_from_description(2.0, 0.0, 0.0, 0.6, 160, 160)
+    cam = fitting.silhouettes.camera_from_description(2.0, 0.0, 0.0, 0.6, 160, 160)
     n = 256
     a = np.linspace(0, 2 * np.pi, n, endpoint=False)
     out = []
@@ -180,7 +180,7 @@ def _disc_offset():
         v = np.r_[[[cx, cy, 0.0]], np.c_[cx + 0.3 * np.cos(a), cy + 0.3 * np.sin(a), np.zeros(n)]]
         f = np.c_[np.zeros(n, int), 1 + np.arange(n), 1 + (np.arange(n) + 1) % n]
         rows, cols = np.nonzero(_pyrender_depth_mask(trimesh.Trimesh(v, f, process=False), cam))
-        centre = np.asarray(fitting.project(cam, [cx, cy, 0.0])[0])
+        centre = np.asarray(fitting.silhouettes.project(cam, [cx, cy, 0.0])[0])
         out.append([cols.mean() + 0.5 - centre[0], rows.mean() + 0.5 - centre[1]])
     return np.mean(out, axis=0), np.ptp(out, axis=0)
 

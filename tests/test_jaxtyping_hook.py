@@ -24,7 +24,7 @@ def test_a_dtype_the_annotation_rules_out_fails():
 
 
 def test_axes_of_one_name_must_agree():
-    from fitting import soft_iou_loss
+    from fitting.silhouettes import soft_iou_loss
 
     pred = jnp.full((4, 5), 0.5)
     with pytest.raises(jaxtyping.TypeCheckError, match="target"):
@@ -35,7 +35,7 @@ def test_axes_of_one_name_must_agree():
 
 
 def test_without_typecheck_lets_the_call_through(without_typecheck):
-    from fitting import soft_iou_loss
+    from fitting.silhouettes import soft_iou_loss
 
     # What a caller without the checks gets: the broadcast goes through.
     assert float(soft_iou_loss(jnp.full((4, 5), 0.5), np.ones((1, 5)))) == pytest.approx(0.5)

@@ -190,7 +190,7 @@ def test_the_checks_see_function_level_imports(tmp_path):
         "wither_cli/_fit_cmd.py": "def run():\n    from fitting.silhouettes import go\n",
         "fitting/__init__.py": "",
         "fitting/silhouettes.py": "def go():\n    from wither_cli._fit_cmd import run\n    from wither_jax._errors import E\n",
-        "fitting/_report.py": "import sys\n\n\ndef main():\n    import argparse\n    print('hi')\n    sys.exit(3)\n",
+        "fitting/curves/_report.py": "import sys\n\n\ndef main():\n    import argparse\n    print('hi')\n    sys.exit(3)\n",
     }
     for name, text in files.items():
         (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
@@ -199,7 +199,7 @@ def test_the_checks_see_function_level_imports(tmp_path):
     assert cycles(g) == [["fitting.silhouettes", "wither_cli._fit_cmd"]]
     assert upward_imports(g) == ["fitting.silhouettes:2 -> wither_cli._fit_cmd", "fitting.silhouettes:3 -> wither_jax._errors",
                                  "wither_jax.skin:2 -> wither_cli._output"]
-    assert sorted(application_code(tmp_path, g)) == ["fitting._report:5 imports argparse", "fitting._report:6 prints", "fitting._report:7 calls sys.exit"]
+    assert sorted(application_code(tmp_path, g)) == ["fitting.curves._report:5 imports argparse", "fitting.curves._report:6 prints", "fitting.curves._report:7 calls sys.exit"]
 
 
 SHARED = "data_synthetic"  # synthetic fruits, meshes, photos and the peers: above the libraries, below tests

@@ -6,10 +6,8 @@ import pytest
 import trimesh
 
 from data_synthetic.pyrender_masks import iou, render_color, render_mask
-from fitting import (
-    camera_from_description, load_manifest, masks_from_photos, orbit_cameras, photo_to_mask, write_manifest,
-    write_mask,
-)
+from fitting.silhouettes import camera_from_description, masks_from_photos, photo_to_mask, write_manifest, write_mask
+from fitting import load_manifest, orbit_cameras
 from wither_jax._errors import WitherInputError
 
 

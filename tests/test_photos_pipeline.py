@@ -16,7 +16,8 @@ import pytest
 from PIL import Image
 
 from data_synthetic.board_photos import fruit_on_board, one_line_error, render_fruit_photos, render_photos
-from fitting import BoardSpec, MIN_VIEWS, calibrate, read_photo, segment_photo, undistort, visual_hull, write_overlay
+from fitting import BoardSpec, calibrate, segment_photo, visual_hull
+from fitting.photos import MIN_VIEWS, read_photo, undistort, write_overlay
 from wither_jax import WitherInputError
 
 SPEC = BoardSpec()
@@ -114,7 +115,7 @@ def test_rim_coverage_from_colour_against_the_analytic_disc():
     colour read 6-10 px inside is brighter than the rim's, so rim pixels before the dark squares
     read low: measured -0.68 / -0.76 % in area (0.2 px of radius, inwards; centroid <= 0.065 px);
     asserted as that offset."""
-    from fitting._segment import _rim_alpha
+    from fitting.photos._segment import _rim_alpha
 
     for limb, bounds, off_px in ((0.0, (-0.002, 0.002), 0.05), (0.45, (-0.010, -0.004), 0.1)):
         for seed in (0, 1):
@@ -137,7 +138,7 @@ def test_runs_into_a_black_square_are_dropped_and_the_shaded_rim_kept():
     into the squares around a third of its outline. After the step and segment_photo's pick (holes
     filled, the seed's component): every run pixel on a black square past the rim's mixed pixels
     is dropped, every disc pixel inside them is kept (the rim's own pixels are the next step's)."""
-    from fitting._segment import _drop_background_colours, _fill_and_pick
+    from fitting.photos._segment import _drop_background_colours, _fill_and_pick
 
     for seed in (0, 1):
         image, start, _, (cx, cy) = _disc_on_board(0.45, seed, overshoot=0)

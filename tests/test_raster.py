@@ -6,8 +6,8 @@ import trimesh
 from conftest import slow_unless
 
 from data_synthetic.pyrender_masks import iou, render_mask
-from fitting import camera_from_description, hard_silhouette, soft_iou_loss, soft_silhouette, tile_occupancy
-from fitting._raster import AGGREGATES, CUTOFF, _soft_silhouette_dense
+from fitting.silhouettes import camera_from_description, hard_silhouette, soft_iou_loss, soft_silhouette, tile_occupancy
+from fitting.silhouettes._raster import AGGREGATES, CUTOFF, _soft_silhouette_dense
 from wither_jax._errors import WitherInputError
 
 # Compile-bound: XLA's optimisations off for this module (tests/conftest.py).
@@ -65,7 +65,7 @@ def test_single_triangle_formula():
     f = jnp.asarray([[0, 1, 2]])
     sigma = 0.7
     out = np.asarray(soft_silhouette(v, f, cam, sigma=sigma))
-    from fitting import project
+    from fitting.silhouettes import project
     tri = np.asarray(project(cam, v)[0])
     ys, xs = np.mgrid[0:20, 0:24] + 0.5
     p = np.stack([xs, ys], -1)
@@ -142,7 +142,7 @@ def test_contour_forward_rule_is_jax_own_jvp(cull, monkeypatch):
     """The contour aggregation's hand-written JVP (each pixel's winning pair's gradient) equals
     JAX's JVP of the plain expression, pixel by pixel, for several tangents at once (float64,
     a perturbed sphere at 48 x 40 px; culled: one face per outline edge; not: two)."""
-    import fitting._raster as raster
+    import fitting.silhouettes._raster as raster
 
     mesh = trimesh.creation.icosphere(subdivisions=2, radius=0.5)
     rng = np.random.default_rng(1)
@@ -235,7 +235,7 @@ def test_pair_binning_matches_the_tile_by_face_rule():
     """`_bin_pairs` against the rule written out in NumPy: a face reaches a tile when its grown
     bounding box holds one of the tile's pixel centres along each axis; the pairs are listed
     tile by tile, faces ascending within a tile, then padded with (last tile, dummy face)."""
-    from fitting._raster import _bin_pairs
+    from fitting.silhouettes._raster import _bin_pairs
 
     rng = np.random.default_rng(3)
     n_faces, tile, nty, ntx, radius = 60, 8, 5, 7, 1.3

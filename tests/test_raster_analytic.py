@@ -17,7 +17,7 @@ import math
 import numpy as np
 import pytest
 
-from fitting import camera_from_description, hard_silhouette, soft_silhouette
+from fitting.silhouettes import camera_from_description, hard_silhouette, soft_silhouette
 
 # Compile-bound: XLA's optimisations off for this module (tests/conftest.py).
 XLA_OPTIMISE = False

@@ -33,7 +33,7 @@ def _ellipsoid(scale=1.0, turn_deg=0.0, move_mm=(0.0, 0.0, 0.0)):
 
 
 def _views(day: int, size: int = 96):
-    return [fitting.camera_from_description(0.30, (12.0, 38.0)[i % 2], 45.0 * i + 17.0 * day + 5.0, 0.35, size, size,
+    return [fitting.silhouettes.camera_from_description(0.30, (12.0, 38.0)[i % 2], 45.0 * i + 17.0 * day + 5.0, 0.35, size, size,
                                             target=CENTRE, name=f"d{day}v{i}", up=(0.0, 0.0, 1.0)) for i in range(8)]
 
 
@@ -85,7 +85,7 @@ def test_harmonic_basis_is_orthonormal_and_complete():
     w = np.asarray(s.area_faces)
     area = np.zeros(len(d))
     np.add.at(area, s.faces.ravel(), np.repeat(w / 3, 3))
-    B, deg = fitting.harmonic_basis(d, area, 3)
+    B, deg = fitting.photos.harmonic_basis(d, area, 3)
     assert B.shape == (len(d), 16) and list(np.bincount(deg)) == [1, 3, 5, 7]
     gram = (B * (area * 4 * np.pi / area.sum())[:, None]).T @ B
     np.testing.assert_allclose(gram, np.eye(16), atol=1e-10)
@@ -135,7 +135,7 @@ def test_structured_jacobian_is_plain_jacfwd(monkeypatch):
     import jax
     import jax.numpy as jnp
 
-    from fitting import _refine_surface as rs
+    from fitting.photos import _refine_surface as rs
 
     captured = {}
 

@@ -17,7 +17,7 @@ import pytest
 
 import fitting
 import wither_jax as wj
-from fitting._silhouette_fit import SilhouetteObjective, _jac, silhouette_data
+from fitting.silhouettes._fit import SilhouetteObjective, _jac, silhouette_data
 from wither_jax import WitherInputError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -54,9 +54,9 @@ def case(tmp_path_factory):
     obs = []
     for t, pos in zip(TIMES, positions):
         if t in PLANTED:
-            pos = np.asarray(fitting.apply_pose(jnp.asarray(pos), jnp.asarray(PLANTED[t]), frame))
+            pos = np.asarray(fitting.silhouettes.apply_pose(jnp.asarray(pos), jnp.asarray(PLANTED[t]), frame))
         for name, cam in cams.items():
-            obs.append(fitting.Observation(t, name, np.asarray(fitting.hard_silhouette(pos, faces, cam)), ""))
+            obs.append(fitting.Observation(t, name, np.asarray(fitting.silhouettes.hard_silhouette(pos, faces, cam)), ""))
     return model, cams, obs, mass
 
 
@@ -66,14 +66,14 @@ def test_pose_moves_points_rigidly():
     frame = reg.frame(np.zeros((1, 3)))
     np.testing.assert_allclose(frame[1:] @ frame[1:].T, np.eye(3), atol=1e-12)
     pts = jnp.asarray(np.random.default_rng(0).normal(size=(20, 3)) * 0.02)
-    moved = np.asarray(fitting.apply_pose(pts, jnp.asarray([90.0, 1.0, 2.0, 3.0]), frame))
+    moved = np.asarray(fitting.silhouettes.apply_pose(pts, jnp.asarray([90.0, 1.0, 2.0, 3.0]), frame))
     d0 = np.linalg.norm(np.asarray(pts)[:, None] - np.asarray(pts)[None], axis=-1)
     np.testing.assert_allclose(np.linalg.norm(moved[:, None] - moved[None], axis=-1), d0, atol=1e-12)
     # The pivot turns onto itself; a point 1 cm along e1 from it goes 1 cm along e2.
     probe = jnp.asarray([[0.01, 0.0, 0.0], [0.02, 0.0, 0.0]])
-    out = np.asarray(fitting.apply_pose(probe, jnp.asarray([90.0, 0.0, 0.0, 0.0]), frame))
+    out = np.asarray(fitting.silhouettes.apply_pose(probe, jnp.asarray([90.0, 0.0, 0.0, 0.0]), frame))
     np.testing.assert_allclose(out, [[0.01, 0.0, 0.0], [0.01, 0.01, 0.0]], atol=1e-12)
-    np.testing.assert_allclose(np.asarray(fitting.apply_pose(probe, jnp.zeros(4), frame)), probe, atol=0)
+    np.testing.assert_allclose(np.asarray(fitting.silhouettes.apply_pose(probe, jnp.zeros(4), frame)), probe, atol=0)
 
 
 # The rigid pose alone in make validate: pose+size runs the same structured rule with one more
@@ -119,18 +119,18 @@ def test_structured_jacobian_with_poses_offsets_and_mass(case, scale):
     day0 = np.concatenate([np.full(40 * 40, o.time_s == 0.0) for o in sub] * 2 + [np.zeros(n_mass, bool)])
     assert not np.any(jac[day0, 3:])
     # The same columns from the column-by-column path (used for the loss field).
-    r2, jac2 = fitting.jacobian_by_columns(obj, x, data)
+    r2, jac2 = fitting.silhouettes.jacobian_by_columns(obj, x, data)
     np.testing.assert_allclose(jac2, plain, rtol=0, atol=1e-12 * np.abs(plain).max())
 
 
 def test_a_scaled_pose_scales_about_the_pivot_before_turning():
     frame = fitting.Registration((1.0,), pivot=(0.01, 0.0, 0.02)).frame(np.zeros((1, 3)))
     pts = jnp.asarray([[0.03, 0.0, 0.02], [0.01, 0.0, 0.05]])
-    out = np.asarray(fitting.apply_pose(pts, jnp.asarray([np.log(0.9), 90.0, 1.0, 0.0, 0.0]), frame))
+    out = np.asarray(fitting.silhouettes.apply_pose(pts, jnp.asarray([np.log(0.9), 90.0, 1.0, 0.0, 0.0]), frame))
     # Scaled by 0.9 about the pivot, turned a quarter about z, moved 1 mm along x.
     np.testing.assert_allclose(out, [[0.011, 0.018, 0.02], [0.011, 0.0, 0.047]], atol=1e-12)
     with pytest.raises(WitherInputError, match="4 or 5 components"):
-        fitting.apply_pose(pts, jnp.zeros(3), frame)
+        fitting.silhouettes.apply_pose(pts, jnp.zeros(3), frame)
 
 
 def test_free_sizes_need_scale_readings(case):
@@ -175,7 +175,7 @@ def test_recovers_planted_poses_and_rate_jointly_with_scale_readings(case):
     assert abs(fit.report.values["rate"] / RATE - 1) < 0.03
     assert st["fitted"] and st["n_readings"] == 3 and st["sigma_from"] == "the curve's uncertainty column"
     assert st["silhouette_noise"] > 0
-    assert fitting.fit_json(fit.report)["stats"]["poses"]["times"][0]["time_s"] == 10 * DAY
+    assert fitting.curves.fit_json(fit.report)["stats"]["poses"]["times"][0]["time_s"] == 10 * DAY
     assert [e["time_days"] for e in fit.report.stats["poses"]["times"]] == [10.0, 20.0]
 
 

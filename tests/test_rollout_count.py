@@ -20,7 +20,7 @@ import pytest
 import wither_jax as wj
 
 import fitting
-from fitting import _solve
+from fitting.solvers import _solve
 
 ROOT = Path(__file__).resolve().parents[1]
 TARGETS = ROOT / "data_synthetic" / "targets"
@@ -67,8 +67,8 @@ def problem():
 def test_one_rollout_per_lm_step_and_per_report(counter, problem):
     model, params, target = problem
     space = fitting.ParameterSpace.create(("ks", "diffusivity"), params, None, None)
-    objective = fitting.CurveObjective.create(model, params, target, space)
-    data = fitting.curve_data(target, params.dt.dtype)
+    objective = fitting.curves.CurveObjective.create(model, params, target, space)
+    data = fitting.curves.curve_data(target, params.dt.dtype)
 
     ev = _solve.evaluate(objective, jnp.zeros(space.size), data, "fwd")
     jax.block_until_ready(ev)

@@ -1,4 +1,4 @@
-"""`fitting.soft_target`: the observed mask drawn with the contour rasteriser's blur profile.
+"""`fitting.silhouettes.soft_target`: the observed mask drawn with the contour rasteriser's blur profile.
 
 Checked against the analytic soft disc ``sigmoid(+-(|p - c| - R)^2 / sigma)``, the
 profile the rasteriser gives a circle's silhouette: a least-squares fit of the
@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize_scalar
 
-from fitting import soft_target
+from fitting.silhouettes import soft_target
 
 H = 128
 YY, XX = np.mgrid[0:H, 0:H] + 0.5
@@ -51,7 +51,7 @@ def test_profile_matches_the_exact_one_on_average_and_keeps_the_mask():
 def test_straight_edge_between_pixel_rows_is_exact():
     # edge at y = 40 (between rows 39 and 40): pixel centres sit at 0.5, 1.5, ... from it;
     # like the rasteriser, exactly 0 / 1 beyond sqrt(CUTOFF * sigma)
-    from fitting._raster import CUTOFF
+    from fitting.silhouettes._raster import CUTOFF
 
     mask = np.zeros((64, 32), bool)
     mask[:40] = True

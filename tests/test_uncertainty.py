@@ -8,7 +8,7 @@ within clusters (where Gauss-Newton is too narrow).
 
 import numpy as np
 
-from fitting._uncertainty import cluster_meat, gauss_newton_uncertainty
+from fitting.solvers._uncertainty import cluster_meat, gauss_newton_uncertainty
 
 N_CLUSTERS, PER_CLUSTER, REPS = 60, 20, 400
 

@@ -38,13 +38,14 @@ def _squares(text: str) -> tuple[int, int]:
     return int(m.group(1)), int(m.group(2))
 
 
-#: The board's fields as `wither board` takes them (`fitting.check_board_fields`).
+#: The board's fields as `wither board` takes them (`fitting.photos.check_board_fields`).
 BOARD_FLAGS = {"dictionary": "--dictionary", "squares_x": "--squares (its width)", "squares_y": "--squares (its height)",
                "square_m": "--square-mm", "marker_m": "--marker-mm"}
 
 
 def run_board(args) -> int:
-    from fitting import BoardSpec, check_board_fields, write_board
+    from fitting import BoardSpec
+    from fitting.photos import check_board_fields, write_board
 
     check_output_dir(args.out, args.overwrite)
     sx, sy = _squares(args.squares)
@@ -62,7 +63,8 @@ def run_board(args) -> int:
 
 
 def run_calibrate(args) -> int:
-    from fitting import MIN_CORNERS, calibrate, read_board, write_cameras
+    from fitting.photos import MIN_CORNERS, read_board, write_cameras
+    from fitting import calibrate
 
     out = Path(args.out)
     if out.exists() and not args.overwrite:

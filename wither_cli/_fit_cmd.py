@@ -121,9 +121,9 @@ def run(args) -> int:
     }
     with atomic_output_dir(out, args.overwrite) as tmp:
         fitting.write_fit_json(tmp / "fit.json", report, extra)
-        fitting.write_fitted_curve(tmp / "fitted_curve.csv", report, target)
-        fitting.write_residuals(tmp / "residuals.csv", report, target)
-        fitting.plot_fit(tmp, report, target, title=f"{fruit.name}, {args.mode} mode")
+        fitting.curves.write_fitted_curve(tmp / "fitted_curve.csv", report, target)
+        fitting.curves.write_residuals(tmp / "residuals.csv", report, target)
+        fitting.curves.plot_fit(tmp, report, target, title=f"{fruit.name}, {args.mode} mode")
     _print_report(report, args.quiet)
     if not args.quiet:
         st = report.stats
@@ -167,8 +167,8 @@ def run_silhouette_fit(args) -> int:
     }
     with atomic_output_dir(out, args.overwrite) as tmp:
         fitting.write_fit_json(tmp / "fit.json", report, extra)
-        fitting.plot_overlays(tmp, fit)
-        fitting.write_silhouette_curve(tmp / "fitted_curve.csv", fit.curve)
+        fitting.silhouettes.plot_overlays(tmp, fit)
+        fitting.curves.write_silhouette_curve(tmp / "fitted_curve.csv", fit.curve)
     _print_report(report, args.quiet)
     if not args.quiet:
         st = report.stats

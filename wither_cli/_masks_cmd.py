@@ -34,7 +34,7 @@ def _floats(text: str, what: str) -> list[float]:
 
 
 def run(args) -> int:
-    from fitting import masks_from_photos
+    from fitting.silhouettes import masks_from_photos
 
     check_output_dir(args.out, args.overwrite)
     n = len(args.photos)

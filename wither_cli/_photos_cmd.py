@@ -77,13 +77,13 @@ def run(args) -> int:
     if not (math.isfinite(args.mass_sigma_g) and args.mass_sigma_g > 0):
         raise WitherInputError(f"--mass-sigma-g must be a positive number of grams, got {args.mass_sigma_g:g}")
     table = fitting.read_photo_table(args.photos)
-    spec = fitting.read_board(args.board)
+    spec = fitting.photos.read_board(args.board)
     mass = None
     if args.mass is not None:
         mass = fitting.load_curve(args.mass)
         if mass.quantity != "mass_kg":
             raise WitherInputError(f"{args.mass}: the scale readings need a mass column (mass_g or mass_kg), not a volume")
-        mass = fitting.on_photo_clock(mass, table)  # a reading and a photo of one day: one time of the fit
+        mass = fitting.photos.on_photo_clock(mass, table)  # a reading and a photo of one day: one time of the fit
     days = sorted({t / 86400 for t in table.times_s})
     if len(days) < 2 and mass is None:
         raise WitherInputError(f"{args.photos}: every photo is of one day (day {table.origin_s / 86400:g}); one day's silhouettes "
@@ -109,7 +109,7 @@ def run(args) -> int:
     masks, images = [], []
     t_seg = time.perf_counter()
     for k, (path, pose) in enumerate(zip(table.paths, cal.photos)):
-        image = fitting.undistort(fitting.read_photo(path), i)
+        image = fitting.photos.undistort(fitting.photos.read_photo(path), i)
         masks.append(fitting.segment_photo(image, i, pose, spec, size_m, name=str(path)))
         images.append(image)
         say(f"  segmented {k + 1}/{n}: {Path(path).name}")
@@ -120,9 +120,9 @@ def run(args) -> int:
     hull_s = time.perf_counter() - t_mesh
     say(f"rest mesh: visual hull of {len(rest)} views, {hull.volume * 1e6:.1f} ml")
     if mass is not None:  # before the meshing: wrong units are refused at once
-        fitting.check_mass_units(float(mass.values[0]), float(hull.volume), float(preset.density), str(args.mass))
+        fitting.photos.check_mass_units(float(mass.values[0]), float(hull.volume), float(preset.density), str(args.mass))
 
-    cameras, observations = fitting.photo_observations(table, i, cal.photos, masks, size=args.fit_px)
+    cameras, observations = fitting.photos.photo_observations(table, i, cal.photos, masks, size=args.fit_px)
     refined, registration = None, None
     if args.rest_surface == "refined":
         say(f"refining the rest surface against all {len(observations)} photos (a smooth surface, a size and pose a day) ...")
@@ -169,15 +169,15 @@ def run(args) -> int:
             "timing_s": {"calibration_per_photo": calibration_s / n, "segmentation_per_photo": seg_s / n,
                          "rest_mesh": mesh_s - (refine_s - hull_s), "refine_surface": refine_s - hull_s, "fit": fit_s, "total": time.perf_counter() - t0},
         }
-        fitting.write_cameras(tmp / "cameras.json", cal)
-        names_ = fitting.photo_names(table)
+        fitting.photos.write_cameras(tmp / "cameras.json", cal)
+        names_ = fitting.photos.photo_names(table)
         for name, image, m in zip(names_, images, masks):
-            fitting.write_overlay(tmp / "masks" / f"{name}.png", image, m)
-            fitting.write_mask(tmp / "masks" / f"{name}_mask.png", m)
-        fitting.write_fit_overlays(tmp / "fit_overlays", fit)
-        fitting.write_silhouette_curve(tmp / "fitted_curve.csv", fit.curve)
+            fitting.photos.write_overlay(tmp / "masks" / f"{name}.png", image, m)
+            fitting.silhouettes.write_mask(tmp / "masks" / f"{name}_mask.png", m)
+        fitting.photos.write_fit_overlays(tmp / "fit_overlays", fit)
+        fitting.curves.write_silhouette_curve(tmp / "fitted_curve.csv", fit.curve)
         if mass is not None:
-            fitting.plot_mass_fit(tmp / "mass_fit.png", fit)
+            fitting.photos.plot_mass_fit(tmp / "mass_fit.png", fit)
         fitting.write_fit_json(tmp / "fit.json", report, extra)
     _print_report(report, args.quiet)
     if not args.quiet:

@@ -5,7 +5,7 @@ space relative to their starting value (``value = start * exp(x)``), the others
 linearly in a typical unit (``value = start + typical * x``), so ``x = 0`` is
 the start and every component is O(1). Hard bounds clip the value; a fit that
 ends at a bound is reported as such. ``loss_field`` is a vector: one log
-multiplier per skin patch (see `fitting.SkinPatches`).
+multiplier per skin patch (see `fitting.parameters.SkinPatches`).
 
 Log scale, bounds, typical step, units and modes are the rows of
 `wither_jax.PARAMETERS`: a log parameter searches the row's ``fit_range``, a

@@ -11,7 +11,7 @@ Conventions (OpenCV's, kept as they are; they are *not* OpenGL's):
   x'' = x'(1 + k1 r^2 + k2 r^4 + k3 r^6) + 2 p1 x'y' + p2 (r^2 + 2 x'^2),
   y'' = y'(1 + k1 r^2 + k2 r^4 + k3 r^6) + p1 (r^2 + 2 y'^2) + 2 p2 x'y',
   u = fx x'' + cx, v = fy y'' + cy.
-* Poses map board-frame points (see `fitting._board`: origin at the chessboard's centre,
+* Poses map board-frame points (see `fitting.photos._board`: origin at the chessboard's centre,
   z up out of the paper, metres) into the camera: X_cam = R X_board + t; the camera
   centre in the board frame is -R^T t.
 """

@@ -4,7 +4,7 @@ One `wither_jax.rollout` with ``save_fields=True`` reaches the last observation
 time; the skin at each observation time is the linear interpolation between
 the two recorded rows around it (static weights: the times need not be
 multiples of ``dt``). Each (camera, time) pair is soft-rasterised
-(`fitting.soft_silhouette`) and compared with its mask.
+(`fitting.silhouettes.soft_silhouette`) and compared with its mask.
 
 Residuals (least squares, ``0.5 |r|^2`` is minimised):
 
@@ -16,7 +16,7 @@ Residuals (least squares, ``0.5 |r|^2`` is minimised):
   with ``dist`` the distance to the mask (`boundary_distance_map`): a pull
   towards a target that the prediction does not overlap;
 * for ``loss_field``, the patch smoothness residuals of
-  `fitting.smoothness_residuals`.
+  `fitting.parameters.smoothness_residuals`.
 
 Image offsets (a nuisance, on by default: ``image_offset=True``): every camera
 that has observations gets a sub-pixel principal-point correction ``(dx, dy)``
@@ -33,7 +33,7 @@ solver's vector is ``[physics (space.physics.size), dx_0, dy_0, dx_1, ...]``
 (`FitSpace`); the physics' intervals come from the full covariance, i.e. with
 the offsets' uncertainty marginalised.
 
-Solvers (`fitting.solve`): Levenberg-Marquardt / Gauss-Newton with a
+Solvers (`fitting.solvers.solve`): Levenberg-Marquardt / Gauss-Newton with a
 forward-mode Jacobian (the rasteriser's plain-JAX path, ``autodiff="forward"``)
 for a few scalars; BFGS on ``0.5 |r|^2`` with reverse mode (the rasteriser's
 hand-written VJP) for the loss-multiplier field. Positive parameters are
@@ -41,7 +41,7 @@ fitted in log space (`fitting.ParameterSpace`). ``throw=False``; the result
 code is reported as optimistix gives it.
 
 Poses (``registration``, a `fitting.Registration`): the fruit at each listed
-time is the simulated one turned about the vertical and moved (`fitting._registration`),
+time is the simulated one turned about the vertical and moved (`fitting.silhouettes._registration`),
 4 nuisances a time, for photos of a fruit put back on the board each day.
 
 Forward-mode Jacobian with nuisances: an observation depends on its camera's
@@ -79,14 +79,14 @@ from wither_jax import WitherInputError
 
 from ._camera import Camera
 from ._manifest import check_mask
-from ._objective import projected_scale
-from ._parameters import ParameterSpace
-from ._patches import SkinPatches, make_patches, smoothness_residuals
+from ..curves._objective import projected_scale
+from ..parameters._parameters import ParameterSpace
+from ..parameters._patches import SkinPatches, make_patches, smoothness_residuals
 from ._raster import edge_adjacency, pair_capacity, soft_silhouette, tile_pairs
 from ._registration import POSE_COMPONENTS, Registration, apply_pose
-from ._report import FitReport, agg_subplots, parameter_intervals, solver_stats
-from ._uncertainty import Z95, cluster_meat, covariance, gauss_newton_uncertainty, standard_errors
-from ._silhouette_loss import boundary_distance_map, mask_outline, soft_target
+from ..curves._report import FitReport, agg_subplots, parameter_intervals, solver_stats
+from ..solvers._uncertainty import Z95, cluster_meat, covariance, gauss_newton_uncertainty, standard_errors
+from ._loss import boundary_distance_map, mask_outline, soft_target
 
 
 class SilhouetteData(eqx.Module):
@@ -120,7 +120,7 @@ class SilhouetteData(eqx.Module):
 class FitSpace(eqx.Module):
     """The solver's vector of a silhouette fit: the physics, then the image offsets, then the poses.
 
-    Behaves like a `ParameterSpace` for `fitting.solve` (``size``, ``start``,
+    Behaves like a `ParameterSpace` for `fitting.solvers.solve` (``size``, ``start``,
     ``start_box``, ``names``, ``apply``, ...) over the whole vector; the
     physics' own space is ``physics``.
 
@@ -207,7 +207,7 @@ class SilhouetteObjective(eqx.Module):
 
     Build with `SilhouetteObjective.create`. Also offers ``predict``,
     ``scale`` and ``fitted_rows`` (the volume at the observation times) so
-    that `fitting.solve` / `fitting.evaluate` can scale its columns. ``space``
+    that `fitting.solvers.solve` / `fitting.solvers.evaluate` can scale its columns. ``space``
     is a `FitSpace`: the physics, then the image offsets and poses (if any).
 
     Each observation rasterises with its own *local* nuisances: its camera's image offset (2
@@ -409,7 +409,7 @@ class SilhouetteObjective(eqx.Module):
     def row_clusters(self, data: SilhouetteData, tile: int) -> np.ndarray:
         """Cluster id of every residual row: its camera and ``tile`` x ``tile`` pixel
         tile, pooled over times (the same stretch of outline seen again); every scale
-        reading its own; the prior's rows get -1. For `fitting._uncertainty.cluster_meat`."""
+        reading its own; the prior's rows get -1. For `fitting.solvers._uncertainty.cluster_meat`."""
         n_tiles = [-(-cam.height // tile) * -(-cam.width // tile) for cam in self.cameras]
         first = np.concatenate([[0], np.cumsum(n_tiles)])  # each camera's own range of ids
         per_obs = []
@@ -421,7 +421,7 @@ class SilhouetteObjective(eqx.Module):
         mass = [first[-1] + np.arange(data.n_mass)]
         return np.concatenate(parts + mass + [np.full(self.n_extra, -1)])
 
-    # --- what `fitting.evaluate` expects (a volume curve beside the residuals and Jacobian)
+    # --- what `fitting.solvers.evaluate` expects (a volume curve beside the residuals and Jacobian)
     def predict(self, x, times_s):
         curve = self._curve(x)
         return jnp.interp(times_s, curve.observables.time_s, curve.observables.volume_m3)
@@ -759,12 +759,12 @@ def fit_silhouettes(
         cull_backfaces: rasterise only front faces (exact for a closed, outward-wound skin; half the work).
         intervals: ``"cluster"`` (default): 95 % intervals from the cluster-robust
             covariance, residuals free to correlate within each camera's
-            ``cluster_px``-square pixel tiles over all times (`fitting._uncertainty`);
+            ``cluster_px``-square pixel tiles over all times (`fitting.solvers._uncertainty`);
             ``"gauss-newton"``: every informative pixel independent (narrower).
             Both standard errors are in ``report.stats``.
         cluster_px: tile size of the clusters, pixels.
         target: ``"soft"`` (default): each mask drawn with the rasteriser's own
-            blur profile (`fitting.soft_target`), so the truth's silhouette fits it
+            blur profile (`fitting.silhouettes.soft_target`), so the truth's silhouette fits it
             and the blur adds no curvature-dependent bias; ``"binary"``: the masks as
             they are (on a pear the blur alone moved D by -8 % and Ks by +1 %).
         image_offset: fit a sub-pixel image offset ``(dx, dy)`` per camera as a
@@ -785,7 +785,7 @@ def fit_silhouettes(
             gives the silhouettes' residual noise sigma_s; the readings' rows are then
             ``(sigma_s / sigma_m) (a m(t) - y)`` with sigma_m the readings' own uncertainty
             (their CSV column, else ``mass_sigma_kg``) and ``a`` the mesh-to-fruit mass
-            ratio, eliminated as in `fitting.CurveObjective`; the joint fit starts from the
+            ratio, eliminated as in `fitting.curves.CurveObjective`; the joint fit starts from the
             first one.
         mass_sigma_kg: the readings' one-sigma noise where the curve has no uncertainty
             column (default 0.5 g: a kitchen scale that reads whole grams).
@@ -796,7 +796,7 @@ def fit_silhouettes(
     Raises:
         WitherInputError: bad names, masks whose size differs from their camera's, unknown cameras, no observations.
     """
-    from ._solve import pick_method, residuals_and_jacobian, solve
+    from ..solvers._solve import pick_method, residuals_and_jacobian, solve
 
     if isinstance(cameras, (list, tuple)):
         cameras = {c.name: c for c in cameras}

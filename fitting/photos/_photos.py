@@ -4,7 +4,7 @@ The steps, each usable alone:
 
 * `read_photo_table`: ``PHOTOS.csv`` (``path,time_days``; paths relative to the CSV) -> the
   photos and their times; the earliest time's photos build the rest mesh.
-* `fitting.calibrate` (all photos: one camera, a pose per photo), `fitting.undistort`,
+* `fitting.calibrate` (all photos: one camera, a pose per photo), `fitting.photos.undistort`,
   `fitting.segment_photo` -> a mask per photo.
 * `fitting.visual_hull` of the earliest photos' masks: the rest surface.
 * `fit_view`: a photo's mask and camera cropped to the fruit and resampled to a square of
@@ -31,10 +31,10 @@ import numpy as np
 from wither_jax import WitherInputError
 
 from ._calibration import Intrinsics, PhotoPose, check_distinct_photos
-from ._camera import Camera, camera_from_opencv
-from ._manifest import Observation
-from ._silhouette_loss import mask_outline
-from ._targets import CurveTarget, curve_target
+from ..silhouettes._camera import Camera, camera_from_opencv
+from ..silhouettes._manifest import Observation
+from ..silhouettes._loss import mask_outline
+from ..curves._targets import CurveTarget, curve_target
 
 PHOTO_COLUMNS = ("path", "time_days")
 
@@ -277,7 +277,7 @@ def write_fit_overlays(folder, fit, *, scale: int = 3) -> list[Path]:
 def plot_mass_fit(path, fit) -> Path:
     """Fitted vs measured mass over time (``fit.report.stats["mass"]`` must be fitted); atomic PNG."""
     from ._board import _replace_atomically
-    from ._report import agg_subplots
+    from ..curves._report import agg_subplots
 
     data = fit.data
     if not data.n_mass:

@@ -8,7 +8,7 @@ the fruit's size to the mesh's: no mesh has exactly the measured fruit's
 initial mass or volume, so by default ``a`` is a nuisance parameter,
 eliminated in closed form (variable projection,
 ``a = sum w^2 y p / sum w^2 p^2``); with ``fit_scale=False`` it is 1. When the
-loss field is fitted, the smoothness residuals of `fitting.smoothness_residuals`
+loss field is fitted, the smoothness residuals of `fitting.parameters.smoothness_residuals`
 are appended.
 
 The target enters as an argument (`CurveData`), not as a constant, so one
@@ -23,8 +23,8 @@ import numpy as np
 import wither_jax as wj
 from jaxtyping import Array, ArrayLike, Float
 
-from ._parameters import ParameterSpace
-from ._patches import smoothness_residuals
+from ..parameters._parameters import ParameterSpace
+from ..parameters._patches import smoothness_residuals
 from ._simulate_curve import CurveSimulator
 from ._targets import CurveTarget
 
@@ -136,7 +136,7 @@ class CurveObjective(eqx.Module):
     def outputs(self, x: Float[Array, " p"], data: CurveData) -> tuple[Float[Array, " m"], dict]:
         """`residuals` and what `predict`, `scale` and `fitted_rows` give, from one rollout.
 
-        `fitting.evaluate` differentiates this (the report's and the column
+        `fitting.solvers.evaluate` differentiates this (the report's and the column
         scales' Jacobian): the extras come out as the primal's by-products
         instead of as rollouts of their own.
 

@@ -5,7 +5,7 @@ views it keeps the wedges of the cones that no camera carved away, so with 6-8 v
 is well above the fruit's. A fruit's surface is smooth, which the hull does not know. Here the
 surface is a radius about a centre, written in spherical harmonics up to a degree (so no wedge
 narrower than ~180°/degree can be held), started from a least-squares fit to the hull's vertices
-and then fitted to the same masks by the differentiable rasteriser (`fitting.soft_silhouette`)
+and then fitted to the same masks by the differentiable rasteriser (`fitting.silhouettes.soft_silhouette`)
 with Levenberg-Marquardt (optimistix), the higher degrees damped by their Laplace-Beltrami
 eigenvalue l(l + 1). What the masks do not constrain, the smoothness fills in: the hull's wedges
 go, its foot on the board stays roughly flat. A concavity no silhouette shows (a stem cavity)
@@ -28,11 +28,11 @@ import numpy as np
 from jaxtyping import Array, Float, Int
 from wither_jax import WitherInputError
 
-from ._camera import Camera
-from ._raster import edge_adjacency, hard_silhouette, pair_capacity, soft_silhouette, tile_pairs
-from ._registration import SCALED_POSE_COMPONENTS, Registration, apply_pose, initial_registration
-from ._silhouette_loss import outline_distance, soft_target
-from ._solve import solve
+from ..silhouettes._camera import Camera
+from ..silhouettes._raster import edge_adjacency, hard_silhouette, pair_capacity, soft_silhouette, tile_pairs
+from ..silhouettes._registration import SCALED_POSE_COMPONENTS, Registration, apply_pose, initial_registration
+from ..silhouettes._loss import outline_distance, soft_target
+from ..solvers._solve import solve
 
 #: Levenberg-Marquardt's rtol and atol (on the coefficients, in mean radii, and on the summed squared residuals).
 TOLERANCE = 1e-5
@@ -150,7 +150,7 @@ def _fitted_outside(build, masks, rows, weights, z, targets, dtype) -> bool:
 
 
 class _Start(eqx.Module):
-    """The solver's start (what `fitting.solve` reads of a parameter space)."""
+    """The solver's start (what `fitting.solvers.solve` reads of a parameter space)."""
 
     start: Float[Array, " p"]
 
@@ -308,7 +308,7 @@ def refine_surface(surface, cameras: dict, observations: Sequence, *, registrati
             raise WitherInputError(f"{o.mask_path}: mask is {np.shape(o.mask)[1]}x{np.shape(o.mask)[0]} but camera {o.camera!r} is {cam.width}x{cam.height}")
     sizes = {(cameras[o.camera].width, cameras[o.camera].height) for o in obs}
     if len(sizes) > 1:
-        raise WitherInputError(f"the cameras have {len(sizes)} image sizes; refine_surface needs one (crop with fitting.fit_view)")
+        raise WitherInputError(f"the cameras have {len(sizes)} image sizes; refine_surface needs one (crop with fitting.photos.fit_view)")
     dtype = jnp.zeros(()).dtype
     centre = np.asarray(surface.centroid, np.float64)
     if registration is None and len({float(o.time_s) for o in obs}) > 1:

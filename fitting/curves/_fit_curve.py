@@ -5,8 +5,8 @@ from __future__ import annotations
 import wither_jax as wj
 
 from ._objective import CurveObjective, curve_data
-from ._parameters import ParameterSpace
-from ._patches import SkinPatches, make_patches
+from ..parameters._parameters import ParameterSpace
+from ..parameters._patches import SkinPatches, make_patches
 from ._report import FitReport, analyse
 from ._targets import CurveTarget
 
@@ -51,7 +51,7 @@ def fit_curve(
     Returns:
         The `FitReport` (check ``converged`` and ``warnings``).
     """
-    from ._solve import solve
+    from ..solvers._solve import solve
 
     names = tuple(names.split(",")) if isinstance(names, str) else tuple(names)
     if "loss_field" in names and not isinstance(patches, SkinPatches):

@@ -8,7 +8,7 @@ table, backdrop); inside, colours rare in that certain background start as fruit
 (OpenCV's graph cut on colour mixture models) decides pixel by pixel. The mask is then
 hole-filled and cut down to the one component at the board's centre (the seed).
 
-Conventions as in `fitting._calibration` (OpenCV pixels: centres at integers, v down; poses map
+Conventions as in `fitting.photos._calibration` (OpenCV pixels: centres at integers, v down; poses map
 board-frame points into the camera). Masks are (H, W) bool arrays of the undistorted photo.
 """
 
@@ -139,7 +139,7 @@ def segment_photo(image, intrinsics: Intrinsics, pose: PhotoPose, spec: BoardSpe
     the backdrop cannot be segmented this way; photograph it on a backdrop of another colour).
 
     Arguments:
-        image: (H, W, 3) RGB uint8 photo, undistorted (`fitting.undistort`) with ``intrinsics``.
+        image: (H, W, 3) RGB uint8 photo, undistorted (`fitting.photos.undistort`) with ``intrinsics``.
         intrinsics: the calibrated camera.
         pose: the photo's pose in the board frame (`fitting.calibrate`).
         spec: the board (its frame: origin at the chessboard's centre, z up).

@@ -9,7 +9,7 @@ whitened and ``sigma^2 = 1`` (the reduced chi-square is reported beside it).
 Intervals are ``x +- 1.96 se`` mapped to values: multiplicative for log
 parameters, additive otherwise. ``J^T J`` with a condition number above
 `CONDITION_LIMIT` (or a zero column) triggers an identifiability warning
-(`fitting._uncertainty`, which also holds the silhouettes' cluster-robust form).
+(`fitting.solvers._uncertainty`, which also holds the silhouettes' cluster-robust form).
 """
 
 from __future__ import annotations
@@ -23,9 +23,9 @@ from pathlib import Path
 import numpy as np
 import wither_jax as wj
 
-from ._parameters import PARAMETERS
+from ..parameters._parameters import PARAMETERS
 from ._targets import TIME_UNITS
-from ._uncertainty import Z95, gauss_newton_uncertainty
+from ..solvers._uncertainty import Z95, gauss_newton_uncertainty
 
 
 
@@ -128,7 +128,7 @@ def analyse(objective, data, result, *, jac_mode: str | None = None) -> FitRepor
     """
     import jax.numpy as jnp
 
-    from ._solve import evaluate
+    from ..solvers._solve import evaluate
 
     space = objective.space
     x = jnp.asarray(result.x, space.start.dtype)
