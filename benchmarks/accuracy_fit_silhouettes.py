@@ -54,7 +54,8 @@ def main(argv=None):
         cams, obs = fitting.load_manifest(man)
         t0 = time.perf_counter()
         start = mst.run_params(model, ks=mst.TRUTH["ks"] * 1.5, diffusivity=mst.TRUTH["diffusivity"] * 0.5)
-        fit = fitting.fit_silhouettes(model, start, cams, obs, ("ks", "diffusivity"), max_steps=60, sigma=a.sigma)
+        fit = fitting.fit_silhouettes(model, start, cams, obs, ("ks", "diffusivity"), loss=fitting.LossOptions(sigma=a.sigma),
+                                      solver=fitting.SolverOptions(max_steps=60))
         v, ci = fit.report.values, fit.report.ci95
         print(f"seed {seed}: {fit.report.stats['num_steps']} steps, {fit.report.stats['result']}, "
               f"{time.perf_counter() - t0:.0f} s, mean IoU {np.mean(fit.iou):.3f}")

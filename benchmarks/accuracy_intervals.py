@@ -78,7 +78,7 @@ def main(argv=None):
         c, obs = fitting.load_manifest(man)
         t0 = time.perf_counter()
         start = mst.run_params(model, ks=mst.TRUTH["ks"] * 1.5, diffusivity=mst.TRUTH["diffusivity"] * 0.5)
-        fit = fitting.fit_silhouettes(model, start, c, obs, NAMES, max_steps=60)
+        fit = fitting.fit_silhouettes(model, start, c, obs, NAMES, solver=fitting.SolverOptions(max_steps=60))
         est = np.log([fit.report.values[k] for k in NAMES])
         se = errors_by_covariance(fit, tiles)
         rows.append({"seed": seed, "log_error": (est - np.log([mst.TRUTH[k] for k in NAMES])).tolist(),

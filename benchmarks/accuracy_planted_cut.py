@@ -69,8 +69,8 @@ def main(argv=None):
             mst.write_targets(tmp / f"t{seed}", truth, times, mst.cameras(a.size, a.views), seed=seed, loss_multiplier=cut, **sim)
         cams, obs = fitting.load_manifest(tmp / f"t{seed}" / "manifest.json")
         t0 = time.perf_counter()
-        fit = fitting.fit_silhouettes(model, mst.run_params(model, **sim), cams, obs, ("loss_field",),
-                                      patches=patches, smoothness=weight, max_steps=a.max_steps)
+        fit = fitting.fit_silhouettes(model, mst.run_params(model, **sim), cams, obs, ("loss_field",), patches=patches,
+                                      loss=fitting.LossOptions(smoothness=weight), solver=fitting.SolverOptions(max_steps=a.max_steps))
         v = np.asarray(fit.report.values["loss_field"])
         order = np.argsort(v)[::-1]
         x = jnp.asarray(fit.report.x)

@@ -17,6 +17,8 @@ from .silhouettes import Camera, Observation, load_manifest, look_at, orbit_came
 from .curves import CurveTarget, FitReport, curve_target, fit_curve, load_curve, write_fit_json
 from .parameters import PARAMETERS, ParameterSpace, make_patches, parse_parameter_names
 from .silhouettes import Registration, SilhouetteFit, fit_silhouettes, initial_registration, silhouette_smoothness
+from .silhouettes import LossOptions, NuisanceOptions
+from .solvers import IntervalOptions, SolverOptions
 from .photos import BoardSpec, calibrate, read_photo_table, refine_surface, segment_photo, visual_hull
 
 # The public API: what these imports are for (and what `from fitting import *` gives). A new export goes
@@ -26,5 +28,6 @@ __all__ = [
     "CurveTarget", "FitReport", "curve_target", "fit_curve", "load_curve", "write_fit_json",
     "PARAMETERS", "ParameterSpace", "make_patches", "parse_parameter_names",
     "Registration", "SilhouetteFit", "fit_silhouettes", "initial_registration", "silhouette_smoothness",
+    "LossOptions", "NuisanceOptions", "IntervalOptions", "SolverOptions",
     "BoardSpec", "calibrate", "read_photo_table", "refine_surface", "segment_photo", "visual_hull",
 ]

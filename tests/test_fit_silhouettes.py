@@ -38,12 +38,23 @@ def test_bad_mask_size(models, tmp_path):
         fitting.fit_silhouettes(model, _params(model), {c.name: c for c in cams}, obs, "ks")
 
 
-@pytest.mark.parametrize("kw", [dict(intervals="bootstrap"), dict(cluster_px=0), dict(target="grey")])
-def test_bad_interval_options(models, kw):
-    _, model = models
-    cams, obs = fitting.load_manifest(ROOT / "data_synthetic" / "targets" / "pear_silhouettes" / "manifest.json")
-    with pytest.raises(WitherInputError, match="intervals|cluster_px|target"):
-        fitting.fit_silhouettes(model, _params(model), cams, obs, ("ks",), **kw)
+@pytest.mark.parametrize("make, match", [
+    (lambda: fitting.IntervalOptions(kind="bootstrap"), "intervals must be 'cluster' or 'gauss-newton', got 'bootstrap'"),
+    (lambda: fitting.IntervalOptions(cluster_px=0), "cluster_px must be a positive integer, got 0"),
+    (lambda: fitting.LossOptions(target="grey"), "target must be 'soft' or 'binary', got 'grey'"),
+    (lambda: fitting.LossOptions(sigma=0.0), "sigma must be a positive number"),
+    (lambda: fitting.LossOptions(mass_sigma_kg=-1.0), "mass_sigma_kg must be a positive number of kg"),
+    (lambda: fitting.SolverOptions(method="newton"), "unknown solver 'newton'"),
+    (lambda: fitting.SolverOptions(max_steps=0), "max_steps must be a positive integer"),
+])
+def test_bad_options_fail_when_made(make, match):
+    """Each option object checks its fields when it is made, before any fit."""
+    with pytest.raises(WitherInputError, match=match):
+        make()
+
+
+def test_options_take_the_old_image_offset_flags():
+    assert [fitting.NuisanceOptions(image_offset=v).image_offset for v in (True, False, "shared")] == ["camera", "none", "shared"]
 
 
 def test_default_smoothness_scales_with_the_masks_pixels():
@@ -102,12 +113,13 @@ def test_loss_field_intervals_from_the_regularised_jacobian(models):
     finite and holds its value."""
     import dataclasses
 
-    from fitting.silhouettes._fit import _jac
+    from fitting.silhouettes._objective import _jac
 
     _, model = models
     cams, obs = fitting.load_manifest(ROOT / "data_synthetic" / "targets" / "pear_silhouettes" / "manifest.json")
     patches = fitting.make_patches(model, 4, seed=0)
-    fit = fitting.fit_silhouettes(model, _params(model), cams, obs, ("loss_field",), patches=patches, max_steps=4)
+    fit = fitting.fit_silhouettes(model, _params(model), cams, obs, ("loss_field",), patches=patches,
+                                  solver=fitting.SolverOptions(max_steps=4))
     # 96^2 masks: the 128^2 default weight scaled by (128/96)^2.
     assert fit.objective.smoothness == pytest.approx(fitting.silhouettes.SILHOUETTE_SMOOTHNESS * (128 / 96) ** 2, rel=1e-12)
     v, ci = np.asarray(fit.report.values["loss_field"]), np.asarray(fit.report.ci95["loss_field"])
@@ -147,7 +159,7 @@ def test_planted_cut_ranks_first_among_32_patches(models, tmp_path):
     man = mst.write_targets(tmp_path / "cut", truth, TIMES, mst.cameras(96, 6), seed=3, loss_multiplier=cut, **climate)
     cams, obs = fitting.load_manifest(man)
     fit = fitting.fit_silhouettes(model, _params(model, **climate), cams, obs, ("loss_field",), patches=patches,
-                                  max_steps=150)
+                                  solver=fitting.SolverOptions(max_steps=150))
     v = np.asarray(fit.report.values["loss_field"])
     others = np.delete(v, patch)
     assert np.argmax(v) == patch, (patch, np.round(v, 2))

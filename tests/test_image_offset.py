@@ -18,7 +18,8 @@ import trimesh
 
 import fitting
 import wither_jax as wj
-from fitting.silhouettes._fit import SilhouetteObjective, _jac, silhouette_data
+from fitting.silhouettes import SilhouetteObjective, silhouette_data
+from fitting.silhouettes._objective import _jac
 from wither_jax import WitherInputError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -110,7 +111,7 @@ def test_bad_image_offset_argument(case):
     model, positions, cams = case
     obs = _our_masks(model, positions, cams)[:2]
     with pytest.raises(WitherInputError, match="image_offset must be True, False"):
-        fitting.fit_silhouettes(model, _params(model), cams, obs, ("rate",), image_offset="yes")
+        fitting.fit_silhouettes(model, _params(model), cams, obs, ("rate",), nuisances=fitting.NuisanceOptions(image_offset="yes"))
 
 
 def test_recovers_a_planted_shift(case):
@@ -152,7 +153,7 @@ def test_no_shift_leaves_the_physics_alone(case):
     model, positions, cams = case
     obs = _our_masks(model, positions, cams, None, jitter_seed=1)
     on = _fit(model, cams, obs)
-    off = _fit(model, cams, obs, image_offset=False)
+    off = _fit(model, cams, obs, nuisances=fitting.NuisanceOptions(image_offset=False))
     assert off.report.stats["image_offset"] == {"fitted": False} and off.image_offset == {} and off.report.x.shape == (1,)
     se = on.report.stats["stderr_cluster_robust"][0]  # of log(rate)
     shift = abs(np.log(on.report.values["rate"] / off.report.values["rate"]))

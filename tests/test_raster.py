@@ -142,7 +142,7 @@ def test_contour_forward_rule_is_jax_own_jvp(cull, monkeypatch):
     """The contour aggregation's hand-written JVP (each pixel's winning pair's gradient) equals
     JAX's JVP of the plain expression, pixel by pixel, for several tangents at once (float64,
     a perturbed sphere at 48 x 40 px; culled: one face per outline edge; not: two)."""
-    import fitting.silhouettes._raster as raster
+    import fitting.silhouettes._raster_pairs as raster
 
     mesh = trimesh.creation.icosphere(subdivisions=2, radius=0.5)
     rng = np.random.default_rng(1)

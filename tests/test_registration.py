@@ -17,7 +17,8 @@ import pytest
 
 import fitting
 import wither_jax as wj
-from fitting.silhouettes._fit import SilhouetteObjective, _jac, silhouette_data
+from fitting.silhouettes import SilhouetteObjective, silhouette_data
+from fitting.silhouettes._objective import _jac
 from wither_jax import WitherInputError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -137,7 +138,7 @@ def test_free_sizes_need_scale_readings(case):
     model, cams, obs, _ = case
     reg = fitting.Registration((10 * DAY,), scale=True)
     with pytest.raises(WitherInputError, match="needs scale readings"):
-        fitting.fit_silhouettes(model, _params(model), cams, obs, ["rate"], registration=reg)
+        fitting.fit_silhouettes(model, _params(model), cams, obs, ["rate"], nuisances=fitting.NuisanceOptions(registration=reg))
 
 
 @pytest.mark.slow  # make validate (~40 s); the structured Jacobian with poses and sizes stays in make test
@@ -155,8 +156,8 @@ def test_recovers_planted_poses_and_rate_jointly_with_scale_readings(case):
         print("start", t / DAY, np.round(s, 2), "planted", PLANTED[t])
         assert s[0] == 0.0 and np.abs(np.asarray(s[1:]) - PLANTED[t][1:]).max() < 1.0
     target = fitting.curve_target(np.asarray(TIMES), 1.2 * mass, "mass_kg", sigma=np.full(3, 1e-4))
-    fit = fitting.fit_silhouettes(model, _params(model, 1.5 * RATE), cams, obs, ("rate",), registration=reg,
-                                  image_offset=False, mass=target)
+    fit = fitting.fit_silhouettes(model, _params(model, 1.5 * RATE), cams, obs, ("rate",), mass=target,
+                                  nuisances=fitting.NuisanceOptions(image_offset=False, registration=reg))
     assert fit.report.converged, fit.report.stats["result"]
     for t, planted in PLANTED.items():
         got = fit.poses[t]
@@ -186,7 +187,8 @@ def test_bad_registration_arguments(case):
     with pytest.raises(WitherInputError, match="yaw_deg, x_mm, y_mm, z_mm"):
         fitting.Registration((DAY,), ((1.0, 2.0),))
     with pytest.raises(WitherInputError, match="has no observation"):
-        fitting.fit_silhouettes(model, _params(model), cams, obs, ("rate",), registration=fitting.Registration((3 * DAY,)))
+        fitting.fit_silhouettes(model, _params(model), cams, obs, ("rate",),
+                                nuisances=fitting.NuisanceOptions(registration=fitting.Registration((3 * DAY,))))
     with pytest.raises(WitherInputError, match="mass must be a fitting.CurveTarget of mass"):
         fitting.fit_silhouettes(model, _params(model), cams, obs, ("rate",), mass=np.ones(3))
     with pytest.raises(WitherInputError, match="two"):

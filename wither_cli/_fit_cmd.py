@@ -75,8 +75,8 @@ def check_fit_arguments(args) -> dict:
     """The checks both kinds of fit share, before any compute.
 
     Returns:
-        The solver keywords the flags set (``smoothness`` only when given, so
-        that each fit keeps its own default: 1 for curves, 1e-5 for silhouettes).
+        The keywords the flags set (``smoothness`` only when given, so that each fit keeps its
+        own default: 1 for curves, `fitting.silhouette_smoothness` for silhouettes).
     """
     if args.max_steps < 1:
         raise WitherInputError("--max-steps must be at least 1")
@@ -153,11 +153,12 @@ def run_silhouette_fit(args) -> int:
     check_run_flags(args)
     check_steps(args, max(o.time_s for o in observations), f"{args.silhouettes}: the last observation")
     model, fruit, params = setup_run(args)
-    fit = fitting.fit_silhouettes(model, params, cameras, observations, names, method=args.solver, max_steps=args.max_steps,
-                                  patches=args.patches, sigma=sigma,
-                                  contour_weight=float(args.contour_weight), multistart=args.multistart,
-                                  seed=args.multistart_seed, intervals=args.intervals,
-                                  target=args.mask_target, image_offset=not args.no_image_offset, **solver_kw)
+    fit = fitting.fit_silhouettes(
+        model, params, cameras, observations, names, patches=args.patches,
+        loss=fitting.LossOptions(sigma=sigma, contour_weight=float(args.contour_weight), target=args.mask_target, **solver_kw),
+        nuisances=fitting.NuisanceOptions(image_offset=not args.no_image_offset),
+        solver=fitting.SolverOptions(method=args.solver, max_steps=args.max_steps, multistart=args.multistart, seed=args.multistart_seed),
+        intervals=fitting.IntervalOptions(kind=args.intervals))
     report = fit.report
     extra = {
         "silhouettes": {"manifest": str(args.silhouettes), "cameras": list(cameras), "n_observations": len(observations),

@@ -148,9 +148,11 @@ def run(args) -> int:
         say(f"fitting {', '.join(names)} to {len(observations)} silhouettes ({args.fit_px} px), "
             f"{len(registration.times_s)} day poses" + (f" and {mass.n} scale readings" if mass is not None else "") + " ...")
         t_fit = time.perf_counter()
-        fit = fitting.fit_silhouettes(model, params, cameras, observations, names, method=args.solver, max_steps=args.max_steps,
-                                      intervals=args.intervals, image_offset="shared", registration=registration,
-                                      mass=mass, mass_sigma_kg=args.mass_sigma_g / 1e3)
+        fit = fitting.fit_silhouettes(model, params, cameras, observations, names, mass=mass,
+                                      loss=fitting.LossOptions(mass_sigma_kg=args.mass_sigma_g / 1e3),
+                                      nuisances=fitting.NuisanceOptions(image_offset="shared", registration=registration),
+                                      solver=fitting.SolverOptions(method=args.solver, max_steps=args.max_steps),
+                                      intervals=fitting.IntervalOptions(kind=args.intervals))
         fit_s = time.perf_counter() - t_fit
         report = fit.report
         extra = {

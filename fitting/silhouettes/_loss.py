@@ -30,7 +30,7 @@ def soft_target(mask: Bool[ArrayLike, "H W"], sigma: float) -> Float[np.ndarray,
     Returns:
         (H, W) float array in [0, 1]: above 1/2 exactly on the mask.
     """
-    from ._raster import _contour_value  # the rasteriser's own profile, cutoff included
+    from ._raster_pairs import _contour_value  # the rasteriser's own profile, cutoff included
 
     m = np.asarray(mask).astype(bool)
     d = outline_distance(m)

@@ -30,7 +30,7 @@ import numpy as np
 import optimistix as optx
 from wither_jax import WitherInputError
 
-METHODS = ("auto", "lm", "gauss-newton", "bfgs")
+SOLVERS = ("auto", "lm", "gauss-newton", "bfgs")
 
 
 @dataclasses.dataclass
@@ -263,8 +263,8 @@ def _loss(x, objective, data):
 
 def pick_method(method: str, space) -> str:
     """Resolve ``"auto"`` (see the module docstring)."""
-    if method not in METHODS:
-        raise WitherInputError(f"unknown solver {method!r}; choose one of {', '.join(METHODS)}")
+    if method not in SOLVERS:
+        raise WitherInputError(f"unknown solver {method!r}; choose one of {', '.join(SOLVERS)}")
     if method != "auto":
         return method
     return "bfgs" if ("loss_field" in space.names or space.size > 8) else "lm"

@@ -1,0 +1,66 @@
+"""How a fit solves and what intervals it reports: declared option objects (as optimistix takes a
+solver object), checked when they are made."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+from wither_jax import WitherInputError
+
+from ._solve import SOLVERS
+
+
+@dataclasses.dataclass(frozen=True)
+class SolverOptions:
+    """The solver of a fit (`fitting.solvers.solve`).
+
+    Attributes:
+        method: ``"auto"`` (Levenberg-Marquardt; BFGS for the loss field), ``"lm"``,
+            ``"gauss-newton"`` or ``"bfgs"``.
+        max_steps: the solver's step limit.
+        multistart: extra Latin-hypercube starts (`fitting.solvers.latin_hypercube_starts`).
+        seed: the seed of the hypercube (and of a silhouette fit's skin patches).
+        rtol, atol: the solver's tolerances (None: by dtype).
+    """
+
+    method: str = "auto"
+    max_steps: int = 50
+    multistart: int = 0
+    seed: int = 0
+    rtol: float | None = None
+    atol: float | None = None
+
+    def __post_init__(self):
+        if self.method not in SOLVERS:
+            raise WitherInputError(f"unknown solver {self.method!r}; choose one of {', '.join(SOLVERS)}")
+        if not (isinstance(self.max_steps, int) and self.max_steps >= 1):
+            raise WitherInputError(f"max_steps must be a positive integer, got {self.max_steps!r}")
+        if not (isinstance(self.multistart, int) and self.multistart >= 0):
+            raise WitherInputError(f"multistart must be an integer >= 0, got {self.multistart!r}")
+        for name in ("rtol", "atol"):
+            v = getattr(self, name)
+            if v is not None and not (math.isfinite(v) and v > 0):
+                raise WitherInputError(f"{name} must be a positive number or None, got {v!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class IntervalOptions:
+    """The 95 % intervals a fit reports (`fitting.solvers._uncertainty`).
+
+    Attributes:
+        kind: ``"cluster"`` (default): from the cluster-robust covariance, residuals free to
+            correlate within each camera's ``cluster_px``-square pixel tiles over all times;
+            ``"gauss-newton"``: every informative pixel independent (narrower). Both standard
+            errors are reported either way.
+        cluster_px: the clusters' tile size, pixels.
+    """
+
+    kind: str = "cluster"
+    cluster_px: int = 16
+
+    def __post_init__(self):
+        if self.kind not in ("cluster", "gauss-newton"):
+            raise WitherInputError(f"intervals must be 'cluster' or 'gauss-newton', got {self.kind!r}")
+        if not (isinstance(self.cluster_px, int) and self.cluster_px >= 1):
+            raise WitherInputError(f"cluster_px must be a positive integer, got {self.cluster_px!r}")
