@@ -6,6 +6,11 @@ Read from the source with `ast` (function-level imports included), nothing is im
   imports ``fitting`` or the command-line layer;
 * ``fitting`` imports only the public API of ``wither_jax`` (no ``wither_jax._x``
   module, no ``wj._x`` attribute) and not the command-line layer;
+* the command line (``wither_cli``) imports only the public API of ``wither_jax`` and
+  ``fitting`` (no ``_x`` module of either), but for `SIMULATE_CMD_PRIVATE`, a temporary allow-list;
+* ``fitting``'s subpackages import one way (`FITTING_LAYERS`): solvers, parameters <- curves <-
+  silhouettes <- photos; its top level exports at most 30 names;
+* no module of the three packages is over 500 lines;
 * no import cycle between modules (strongly connected components of the import graph);
 * libraries parse no arguments, pick no exit codes and print nothing (argparse, sys.exit,
   print: the CLI's; a library reports through return values, exceptions and ``log`` callables).
@@ -93,6 +98,70 @@ def upward_imports(graph) -> list[str]:
     return sorted(bad)
 
 
+# TEMPORARY: the private modules wither_cli/_simulate_cmd.py still imports (its owner moves it to the
+# public names: wither_jax.WitherInputError, .PARAMETERS, .ParameterError, .check_parameters,
+# .package_versions, .write_run, .builtin_fruits, .load_fruit, .steps_to_reach, .check_fruit_size,
+# .check_memory, .MAX_STEPS, .default_apple_path, .load_model, .make_params, .Model, .simulate,
+# .init_state; wither_jax.skin.fit_to_mesh, .load_surface_obj, .embedded_apple_surface). Empty it then.
+SIMULATE_CMD_PRIVATE = {
+    "wither_jax._errors", "wither_jax._parameter_table", "wither_jax._run_files", "wither_jax.skin._embedding",
+    "wither_jax.skin._run", "wither_jax._fruits", "wither_jax._bounds", "wither_jax._loading", "wither_jax._params",
+    "wither_jax._topology", "wither_jax._rollout", "wither_jax._state",
+}
+
+
+def cli_private_imports(graph, allowed=None) -> list[str]:
+    """Imports of a private module of ``wither_jax`` or ``fitting`` from the command line, as ``module:line -> imported``."""
+    allowed = {"wither_cli._simulate_cmd": SIMULATE_CMD_PRIVATE} if allowed is None else allowed
+    bad = []
+    for mod, edges in graph.items():
+        if not _in(mod, CLI):
+            continue
+        for dep, line in sorted(edges):
+            if (_in(dep, "wither_jax") or _in(dep, "fitting")) and _is_private(dep) and dep not in allowed.get(mod, ()):
+                bad.append(f"{mod}:{line} -> {dep}")
+    return sorted(bad)
+
+
+# fitting's subpackages, lowest first: a module may import its own subpackage and those of a lower rank.
+FITTING_LAYERS = {"fitting.solvers": 0, "fitting.parameters": 0, "fitting.curves": 1, "fitting.silhouettes": 2, "fitting.photos": 3}
+
+
+def _fitting_layer(mod: str) -> str | None:
+    return next((sub for sub in FITTING_LAYERS if _in(mod, sub)), None)
+
+
+def fitting_layer_imports(graph) -> list[str]:
+    """Imports between fitting's subpackages that run up, or sideways between two of one rank."""
+    bad = []
+    for mod, edges in graph.items():
+        here = _fitting_layer(mod)
+        if here is None:
+            continue
+        for dep, line in sorted(edges):
+            there = _fitting_layer(dep)
+            if there is not None and there != here and FITTING_LAYERS[there] >= FITTING_LAYERS[here]:
+                bad.append(f"{mod}:{line} -> {dep}")
+    return sorted(bad)
+
+
+def top_level_names(root: Path, package: str = "fitting") -> list[str]:
+    """The names of a package's ``__all__`` (read from its source)."""
+    tree = ast.parse((root / package / "__init__.py").read_text())
+    for n in tree.body:
+        if isinstance(n, ast.Assign) and any(getattr(t, "id", None) == "__all__" for t in n.targets):
+            return [e.value for e in n.value.elts]
+    return []
+
+
+MAX_LINES = 500
+
+
+def long_modules(root: Path) -> list[str]:
+    """Modules of the packages over `MAX_LINES` lines."""
+    return [f"{p.relative_to(root)}: {n} lines" for p in _modules(root).values() if (n := len(p.read_text().splitlines())) > MAX_LINES]
+
+
 def private_attributes(root: Path, package: str = "fitting") -> list[str]:
     """``wj._x`` (an alias of ``wither_jax``, then a private attribute) in ``package``."""
     bad = []
@@ -169,6 +238,33 @@ def test_fitting_uses_only_the_public_api_of_wither_jax():
     assert private_attributes(ROOT) == []
 
 
+def test_the_command_line_uses_only_the_public_api(graph):
+    assert cli_private_imports(graph) == []
+    assert private_attributes(ROOT, CLI) == []
+
+
+def test_the_allow_list_is_only_what_simulate_cmd_still_imports(graph):
+    """An entry that _simulate_cmd.py no longer imports leaves the list with it."""
+    private = {d for d, _ in graph["wither_cli._simulate_cmd"] if _is_private(d) and (_in(d, "wither_jax") or _in(d, "fitting"))}
+    assert SIMULATE_CMD_PRIVATE <= private, sorted(SIMULATE_CMD_PRIVATE - private)
+
+
+def test_fitting_subpackages_import_one_way(graph):
+    assert fitting_layer_imports(graph) == []
+
+
+def test_fitting_exports_at_most_30_names_at_its_top():
+    names = top_level_names(ROOT)
+    assert 0 < len(names) <= 30, len(names)
+    import fitting  # the rest of the old flat API is in the subpackages
+
+    assert set(names) == set(fitting.__all__)
+
+
+def test_no_module_is_over_500_lines():
+    assert long_modules(ROOT) == []
+
+
 def test_no_import_cycle(graph):
     assert cycles(graph) == []
 
@@ -200,6 +296,25 @@ def test_the_checks_see_function_level_imports(tmp_path):
     assert upward_imports(g) == ["fitting.silhouettes:2 -> wither_cli._fit_cmd", "fitting.silhouettes:3 -> wither_jax._errors",
                                  "wither_jax.skin:2 -> wither_cli._output"]
     assert sorted(application_code(tmp_path, g)) == ["fitting.curves._report:5 imports argparse", "fitting.curves._report:6 prints", "fitting.curves._report:7 calls sys.exit"]
+
+
+def test_the_cli_and_subpackage_checks_see_their_faults(tmp_path):
+    """A command module reaching a private module (one allowed, one not), a subpackage importing
+    one above it and one beside it, and a long module."""
+    files = {
+        "wither_jax/__init__.py": "", "wither_jax/_bounds.py": "", "wither_jax/_loading.py": "",
+        "wither_cli/__init__.py": "", "wither_cli/_x_cmd.py": "def run():\n    from wither_jax._bounds import B\n    from wither_jax._loading import L\n",
+        "fitting/__init__.py": "", "fitting/curves/__init__.py": "", "fitting/solvers/__init__.py": "",
+        "fitting/parameters/__init__.py": "from ..solvers import S\n",
+        "fitting/curves/_fit.py": "from ..photos import P\n", "fitting/photos/__init__.py": "\n" * 501,
+    }
+    for name, text in files.items():
+        (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / name).write_text(text)
+    g = imports(tmp_path)
+    assert cli_private_imports(g, {"wither_cli._x_cmd": {"wither_jax._bounds"}}) == ["wither_cli._x_cmd:3 -> wither_jax._loading"]
+    assert fitting_layer_imports(g) == ["fitting.curves._fit:1 -> fitting.photos", "fitting.parameters:1 -> fitting.solvers"]
+    assert long_modules(tmp_path) == ["fitting/photos/__init__.py: 501 lines"]
 
 
 SHARED = "data_synthetic"  # synthetic fruits, meshes, photos and the peers: above the libraries, below tests

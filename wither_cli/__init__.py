@@ -11,7 +11,7 @@ import os
 import re
 import sys
 
-from wither_jax._errors import WitherInputError
+from wither_jax import WitherInputError
 from . import _mesh_cmd, _simulate_cmd
 
 _COMMANDS = [_mesh_cmd, _simulate_cmd]

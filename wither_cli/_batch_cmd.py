@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from wither_jax._errors import WitherInputError
+from wither_jax import WitherInputError
 from ._output import said_as_flags
 
 
@@ -37,7 +37,7 @@ def check_layout_flags(args) -> None:
         raise WitherInputError(f"--inner must be 0 or more, got {args.inner}")
     if args.cpu_devices is not None and args.cpu_devices < 0:
         raise WitherInputError(f"--cpu-devices must be 0 or more (0: JAX's default), got {args.cpu_devices}")
-    from wither_jax.batch._distributed import check_processes
+    from wither_jax.batch import check_processes
 
     try:
         check_processes(args.coordinator, args.num_processes, args.process_id)
@@ -72,23 +72,21 @@ def said_with_flags(e: WitherInputError) -> WitherInputError:
 
 
 def run(args) -> int:
-    from wither_jax.batch import _distributed
-    from wither_jax.batch._run_sweep import run_sweep
-    from wither_jax.batch._sweep import load_sweep
+    from wither_jax import batch
 
-    sweep = load_sweep(args.sweep)  # every check of the file, before JAX starts
+    sweep = batch.load_sweep(args.sweep)  # every check of the file, before JAX starts
     check_layout_flags(args)
     inner = "auto" if args.inner is None else (args.inner or None)
     if sweep.dtype == "float64":
         import jax
 
         jax.config.update("jax_enable_x64", True)
-    _distributed.set_cpu_devices("auto" if args.cpu_devices is None else args.cpu_devices)
-    pid, nproc = _distributed.initialize(args.coordinator, args.num_processes, args.process_id)
+    batch.set_cpu_devices("auto" if args.cpu_devices is None else args.cpu_devices)
+    pid, nproc = batch.initialize(args.coordinator, args.num_processes, args.process_id)
     if pid == 0:
         check_out_flags(args)
     try:
-        report = run_sweep(
+        report = batch.run_sweep(
             sweep, args.out, chunk=args.chunk, resume=args.resume, memory_gb=args.memory_gb, inner=inner,
             progress=not args.quiet, source_text=Path(args.sweep).read_text(),
         )

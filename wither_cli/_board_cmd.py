@@ -6,8 +6,8 @@ import math
 import re
 from pathlib import Path
 
-from wither_jax._errors import WitherInputError
-from ._output import atomic_output_dir, check_output_dir, said_as_flags
+from wither_jax import WitherInputError
+from ._output import atomic_out, check_out, said_as_flags
 
 
 def register(sub) -> None:
@@ -47,7 +47,7 @@ def run_board(args) -> int:
     from fitting import BoardSpec
     from fitting.photos import check_board_fields, write_board
 
-    check_output_dir(args.out, args.overwrite)
+    check_out(args.out, args.overwrite)
     sx, sy = _squares(args.squares)
     for name, value in (("--square-mm", args.square_mm), ("--marker-mm", args.marker_mm)):
         if not (math.isfinite(value) and value > 0):
@@ -55,7 +55,7 @@ def run_board(args) -> int:
     fields = (args.dictionary, sx, sy, args.square_mm / 1000.0, args.marker_mm / 1000.0)
     check_board_fields(*fields, names=BOARD_FLAGS, unit="mm")
     spec = BoardSpec(*fields)
-    with atomic_output_dir(args.out, args.overwrite) as tmp:
+    with atomic_out(args.out, args.overwrite) as tmp:
         info = write_board(tmp, spec)
     w, h = spec.size_m
     print(f"wrote {args.out}/board.pdf (print at 100 %: {w * 1000:g} x {h * 1000:g} mm, {info['dpi']:.1f} dpi), board.png and board.json")

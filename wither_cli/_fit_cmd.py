@@ -14,8 +14,8 @@ from __future__ import annotations
 import math
 import sys
 
-from wither_jax._errors import WitherInputError
-from ._output import atomic_output_dir, check_output_dir
+from wither_jax import WitherInputError
+from ._output import atomic_out, check_out
 from ._simulate_cmd import add_simulation_arguments, check_run_flags, check_steps, setup_run
 
 
@@ -99,7 +99,7 @@ def run(args) -> int:
         raise WitherInputError("give a target curve with --target CURVE.csv")
     import fitting
 
-    out = check_output_dir(args.out, args.overwrite)
+    out = check_out(args.out, args.overwrite)
     names = fit_names(args)
     target = fitting.load_curve(args.target)
     solver_kw = check_fit_arguments(args)
@@ -119,7 +119,7 @@ def run(args) -> int:
         "run": {"fruit": fruit.name, "mesh": str(args.mesh) if args.mesh else "embedded apple", "tets": model.n_tets,
                 "mode": args.mode, "dt_s": args.dt, "dtype": "float64" if args.float64 else "float32"},
     }
-    with atomic_output_dir(out, args.overwrite) as tmp:
+    with atomic_out(out, args.overwrite) as tmp:
         fitting.write_fit_json(tmp / "fit.json", report, extra)
         fitting.curves.write_fitted_curve(tmp / "fitted_curve.csv", report, target)
         fitting.curves.write_residuals(tmp / "residuals.csv", report, target)
@@ -141,7 +141,7 @@ def run_silhouette_fit(args) -> int:
 
     if args.silhouettes is None:
         raise WitherInputError("give the silhouettes with --silhouettes MANIFEST.json")
-    out = check_output_dir(args.out, args.overwrite)
+    out = check_out(args.out, args.overwrite)
     names = fit_names(args)
     cameras, observations = fitting.load_manifest(args.silhouettes)
     solver_kw = check_fit_arguments(args)
@@ -166,7 +166,7 @@ def run_silhouette_fit(args) -> int:
         "run": {"fruit": fruit.name, "mesh": str(args.mesh) if args.mesh else "embedded apple", "tets": model.n_tets,
                 "mode": args.mode, "dt_s": args.dt, "dtype": "float64" if args.float64 else "float32"},
     }
-    with atomic_output_dir(out, args.overwrite) as tmp:
+    with atomic_out(out, args.overwrite) as tmp:
         fitting.write_fit_json(tmp / "fit.json", report, extra)
         fitting.silhouettes.plot_overlays(tmp, fit)
         fitting.curves.write_silhouette_curve(tmp / "fitted_curve.csv", fit.curve)

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import math
 
-from wither_jax._errors import WitherInputError
-from ._output import atomic_output_dir, check_output_dir
+from wither_jax import WitherInputError
+from ._output import atomic_out, check_out
 
 
 def register(sub) -> None:
@@ -36,7 +36,7 @@ def _floats(text: str, what: str) -> list[float]:
 def run(args) -> int:
     from fitting.silhouettes import masks_from_photos
 
-    check_output_dir(args.out, args.overwrite)
+    check_out(args.out, args.overwrite)
     n = len(args.photos)
     if not (math.isfinite(args.distance) and args.distance > 0):
         raise WitherInputError("--distance must be positive")
@@ -58,7 +58,7 @@ def run(args) -> int:
         raise WitherInputError(f"--times needs {n} values (one per photo), got {len(days)}")
     if any(b < a for a, b in zip(days, days[1:])) or days[0] < 0:
         raise WitherInputError("--times must be non-negative and non-decreasing")
-    with atomic_output_dir(args.out, args.overwrite) as tmp:
+    with atomic_out(args.out, args.overwrite) as tmp:
         masks_from_photos(args.photos, tmp, description, times_s=[d * 86400.0 for d in days], method=args.method)
     print(f"wrote {n} masks and {args.out}/manifest.json (use it with: wither fit --silhouettes {args.out}/manifest.json ...)")
     return 0

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from wither_jax._errors import WitherInputError
-from ._output import atomic_output_dir, check_output_dir
+from wither_jax import WitherInputError
+from ._output import atomic_out, check_out
 from ._simulate_cmd import add_mesh_arguments, check_mesh_flags
 
 
@@ -19,14 +19,13 @@ def register(sub) -> None:
 
 def run(args) -> int:
 
-    from wither_jax._loading import load_model
-    from wither_jax._tetgen import write_tetgen
+    from wither_jax import load_model, write_tetgen
 
     if args.edge_length is not None and not args.edge_length > 0:
         raise WitherInputError("--edge-length must be positive")
     check_mesh_flags(args, args.input)
-    out = check_output_dir(args.out, args.overwrite)
-    with atomic_output_dir(out, args.overwrite) as tmp:
+    out = check_out(args.out, args.overwrite)
+    with atomic_out(out, args.overwrite) as tmp:
         model = load_model(args.input, scale=args.scale, size=args.size, edge_length=args.edge_length, core=args.core, cache_dir=out.parent / ".wither-cache")
         write_tetgen(tmp / args.name, model.rest_nodes, model.tets, faces=model.boundary_faces, tet_attributes=model.material[:, None].astype(float))
     s = model.stats()

@@ -1,5 +1,6 @@
-"""Output folders, in the words of the command line (the folders themselves: `wither_jax._run_files`),
-and library messages said with the flags a user typed (`said_as_flags`)."""
+"""The ``--out`` folder, in the words of the command line (the folders themselves:
+`wither_jax.check_output_dir`, `wither_jax.atomic_output_dir`), and library messages said with the
+flags a user typed (`said_as_flags`)."""
 
 from __future__ import annotations
 
@@ -7,9 +8,8 @@ import contextlib
 import re
 from pathlib import Path
 
-from wither_jax._errors import WitherInputError
-from wither_jax._run_files import atomic_output_dir as _atomic_output_dir
-from wither_jax._run_files import check_output_dir as _check_output_dir
+import wither_jax as wj
+from wither_jax import WitherInputError
 
 
 def said_as_flags(e: WitherInputError, flags: dict[str, str], bare=None) -> WitherInputError:
@@ -34,19 +34,24 @@ def said_as_flags(e: WitherInputError, flags: dict[str, str], bare=None) -> With
 _OUTPUT_FLAGS = {"overwrite": "--overwrite"}
 
 
-def check_output_dir(out: str | Path, overwrite: bool) -> Path:
+def check_out(out: str | Path, overwrite: bool) -> Path:
     """Refuse an existing ``--out`` unless ``--overwrite`` (before any work)."""
     if Path(out).is_dir() and not overwrite:
         raise WitherInputError(f"output folder {out} exists; pass --overwrite to replace it")
     try:
-        return _check_output_dir(out, overwrite)
+        return wj.check_output_dir(out, overwrite)
     except WitherInputError as e:
         raise said_as_flags(e, _OUTPUT_FLAGS) from None
 
 
 @contextlib.contextmanager
-def atomic_output_dir(out: str | Path, overwrite: bool = False):
-    """`wither_jax._run_files.atomic_output_dir`, its refusals said with the flags."""
-    check_output_dir(out, overwrite)
-    with _atomic_output_dir(out, overwrite) as tmp:
+def atomic_out(out: str | Path, overwrite: bool = False):
+    """`wither_jax.atomic_output_dir` for ``--out``, its refusals said with the flags."""
+    check_out(out, overwrite)
+    with wj.atomic_output_dir(out, overwrite) as tmp:
         yield tmp
+
+
+# TEMPORARY, for wither_cli/_simulate_cmd.py alone (its owner moves it to check_out / atomic_out):
+# its old names, bound here rather than defined a second time beside the library's.
+check_output_dir, atomic_output_dir = check_out, atomic_out

@@ -19,9 +19,9 @@ import sys
 import time
 from pathlib import Path
 
-from wither_jax._errors import WitherInputError
+from wither_jax import WitherInputError
 from ._fit_cmd import EXIT_NOT_CONVERGED, _print_report
-from ._output import atomic_output_dir, check_output_dir
+from ._output import atomic_out, check_out
 from ._simulate_cmd import add_simulation_arguments, check_steps, fruit_from_flags, setup_run
 
 
@@ -68,7 +68,7 @@ def run(args) -> int:
     say = (lambda *a: None) if args.quiet else (lambda *a: print(*a, flush=True))
     if args.mesh is not None:
         raise WitherInputError("wither photos builds the rest mesh from the photos; --mesh is not used here")
-    out = check_output_dir(args.out, args.overwrite)
+    out = check_out(args.out, args.overwrite)
     names = fitting.parse_parameter_names(args.fit)
     if args.max_steps < 1:
         raise WitherInputError("--max-steps must be at least 1")
@@ -132,7 +132,7 @@ def run(args) -> int:
             f"mean IoU {sum(refined.iou_after) / len(refined.iou_after):.3f}; {refined.result} in {refined.num_steps} steps")
     refine_s = time.perf_counter() - t_mesh
 
-    with atomic_output_dir(out, args.overwrite) as tmp:
+    with atomic_out(out, args.overwrite) as tmp:
         (tmp / "rest_mesh").mkdir()
         surface = tmp / "rest_mesh" / "surface.obj"
         hull.export(tmp / "rest_mesh" / "hull.obj")

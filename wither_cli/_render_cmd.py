@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from wither_jax._errors import WitherInputError
-from ._output import check_output_dir
+from wither_jax import WitherInputError
+from ._output import check_out
 
 
 def register(sub) -> None:
@@ -69,7 +69,7 @@ def run(args) -> int:
         raise WitherInputError("give both the fresh and the withered texture (--fresh and --withered), or neither")
     if args.height is not None and args.fresh is None:
         raise WitherInputError("--height needs --fresh and --withered too")
-    check_output_dir(args.out, args.overwrite)
+    check_out(args.out, args.overwrite)
     formats = [f.strip() for f in args.format.split(",") if f.strip()]
     look = SkinLook(withered_at=args.withered_at, spots=args.spots, displacement_m=args.displacement)
     log = None if args.quiet else (lambda m: print(m, file=sys.stderr))

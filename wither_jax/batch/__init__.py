@@ -15,7 +15,7 @@ With `initialize` (``jax.distributed``) several
 processes share the chunks. The command line is ``wither batch``.
 """
 
-from ._distributed import barrier as barrier, initialize as initialize, set_cpu_devices as set_cpu_devices
+from ._distributed import barrier as barrier, check_processes as check_processes, initialize as initialize, set_cpu_devices as set_cpu_devices
 from ._results import (
     COLUMNS as COLUMNS,
     OBSERVABLES as OBSERVABLES,

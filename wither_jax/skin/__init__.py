@@ -16,13 +16,14 @@ from ._embedding import (
     SkinEmbedding as SkinEmbedding,
     SkinSurface as SkinSurface,
     embed_points as embed_points,
+    fit_to_mesh as fit_to_mesh,
     load_surface_obj as load_surface_obj,
     spherical_uv_surface as spherical_uv_surface,
 )
 from ._media import contact_sheet as contact_sheet, write_frames as write_frames, write_movie as write_movie
 from ._normals import height_to_normals as height_to_normals, sobel_gradients as sobel_gradients
 from ._renderer import RenderCamera as RenderCamera, Renderer as Renderer, frame_camera as frame_camera, choose_platform as choose_platform, gl_platform as gl_platform, skin_mesh as skin_mesh
-from ._run import render_run as render_run, skin_for_run as skin_for_run
+from ._run import embedded_apple_surface as embedded_apple_surface, render_run as render_run, skin_for_run as skin_for_run
 from ._skin import Skin as Skin, SkinFrame as SkinFrame, SkinLook as SkinLook
 from ._skin_water import UVRaster as UVRaster, rasterize_uv as rasterize_uv
 from ._spots import SpotField as SpotField, make_spots as make_spots
