@@ -28,7 +28,7 @@ from _stepbench import DT, D, machine, median_ms, sphere, time_call
 
 import wither_jax as wj
 from wither_jax._cg import pcg
-from wither_jax._diffusion import CG_MAX_ITER, CG_RTOL, backward_euler_system
+from wither_jax._diffusion import DIFFUSION_CG_MAX_ITER, DIFFUSION_CG_RTOL, backward_euler_system
 
 
 def chebyshev(matvec, b, x0, diag, rho, n):
@@ -61,9 +61,9 @@ def main(argv=None):
     b = v0 * phi
     relres = jax.jit(lambda x: jnp.linalg.norm(b - matvec(x)) / jnp.linalg.norm(b))
 
-    cg = jax.jit(lambda b, n=CG_MAX_ITER: pcg(matvec, b, b / v0, diag, CG_RTOL[jnp.dtype(f32)], n), static_argnums=1)
+    cg = jax.jit(lambda b, n=DIFFUSION_CG_MAX_ITER: pcg(matvec, b, b / v0, diag, DIFFUSION_CG_RTOL[jnp.dtype(f32)], n), static_argnums=1)
     goal = float(relres(cg(b)))
-    cg_iters = next(n for n in range(1, CG_MAX_ITER + 1) if float(relres(cg(b, n))) <= goal)
+    cg_iters = next(n for n in range(1, DIFFUSION_CG_MAX_ITER + 1) if float(relres(cg(b, n))) <= goal)
 
     c64 = np.asarray(DT * D * model.neighbor_geometry, np.float64)
     d64 = np.asarray(diag, np.float64)

@@ -90,14 +90,14 @@ def count(model, steps, deltas):
     matvec = ss._system(model, rest, jnp.zeros((model.n_tets, 3, 3), dtype), jnp.zeros((model.n_tets, 3, 3), dtype))[0]
     vcycle = ss._amg_vcycle(model, dtype, additive_fine=True)
     diag = jnp.ones((model.n_nodes, 3), dtype)
-    rtol = ss.CG_RTOL[jnp.dtype(dtype)]
+    rtol = ss.SHAPE_CG_RTOL[jnp.dtype(dtype)]
 
     @jax.jit
     def iterations(b, w):
         aw = matvec(w)
         waw = jnp.vdot(w, aw)
         alpha = jnp.where(waw > 0, jnp.vdot(w, b) / jnp.where(waw > 0, waw, 1.0), 0.0)
-        return ss.pcg(matvec, b, alpha * w, diag, rtol, ss.CG_MAX_ITER, precond=vcycle, return_iterations=True,
+        return ss.pcg(matvec, b, alpha * w, diag, rtol, ss.SHAPE_CG_MAX_ITER, precond=vcycle, return_iterations=True,
                       r0=b - alpha * aw)[1]
 
     z = jnp.ones(2, dtype)

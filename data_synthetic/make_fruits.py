@@ -38,7 +38,8 @@ import trimesh
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 
-from wither_jax._meshing import load_surface, signed_volumes, tetrahedralize  # noqa: E402
+from wither_jax._meshing import load_surface, tetrahedralize  # noqa: E402
+from wither_jax._topology import signed_volumes  # noqa: E402
 from wither_jax._tetgen import write_tetgen  # noqa: E402
 
 TEX = 256

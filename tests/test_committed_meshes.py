@@ -17,7 +17,8 @@ from data_synthetic import make_silhouette_targets as mst  # noqa: E402
 from data_synthetic import make_test_meshes as mtm  # noqa: E402
 from data_synthetic.sphere_meshes import sphere_mesh  # noqa: E402
 from wither_jax import _meshing  # noqa: E402
-from wither_jax._meshing import load_surface, signed_volumes  # noqa: E402
+from wither_jax._meshing import load_surface  # noqa: E402
+from wither_jax._topology import signed_volumes  # noqa: E402
 from wither_jax._tetgen import read_tetgen  # noqa: E402
 
 

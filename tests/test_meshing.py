@@ -8,7 +8,8 @@ import trimesh
 
 from wither_jax import _meshing
 from wither_jax._errors import WitherInputError
-from wither_jax._meshing import load_surface, signed_volumes, tetrahedralize, tetrahedralize_cached
+from wither_jax._meshing import load_surface, tetrahedralize, tetrahedralize_cached
+from wither_jax._topology import signed_volumes
 from wither_jax._tetgen import boundary_faces
 
 

@@ -10,6 +10,7 @@ Five lines from mesh to curve::
 """
 
 from ._errors import WitherInputError as WitherInputError
+from ._atomic import atomic_write as atomic_write
 from ._bounds import FRUIT_SIZE_M as FRUIT_SIZE_M, MAX_STEPS as MAX_STEPS, check_fruit_size as check_fruit_size, check_memory as check_memory, steps_to_reach as steps_to_reach
 from ._fruits import Fruit as Fruit, builtin_fruits as builtin_fruits, load_fruit as load_fruit
 from ._run_files import atomic_output_dir as atomic_output_dir, check_output_dir as check_output_dir, package_versions as package_versions, write_run as write_run

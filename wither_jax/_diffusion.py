@@ -18,8 +18,8 @@ from jaxtyping import Array, Float
 from ._cg import pcg
 from ._topology import FLESH, Model
 
-CG_RTOL = {jnp.dtype(jnp.float32): 1e-6, jnp.dtype(jnp.float64): 1e-12}
-CG_MAX_ITER = 100
+DIFFUSION_CG_RTOL = {jnp.dtype(jnp.float32): 1e-6, jnp.dtype(jnp.float64): 1e-12}
+DIFFUSION_CG_MAX_ITER = 100
 
 
 def _exchange(phi, neighbors, conductance):
@@ -68,7 +68,7 @@ def diffuse(model: Model, phi: Float[Array, " tets"], diffusivity, dt) -> Float[
 
     def solve(mv, b):
         # Start from b / V0: that is phi itself for the forward solve.
-        return pcg(mv, b, b / v0, diag, CG_RTOL[jnp.dtype(dtype)], CG_MAX_ITER)
+        return pcg(mv, b, b / v0, diag, DIFFUSION_CG_RTOL[jnp.dtype(dtype)], DIFFUSION_CG_MAX_ITER)
 
     implicit = jax.lax.custom_linear_solve(matvec, v0 * phi, solve, symmetric=True)
     # Conservation to rounding, whatever CG's residual: hand the (tiny) deficit back

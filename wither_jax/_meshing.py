@@ -18,19 +18,16 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 import pytetwild
 import trimesh
 
+from ._atomic import atomic_write
 from ._bounds import check_fruit_size
 from ._errors import WitherInputError
-
-
-FLESH = 0
-CORE = 1
+from ._topology import CORE, FLESH, signed_volumes
 
 # Bump when the output of `tetrahedralize` changes for the same input.
 _CACHE_VERSION = 1
@@ -251,12 +248,6 @@ def _run_ftetwild(vertices: np.ndarray, faces: np.ndarray, edge_length_fac: floa
     )
 
 
-def signed_volumes(nodes: np.ndarray, tets: np.ndarray) -> np.ndarray:
-    """``(T,)`` signed tet volumes; positive when (n1-n0, n2-n0, n3-n0) is right-handed."""
-    p = nodes[tets]
-    return np.einsum("ti,ti->t", np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), p[:, 3] - p[:, 0]) / 6.0
-
-
 def tetrahedralize(
     surface: trimesh.Trimesh,
     *,
@@ -415,14 +406,5 @@ def tetrahedralize_cached(
     nodes, tets, material = tetrahedralize(surface, edge_length=edge_length, core=core)
 
     cache_dir.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=cache_dir, prefix=".tets-", suffix=".npz.tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez(f, key=np.array(key), nodes=nodes, tets=tets, material=material)
-        os.chmod(tmp, 0o644)  # mkstemp creates 0600
-        os.replace(tmp, target)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    atomic_write(target, lambda p: np.savez(p, key=np.array(key), nodes=nodes, tets=tets, material=material))
     return nodes, tets, material

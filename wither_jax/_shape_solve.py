@@ -44,8 +44,8 @@ from ._topology import Model
 # tolerance is tight: on the 3k-tet pear, 20 steps, a relative residual of 1e-5
 # left 1.6 % of the radius of position error in float32, 1e-7 leaves 4e-5
 # (float64: 1e-6 -> 1e-3, 1e-8 -> 4e-11).
-CG_RTOL = {jnp.dtype(jnp.float32): 1e-7, jnp.dtype(jnp.float64): 1e-10}
-CG_MAX_ITER = 500
+SHAPE_CG_RTOL = {jnp.dtype(jnp.float32): 1e-7, jnp.dtype(jnp.float64): 1e-10}
+SHAPE_CG_MAX_ITER = 500
 
 # "amg" (default): smoothed-aggregation multigrid, additive at the finest level
 # (damped Jacobi plus the coarse levels' V-cycle of the restricted residual, no
@@ -262,16 +262,16 @@ def _linear_solver(model: Model, dtype, preconditioner: str | None = None, retur
         raise ValueError(f"unknown preconditioner {preconditioner!r}; choose one of {PRECONDITIONERS}")
     d = jnp.broadcast_to(jnp.asarray(solve_constants(model).diag, dtype)[:, None], (model.n_nodes, 3))
     vcycle = None if preconditioner == "jacobi" else _amg_vcycle(model, dtype, additive_fine=preconditioner == "amg")
-    rtol = CG_RTOL[jnp.dtype(dtype)]
+    rtol = SHAPE_CG_RTOL[jnp.dtype(dtype)]
 
     def solve(mv, b):
         if warm_start is None:
-            return pcg(mv, b, None, d, rtol, CG_MAX_ITER, precond=vcycle, return_iterations=return_iterations)
+            return pcg(mv, b, None, d, rtol, SHAPE_CG_MAX_ITER, precond=vcycle, return_iterations=return_iterations)
         w = jax.lax.stop_gradient(warm_start)
         aw = mv(w)
         waw = jnp.vdot(w, aw)
         alpha = jnp.where(waw > 0, jnp.vdot(w, b) / jnp.where(waw > 0, waw, 1.0), 0.0)
-        return pcg(mv, b, alpha * w, d, rtol, CG_MAX_ITER, precond=vcycle, return_iterations=return_iterations,
+        return pcg(mv, b, alpha * w, d, rtol, SHAPE_CG_MAX_ITER, precond=vcycle, return_iterations=return_iterations,
                    r0=b - alpha * aw)
 
     return solve

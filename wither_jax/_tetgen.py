@@ -21,11 +21,11 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from ._atomic import atomic_write
 from ._errors import WitherInputError
 
 
@@ -329,19 +329,6 @@ def boundary_faces(tets: np.ndarray) -> np.ndarray:
     return face_table(np.asarray(tets, dtype=np.int64))[0]
 
 
-def _atomic_write(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
-            f.write(text)
-        os.chmod(tmp, 0o644)  # mkstemp creates 0600; give the usual mode
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def _fmt_rows(ids: np.ndarray, cols: list[tuple[np.ndarray, str]]) -> str:
     parts = [ids.astype(str)]
     for arr, fmt in cols:
@@ -432,11 +419,11 @@ def write_tetgen(
     note = "# written by wither-jax; ids are 0-based\n"
     n_attr = tet_attributes.shape[1]
     attr_fmt = "%d" if np.all(tet_attributes == np.rint(tet_attributes)) else "%.17g"
-    _atomic_write(
+    atomic_write(
         base.with_name(base.name + ".node"),
         note + f"{len(nodes)} 3 0 0\n" + _fmt_rows(np.arange(len(nodes)), [(nodes, f"%.{int(digits)}g")]),
     )
-    _atomic_write(
+    atomic_write(
         base.with_name(base.name + ".ele"),
         note
         + f"{len(tets)} 4 {n_attr}\n"
@@ -450,4 +437,4 @@ def write_tetgen(
     if face_markers is not None:
         cols.append((face_markers[:, None], "%d"))
     body = _fmt_rows(np.arange(len(faces)), cols) if len(faces) else ""
-    _atomic_write(face_path, note + f"{len(faces)} {int(face_markers is not None)}\n" + body)
+    atomic_write(face_path, note + f"{len(faces)} {int(face_markers is not None)}\n" + body)

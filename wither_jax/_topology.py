@@ -27,7 +27,8 @@ _TET_FACES = np.array([[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]])
 
 
 def signed_volumes(nodes: np.ndarray, tets: np.ndarray) -> np.ndarray:
-    """Signed volumes det([x1-x0, x2-x0, x3-x0]) / 6 of every tet (NumPy)."""
+    """``(T,)`` signed volumes det([x1-x0, x2-x0, x3-x0]) / 6 of every tet (NumPy); positive when
+    (x1-x0, x2-x0, x3-x0) is right-handed."""
     x = nodes[tets]
     return np.einsum("ti,ti->t", np.cross(x[:, 1] - x[:, 0], x[:, 2] - x[:, 0]), x[:, 3] - x[:, 0]) / 6.0
 

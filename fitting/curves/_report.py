@@ -209,15 +209,9 @@ def fit_json(report: FitReport, extra: dict | None = None) -> dict:
     return _clean(out)
 
 
-def _atomic_write_text(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-
-
 def write_fit_json(path: str | os.PathLike, report: FitReport, extra: dict | None = None) -> None:
     """Write ``fit.json`` atomically (a temporary file, then a rename)."""
-    _atomic_write_text(Path(path), json.dumps(fit_json(report, extra), indent=2, allow_nan=False) + "\n")
+    wj.atomic_write(path, json.dumps(fit_json(report, extra), indent=2, allow_nan=False) + "\n")
 
 
 def _write_table(path: str | os.PathLike, header: str, *columns) -> None:
@@ -225,7 +219,7 @@ def _write_table(path: str | os.PathLike, header: str, *columns) -> None:
     text that reads back to the same float64 (Python floats: the repr of a NumPy scalar would
     write ``np.float64(...)``)."""
     rows = zip(*(np.asarray(c, np.float64).tolist() for c in columns))
-    _atomic_write_text(Path(path), "\n".join([header] + [",".join(map(repr, row)) for row in rows]) + "\n")
+    wj.atomic_write(path, "\n".join([header] + [",".join(map(repr, row)) for row in rows]) + "\n")
 
 
 def write_fitted_curve(path: str | os.PathLike, report: FitReport, target) -> None:

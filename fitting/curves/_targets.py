@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 from jaxtyping import Float
-from wither_jax import WitherInputError
+from wither_jax import WitherInputError, atomic_write
 
 TIME_UNITS = {"time_s": 1.0, "time_min": 60.0, "time_h": 3600.0, "time_days": 86400.0}
 VALUE_UNITS = {
@@ -215,7 +215,5 @@ def write_curve(path: str | os.PathLike, target: CurveTarget, *, time_column: st
         if target.sigma is not None:
             fields.append(repr(float(target.sigma[i] * to_unit)))
         lines.append(",".join(fields))
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text("\n".join(lines) + "\n")
-    os.replace(tmp, path)
+    atomic_write(path, "\n".join(lines) + "\n")
 

@@ -18,14 +18,12 @@ from __future__ import annotations
 import functools
 import json
 import math
-import os
-import tempfile
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
-from wither_jax import WitherInputError, check_memory
+from wither_jax import WitherInputError, atomic_write, check_memory
 
 #: Printing resolution of ``board.png`` and of the raster in ``board.pdf`` (dots per inch, nominal:
 #: the exact value is rounded so that a square is a whole number of pixels; `write_board` returns it).
@@ -40,6 +38,7 @@ _KEYS = ("dictionary", "squares_x", "squares_y", "square_m", "marker_m")
 
 
 def _cv2():
+    """OpenCV, imported where a function first needs it (the photo modules' one import of it)."""
     import cv2
 
     return cv2
@@ -191,24 +190,6 @@ def board_image(spec: BoardSpec, px_per_square: int, margin_px: int = 0) -> np.n
     return spec.cv_board().generateImage(size, marginSize=int(margin_px), borderBits=1)
 
 
-def _umask() -> int:
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
-
-
-def _replace_atomically(path: Path, write) -> None:
-    """Call ``write(tmp_path)`` on a temporary file beside ``path``, then rename it to ``path``."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.tmp-", suffix=path.suffix, dir=path.parent)
-    os.close(fd)
-    try:
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the file the usual permissions
-        write(Path(tmp))
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
 
 def _write_pdf(tmp: Path, spec: BoardSpec, image: np.ndarray, dpi: float) -> None:
     from matplotlib.backends.backend_pdf import FigureCanvasPdf
@@ -277,9 +258,9 @@ def write_board(out_dir, spec: BoardSpec, dpi: int = BOARD_DPI) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     image = board_image(spec, n, margin)
     paths = {"png": out / "board.png", "pdf": out / "board.pdf", "json": out / "board.json"}
-    _replace_atomically(paths["png"], lambda p: Image.fromarray(image).save(p, format="PNG", dpi=(exact_dpi, exact_dpi)))
-    _replace_atomically(paths["pdf"], lambda p: _write_pdf(p, spec, image, exact_dpi))
-    _replace_atomically(paths["json"], lambda p: p.write_text(json.dumps(spec.to_dict(), indent=2) + "\n"))
+    atomic_write(paths["png"], lambda p: Image.fromarray(image).save(p, format="PNG", dpi=(exact_dpi, exact_dpi)))
+    atomic_write(paths["pdf"], lambda p: _write_pdf(p, spec, image, exact_dpi))
+    atomic_write(paths["json"], lambda p: p.write_text(json.dumps(spec.to_dict(), indent=2) + "\n"))
     return {**paths, "dpi": exact_dpi}
 
 

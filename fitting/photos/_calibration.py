@@ -25,9 +25,9 @@ from pathlib import Path
 
 import numpy as np
 
-from wither_jax import WitherInputError
+from wither_jax import WitherInputError, atomic_write
 
-from ._board import MIN_CORNERS, BoardSpec, _replace_atomically, board_points
+from ._board import MIN_CORNERS, BoardSpec, _cv2, board_points
 #: Fewest photos from which intrinsics are estimated (Zhang's method needs >= 3 views of a plane
 #: in general position to fix fx, fy, cx, cy).
 MIN_PHOTOS = 3
@@ -35,12 +35,6 @@ MIN_PHOTOS = 3
 CONVENTIONS = ("OpenCV: pixel (0, 0) is the centre of the top-left pixel, u right, v down; camera frame x right, "
                "y down, z forward; X_cam = R X_board + t, camera centre = -R^T t; board frame: origin at the "
                "chessboard centre, x along squares_x, y towards the print's top edge, z up out of the paper; metres")
-
-
-def _cv2():
-    import cv2
-
-    return cv2
 
 
 @dataclass(frozen=True)
@@ -104,13 +98,6 @@ class PhotoPose:
     def camera_centre(self) -> np.ndarray:
         """(3,) the camera's optical centre in the board frame, metres (-R^T t)."""
         return -self.rotation.T @ self.translation
-
-    @property
-    def camera_to_board(self) -> np.ndarray:
-        """(4, 4) camera-to-board transform (OpenCV camera axes: x right, y down, z forward)."""
-        m = np.eye(4)
-        m[:3, :3], m[:3, 3] = self.rotation.T, self.camera_centre
-        return m
 
 
 @dataclass(frozen=True)
@@ -362,7 +349,7 @@ def write_cameras(path, calibration: Calibration) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     text = json.dumps(calibration.to_dict(), indent=2) + "\n"
-    _replace_atomically(path, lambda p: p.write_text(text))
+    atomic_write(path, lambda p: p.write_text(text))
     return path
 
 

@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from wither_jax import WitherInputError
+from wither_jax import WitherInputError, atomic_write
 
 from ._calibration import Intrinsics, PhotoPose, check_distinct_photos
 from ..silhouettes._camera import Camera, camera_from_opencv
@@ -255,7 +255,6 @@ def write_fit_overlays(folder, fit, *, scale: int = 3) -> list[Path]:
     """
     from PIL import Image
 
-    from ._board import _replace_atomically
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
@@ -269,14 +268,13 @@ def write_fit_overlays(folder, fit, *, scale: int = 3) -> list[Path]:
         rgb[mask_outline(fitted)] = (230, 30, 30)
         big = np.repeat(np.repeat(rgb, scale, axis=0), scale, axis=1)
         path = folder / f"{o.camera}.png"
-        _replace_atomically(path, lambda tmp, im=big: Image.fromarray(im).save(tmp, format="PNG"))
+        atomic_write(path, lambda tmp, im=big: Image.fromarray(im).save(tmp, format="PNG"))
         out.append(path)
     return out
 
 
 def plot_mass_fit(path, fit) -> Path:
     """Fitted vs measured mass over time (``fit.report.stats["mass"]`` must be fitted); atomic PNG."""
-    from ._board import _replace_atomically
     from ..curves._report import agg_subplots
 
     data = fit.data
@@ -297,5 +295,5 @@ def plot_mass_fit(path, fit) -> Path:
     ax.legend(frameon=False)
     fig.tight_layout()
     path = Path(path)
-    _replace_atomically(path, lambda tmp: fig.savefig(tmp, format="png"))
+    atomic_write(path, lambda tmp: fig.savefig(tmp, format="png"))
     return path

@@ -18,9 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
-from wither_jax import WitherInputError
+from wither_jax import WitherInputError, atomic_write
 
-from ._board import BoardSpec, _replace_atomically
+from ._board import BoardSpec, _cv2
 from ._calibration import Intrinsics, PhotoPose
 
 #: Slack around the fruit's stated size, metres: how far off the board's centre the fruit may
@@ -48,12 +48,6 @@ RIM_MIN_CONTRAST = 24.0
 #: the background's.
 COMMON_BACKGROUND = 1e-3
 BACKGROUND_ODDS = 10.0
-
-
-def _cv2():
-    import cv2
-
-    return cv2
 
 
 def _size(fruit_size_m) -> tuple[float, float]:
@@ -375,5 +369,5 @@ def write_overlay(path, image, mask, colour=(255, 40, 200)) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     picture = Image.fromarray(np.clip(out, 0, 255).astype(np.uint8))
-    _replace_atomically(path, lambda p: picture.save(p, format="PNG"))
+    atomic_write(path, lambda p: picture.save(p, format="PNG"))
     return path

@@ -12,14 +12,13 @@ import dataclasses
 import json
 import math
 import os
-import tempfile
 from pathlib import Path
 
 import imageio.v3 as iio
 import numpy as np
 from jaxtyping import Bool
 
-from wither_jax import WitherInputError
+from wither_jax import WitherInputError, atomic_write
 
 from ._camera import Camera
 
@@ -34,19 +33,10 @@ class Observation:
     mask_path: str
 
 
-def _atomic_write_bytes(path: Path, data: bytes) -> None:
+def _write_in_new_folders(path: Path, data: bytes) -> None:
+    """`wither_jax.atomic_write`, the folders made first."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)  # readers see the old file or the new one, never half
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    atomic_write(path, data)
 
 
 def write_mask(path: str | os.PathLike, mask: Bool[np.ndarray, "H W"]) -> None:
@@ -59,7 +49,7 @@ def write_mask(path: str | os.PathLike, mask: Bool[np.ndarray, "H W"]) -> None:
     m = np.asarray(mask)
     if m.ndim != 2:
         raise WitherInputError(f"mask must be 2-D, got shape {m.shape}")
-    _atomic_write_bytes(Path(path), iio.imwrite("<bytes>", (m.astype(bool) * 255).astype(np.uint8), extension=".png"))
+    _write_in_new_folders(Path(path), iio.imwrite("<bytes>", (m.astype(bool) * 255).astype(np.uint8), extension=".png"))
 
 
 def read_mask(path: str | os.PathLike) -> Bool[np.ndarray, "H W"]:
@@ -228,4 +218,4 @@ def write_manifest(path: str | os.PathLike, cameras, observations) -> None:
     if not obs:
         raise WitherInputError("write_manifest: no observations")
     doc = {"cameras": [_camera_to_json(c) for c in cams], "observations": obs}
-    _atomic_write_bytes(Path(path), (json.dumps(doc, indent=1) + "\n").encode())
+    _write_in_new_folders(Path(path), (json.dumps(doc, indent=1) + "\n").encode())

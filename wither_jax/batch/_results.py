@@ -16,12 +16,14 @@ end, so a crash mid-append loses nothing.
 from __future__ import annotations
 
 import csv
+import io
 import json
 import os
 from pathlib import Path
 
 import numpy as np
 
+from .._atomic import atomic_write
 from .._errors import WitherInputError
 from ._sweep import PARAMETERS, SECONDS_PER_DAY
 
@@ -38,19 +40,6 @@ FLAGS = ("ok", "inverted", "nonfinite")
 def chunk_path(out: Path, chunk_id: int) -> Path:
     """Path of a chunk's curve file."""
     return Path(out) / "chunks" / f"chunk-{chunk_id:06d}.npz"
-
-
-def _atomic_write(path: Path, write) -> None:
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    try:
-        with open(tmp, "wb") as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
 
 
 def prepare_output(out, sweep, chunk: int, n_chunks: int, resume: bool, source_text: str | None = None) -> Path:
@@ -89,8 +78,8 @@ def prepare_output(out, sweep, chunk: int, n_chunks: int, resume: bool, source_t
         return out
     (out / "chunks").mkdir(parents=True, exist_ok=True)
     if source_text is not None:
-        _atomic_write(out / "sweep.toml", lambda f: f.write(source_text.encode()))
-    _atomic_write(path, lambda f: f.write(json.dumps(manifest, indent=1).encode()))
+        atomic_write(out / "sweep.toml", source_text)
+    atomic_write(path, json.dumps(manifest, indent=1))
     return out
 
 
@@ -123,7 +112,7 @@ def write_chunk(out, chunk_id: int, sweep, run_ids, result: dict, process: int =
     arrays.update({f"param_{k}": sweep.values[k][run_ids] for k in PARAMETERS})
     arrays["process"] = np.array(process)
     path = chunk_path(out, chunk_id)
-    _atomic_write(path, lambda f: np.savez(f, **arrays))
+    atomic_write(path, lambda p: np.savez(p, **arrays))
     return path
 
 
@@ -165,16 +154,11 @@ class Table:
         rows = [r for c in sorted(finished_chunks(self.out)) for r in chunk_rows(chunk_path(self.out, c))]
         rows.sort(key=lambda r: r["run_id"])
 
-        def write(f):
-            import io
-
-            text = io.StringIO()
-            w = csv.DictWriter(text, fieldnames=COLUMNS, lineterminator="\n")
-            w.writeheader()
-            w.writerows(rows)
-            f.write(text.getvalue().encode())
-
-        _atomic_write(self.path, write)
+        text = io.StringIO()
+        w = csv.DictWriter(text, fieldnames=COLUMNS, lineterminator="\n")
+        w.writeheader()
+        w.writerows(rows)
+        atomic_write(self.path, text.getvalue())
         return len(rows)
 
     def append(self, rows: list[dict]) -> None:

@@ -119,31 +119,3 @@ def dryness(phi: np.ndarray, phi_ref: np.ndarray | float, withered_at: float = 0
     """
     loss = 1.0 - np.asarray(phi) / np.maximum(np.asarray(phi_ref), 1e-12)
     return np.clip(loss / withered_at, 0.0, 1.0)
-
-
-def blend_oklab(fresh_lab: np.ndarray, withered_lab: np.ndarray, t: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-    """Per-texel blend ``fresh + t (withered - fresh)`` in Oklab.
-
-    Arguments:
-        fresh_lab, withered_lab: (H, W, 3) Oklab textures.
-        t: (H, W) blend weights in [0, 1] (the dryness map).
-        out: optional output buffer.
-
-    Returns:
-        (H, W, 3) float32 Oklab.
-    """
-    delta = withered_lab - fresh_lab
-    out = np.multiply(delta, t[..., None], out=out)
-    out += fresh_lab
-    return out
-
-
-def roughness_texture(t: np.ndarray, fresh: float = 0.35, dry: float = 0.85) -> np.ndarray:
-    """glTF metallic-roughness texture (uint8 RGB; G = roughness, B = metallic = 0).
-
-    Fresh skin is waxy and glossy; as it dries it dulls: the roughness goes
-    linearly from ``fresh`` to ``dry`` with the dryness ``t``.
-    """
-    out = np.zeros(t.shape + (3,), np.uint8)
-    out[..., 1] = (255.0 * (fresh + (dry - fresh) * np.clip(t, 0, 1)) + 0.5).astype(np.uint8)
-    return out

@@ -84,20 +84,3 @@ def make_spots(size: int, *, n_spots: int = 60, seed: int = 0, radius=(0.012, 0.
     col = np.minimum((centres[:, 0] * size).astype(int), size - 1)
     row = np.minimum(((1.0 - centres[:, 1]) * size).astype(int), size - 1)
     return SpotField(centres, row * size + col, max_radius, onsets, (idx % n_spots).astype(np.int32), dist.astype(np.float32), size)
-
-
-def apply_spots(lab: np.ndarray, mask: np.ndarray, colour_lab=(0.30, 0.03, 0.04), strength: float = 0.85) -> np.ndarray:
-    """Darken Oklab texels towards a dark brown by the spot mask (in place).
-
-    Arguments:
-        lab: (H, W, 3) Oklab texture.
-        mask: (H, W) spot coverage 0..1.
-        colour_lab: the spots' Oklab colour.
-        strength: how far a full spot goes towards that colour.
-
-    Returns:
-        ``lab``.
-    """
-    w = (strength * mask)[..., None].astype(np.float32)
-    lab += w * (np.asarray(colour_lab, np.float32) - lab)
-    return lab
