@@ -145,13 +145,11 @@ class _Captured(Exception):
 
 
 def _silhouette_fit_kwargs(tmp_path, monkeypatch, argv):
-    """The keywords `wither fit --silhouettes ... ARGV` hands `fit_silhouettes` (the fit itself is
-    replaced), with fit_silhouettes's own default smoothness where the CLI passes none."""
-    import inspect
-
+    """The keywords (option objects) `wither fit --silhouettes ... ARGV` hands `fit_silhouettes`
+    (the fit itself is replaced)."""
     import fitting
 
-    seen = dict(smoothness=inspect.signature(fitting.fit_silhouettes).parameters["smoothness"].default)
+    seen = {}
 
     def fake_fit(*args, **kwargs):
         seen.update(kwargs)
@@ -172,11 +170,11 @@ def test_silhouette_fits_default_to_the_silhouette_prior_weight(tmp_path, monkey
     import fitting
 
     seen = _silhouette_fit_kwargs(tmp_path, monkeypatch, ["--fit", "loss_field", *argv])
-    assert seen["smoothness"] == (None if expected == "default" else expected)
-    assert fitting.silhouettes.SILHOUETTE_SMOOTHNESS < 1e-3
-    assert seen["intervals"] == "cluster" and seen["target"] == "soft"
+    assert seen["loss"].smoothness == (None if expected == "default" else expected)
+    assert fitting.LossOptions().smoothness is None and fitting.silhouettes.SILHOUETTE_SMOOTHNESS < 1e-3
+    assert seen["intervals"].kind == "cluster" and seen["loss"].target == "soft"
 
 
 def test_silhouette_fit_intervals_flag(tmp_path, monkeypatch):
     seen = _silhouette_fit_kwargs(tmp_path, monkeypatch, ["--fit", "ks", "--intervals", "gauss-newton", "--mask-target", "binary"])
-    assert seen["intervals"] == "gauss-newton" and seen["target"] == "binary"
+    assert seen["intervals"].kind == "gauss-newton" and seen["loss"].target == "binary"
