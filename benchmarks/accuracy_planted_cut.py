@@ -1,7 +1,7 @@
 """Accuracy experiment (issue 3): a planted high-loss skin patch ("cut") from multi-view silhouettes.
 
 Truth: the fine pear (7.2k tets) with one of the fit mesh's 32 k-means skin
-patches (its Voronoi cell on the fine skin) losing ``--mult`` x as much water;
+patches (its Voronoi cell on the fine skin) losing ``--loss-multiplier`` x as much water;
 pyrender masks from ``--views`` cameras at days 0, 10, 20, 40 with 1 px boundary
 jitter. Fit: the coarse pear (3.1k tets), Ks and D known, the 32 log
 multipliers by BFGS (reverse mode) with a smoothness prior (one fit per
@@ -42,7 +42,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--size", type=int, default=128)
     ap.add_argument("--views", type=int, default=6)
-    ap.add_argument("--mult", type=float, default=5.0)
+    ap.add_argument("--loss-multiplier", type=float, default=5.0)
     ap.add_argument("--diffusivity", type=float, default=2e-11)
     ap.add_argument("--temperature", type=float, default=20.0)
     ap.add_argument("--rh", type=float, default=0.6)
@@ -58,10 +58,10 @@ def main(argv=None):
     model = mst.fit_model_from_arguments(a, tmp / "pear", truth)
     patches = fitting.make_patches(model, 32, seed=0)
     patch = mst.side_patch(patches)
-    cut = mst.plant_cut(truth, patches, patch, a.mult)
+    cut = mst.plant_cut(truth, patches, patch, a.loss_multiplier)
     times = [0.0, 10 * DAY, 20 * DAY, 40 * DAY]
     print(f"fit mesh: {'the truth mesh (diagnostic)' if a.same_mesh else 'the coarse pear'}, {model.n_tets} tets; truth {truth.n_tets} tets")
-    print(f"{a.views} views at {a.size}^2, D {a.diffusivity:g}, {a.temperature:g} C / RH {a.rh:g}, x{a.mult:g} on patch "
+    print(f"{a.views} views at {a.size}^2, D {a.diffusivity:g}, {a.temperature:g} C / RH {a.rh:g}, x{a.loss_multiplier:g} on patch "
           f"{patch} ({100 * patches.area[patch] / patches.area.sum():.1f} % of the skin)", flush=True)
     weights = [None if w == "auto" else float(w) for w in a.smoothness.split(",")]
     for seed, weight in ((int(s), w) for s in a.seeds.split(",") for w in weights):
@@ -69,12 +69,12 @@ def main(argv=None):
             mst.write_targets(tmp / f"t{seed}", truth, times, mst.cameras(a.size, a.views), seed=seed, loss_multiplier=cut, **sim)
         cams, obs = fitting.load_manifest(tmp / f"t{seed}" / "manifest.json")
         t0 = time.perf_counter()
-        fit = fitting.fit_silhouettes(model, mst.run_params(model, **sim), cams, obs, ("loss_field",), patches=patches,
+        fit = fitting.fit_silhouettes(model, mst.run_params(model, **sim), cams, obs, ("loss_multiplier",), patches=patches,
                                       loss=fitting.LossOptions(smoothness=weight), solver=fitting.SolverOptions(max_steps=a.max_steps))
-        v = np.asarray(fit.report.values["loss_field"])
+        v = np.asarray(fit.report.values["loss_multiplier"])
         order = np.argsort(v)[::-1]
         x = jnp.asarray(fit.report.x)
-        planted = jnp.zeros_like(x).at[patch].set(np.log(a.mult))
+        planted = jnp.zeros_like(x).at[patch].set(np.log(a.loss_multiplier))
         residuals = eqx.filter_jit(fit.objective.residuals)
         n_prior = fit.objective.n_extra
 
@@ -85,8 +85,8 @@ def main(argv=None):
 
         print(f"jitter seed {seed}, smoothness {fit.objective.smoothness:g}: BFGS {fit.report.stats['num_steps']} steps, {fit.report.stats['result']}, "
               f"{time.perf_counter() - t0:.0f} s; planted patch ranks {int(np.where(order == patch)[0][0]) + 1} of 32, "
-              f"multiplier {v[patch]:.3f} (95 % interval {np.round(fit.report.ci95['loss_field'][patch], 2).tolist()}; "
-              f"truth {a.mult:g}, goal within 20 %); top 3 "
+              f"multiplier {v[patch]:.3f} (95 % interval {np.round(fit.report.ci95['loss_multiplier'][patch], 2).tolist()}; "
+              f"truth {a.loss_multiplier:g}, goal within 20 %); top 3 "
               f"{[(int(i), round(float(v[i]), 3)) for i in order[:3]]}; median {np.median(v):.3f}")
         st = fit.report.stats
         print(f"  the cut's 95 % interval, {st['intervals']}: Gauss-Newton x/: {np.exp(1.96 * st['stderr_gauss_newton'][patch]):.3f}, "

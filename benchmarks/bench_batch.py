@@ -59,7 +59,7 @@ def main() -> int:
         "method": "lhs", "samples": args.runs, "steps": args.steps, "save_every": args.steps, "seed": 1,
         "parameters": {"ks": {"min": 8.0, "max": 30.0}, "diffusivity": {"min": 1e-10, "max": 2e-9, "log": True},
                        "temperature": {"min": 5.0, "max": 30.0}, "rh": {"min": 0.4, "max": 0.9},
-                       "loss_scale": {"min": 0.5, "max": 2.0}},
+                       "loss_multiplier": {"min": 0.5, "max": 2.0}},
     })
     ids = np.arange(sweep.n_runs)
     all_params = batch_params(model, sweep, ids)

@@ -56,10 +56,10 @@ def _to_model_face_order(model, topo, mult_ref):
 
 
 def _run_both(nodes, tets, apple, *, contraction, k, D, dt=1.0, beta=1.0, phi_min=0.1,
-              material=None, mult=None, n_steps=N_STEPS):
+              material=None, loss_multiplier=None, n_steps=N_STEPS):
     model = wj.Model.from_arrays(nodes, tets, material=material)
     topo = build_topology(nodes, tets, material)
-    lm = None if mult is None else _to_model_face_order(model, topo, mult)
+    lm = None if loss_multiplier is None else _to_model_face_order(model, topo, loss_multiplier)
     params = wj.make_params(model, apple, mode="constant", contraction=contraction, rate=k,
                             diffusivity=D, dt=dt, shrinkage=beta, phi_min=phi_min,
                             loss_multiplier=lm, dtype=jnp.float64)
@@ -73,7 +73,7 @@ def _run_both(nodes, tets, apple, *, contraction, k, D, dt=1.0, beta=1.0, phi_mi
     }
     ref = reference_rollout(nodes, tets, k=k, D=D, beta=beta, phi_min=phi_min, dt=dt,
                             n_steps=n_steps, contraction=contraction, material=material,
-                            mult=mult)
+                            loss_multiplier=loss_multiplier)
     return jx, ref
 
 
@@ -97,12 +97,12 @@ def test_curve_matches_reference(sphere, apple, contraction, D):
 
 
 def test_curve_matches_reference_hard_drying(sphere, apple):
-    # phi reaches the floor at the skin; beta, phi_min, mult and a core all active
+    # phi reaches the floor at the skin; beta, phi_min, loss_multiplier and a core all active
     nodes, tets = sphere
     material = _core_of(nodes, tets)
-    mult = np.random.default_rng(0).uniform(0.0, 3.0, len(build_topology(nodes, tets).bfaces))
+    loss_multiplier = np.random.default_rng(0).uniform(0.0, 3.0, len(build_topology(nodes, tets).bfaces))
     jx, ref = _run_both(nodes, tets, apple, contraction="shape", k=1e-2, D=1e-8, beta=1.2,
-                        phi_min=0.3, material=material, mult=mult / 1.5)
+                        phi_min=0.3, material=material, loss_multiplier=loss_multiplier / 1.5)
     assert ref["water_fraction"][-1] < 0.8 and ref["phi_final"].min() < 0.31  # floor active
     _assert_agree(jx, ref)
 

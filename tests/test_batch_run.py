@@ -17,7 +17,7 @@ SPEC = {
     "method": "lhs", "samples": 5, "seed": 2, "steps": STEPS, "save_every": EVERY, "dtype": "float64",
     "fruit": ["apple", "plum"],
     "parameters": {"ks": {"min": 10.0, "max": 40.0}, "temperature": {"min": 5.0, "max": 30.0}, "rh": [0.5, 0.8],
-                   "diffusivity": {"min": 1e-10, "max": 1e-9, "log": True}, "loss_scale": {"min": 0.5, "max": 2.0}},
+                   "diffusivity": {"min": 1e-10, "max": 1e-9, "log": True}, "loss_multiplier": {"min": 0.5, "max": 2.0}},
 }
 
 
@@ -36,7 +36,7 @@ def finished(sweep, tmp_path_factory):
 def _single(model, fruit, sweep, i):
     v = {k: float(sweep.values[k][i]) for k in sweep.values}
     p = wj.make_params(model, fruit, ks=v["ks"], diffusivity=v["diffusivity"], temperature=v["temperature"], rh=v["rh"],
-                       shrinkage=v["shrinkage"], loss_multiplier=np.full(model.n_faces, v["loss_scale"]), dtype="float64")
+                       shrinkage=v["shrinkage"], loss_multiplier=np.full(model.n_faces, v["loss_multiplier"]), dtype="float64")
     _, curve = eqx.filter_jit(wj.rollout)(model, p, wj.init_state(model, p, seed=int(sweep.run_seed(i))), STEPS, EVERY)
     return curve
 

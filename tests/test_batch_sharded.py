@@ -13,7 +13,7 @@ import numpy as np
 from wither_jax.batch import load_curves, read_table
 
 SPEC = {"method": "grid", "steps": 4, "save_every": 2, "dtype": "float64",
-        "parameters": {"ks": [10.0, 20.0, 30.0], "rh": [0.5, 0.8], "loss_scale": [1.0]}}
+        "parameters": {"ks": [10.0, 20.0, 30.0], "rh": [0.5, 0.8], "loss_multiplier": [1.0]}}
 
 
 def _env(**extra):

@@ -33,8 +33,8 @@ def test_diffusion_conserves_water_and_is_bounded(sphere_1k, dtype, dt):
 def _robin_sphere_run(model, fruit, alpha, D, fo_end, n_steps):
     """Surface evaporation -D dC/dr = alpha C through the loss-multiplier field.
 
-    In constant mode a skin face f of tet e removes rate*mult_f of the tet's water
-    per second; mult_f = alpha_f A_f / (rate V0_e) makes that a flux alpha_f*C_e*A_f.
+    In constant mode a skin face f of tet e removes rate*loss_multiplier_f of the tet's water
+    per second; loss_multiplier_f = alpha_f A_f / (rate V0_e) makes that a flux alpha_f*C_e*A_f.
     C_e is the tet's mean, not the surface value: the finite-volume Robin condition
     puts the half-cell resistance d/D (d = 3 V0 / (4 A), centroid to face) in series,
     alpha_f = 1 / (1/alpha + d/D).
@@ -48,8 +48,8 @@ def _robin_sphere_run(model, fruit, alpha, D, fo_end, n_steps):
     rate = 1.0 / t_end
     v_owner = model.rest_volume[model.face_owner]
     alpha_f = 1.0 / (1.0 / alpha + (0.75 * v_owner / area) / D)
-    mult = alpha_f * area / (rate * v_owner)
-    p = wj.make_params(model, fruit, mode="constant", rate=rate, diffusivity=D, dt=dt, phi_min=0.0, shrinkage=0.0, loss_multiplier=mult, dtype=jnp.float64)
+    loss_multiplier = alpha_f * area / (rate * v_owner)
+    p = wj.make_params(model, fruit, mode="constant", rate=rate, diffusivity=D, dt=dt, phi_min=0.0, shrinkage=0.0, loss_multiplier=loss_multiplier, dtype=jnp.float64)
     _, curve = eqx.filter_jit(wj.rollout)(model, p, wj.init_state(model, p), n_steps, 1)
     fo = np.asarray(curve.observables.time_s) * D / radius**2
     return fo, 1.0 - np.asarray(curve.observables.water_fraction)

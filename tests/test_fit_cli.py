@@ -169,7 +169,7 @@ def test_silhouette_fits_default_to_the_silhouette_prior_weight(tmp_path, monkey
     misfit), not the curve fits' 1; the flag still wins."""
     import fitting
 
-    seen = _silhouette_fit_kwargs(tmp_path, monkeypatch, ["--fit", "loss_field", *argv])
+    seen = _silhouette_fit_kwargs(tmp_path, monkeypatch, ["--fit", "loss_multiplier", *argv])
     assert seen["loss"].smoothness == (None if expected == "default" else expected)
     assert fitting.LossOptions().smoothness is None and fitting.silhouettes.SILHOUETTE_SMOOTHNESS < 1e-3
     assert seen["intervals"].kind == "cluster" and seen["loss"].target == "soft"

@@ -98,16 +98,16 @@ def test_rate_and_diffusivity_from_volume_curve_constant_mode(coarse):
     assert abs(rep.correlation[0, 1]) < 1
 
 
-@pytest.mark.slow  # make validate (~25 s); the loss field's gradients stay in make test (test_gradients.py)
+@pytest.mark.slow  # make validate (~25 s); the loss-multiplier field's gradients stay in make test (test_gradients.py)
 def test_loss_field_by_bfgs_with_smoothness(coarse):
-    """The loss field by BFGS: a mass curve sees only the area-weighted mean
+    """The loss-multiplier field by BFGS: a mass curve sees only the area-weighted mean
     multiplier; the smoothness regulariser picks the uniform field, Ks_true/Ks."""
     model, fruit = coarse
     target = fitting.load_curve(TARGETS / "sphere_mass_physical.csv")
     patches = fitting.make_patches(model, 16, seed=0)
-    rep = fitting.fit_curve(model, physical_params(model, fruit), target, "loss_field", patches=patches, max_steps=200)
+    rep = fitting.fit_curve(model, physical_params(model, fruit), target, "loss_multiplier", patches=patches, max_steps=200)
     assert rep.stats["solver"] == "bfgs" and rep.converged, rep.stats["result"]
-    lf = np.asarray(rep.values["loss_field"])
+    lf = np.asarray(rep.values["loss_multiplier"])
     assert lf.shape == (16,) and np.ptp(lf) < 1e-3 * lf.mean()
     mean = float((lf * patches.area).sum() / patches.area.sum())
     assert abs(mean / (TRUTH["sphere_mass_physical"]["ks"] / fruit.ks) - 1) < 0.01

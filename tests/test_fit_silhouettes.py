@@ -108,7 +108,7 @@ def test_ks_and_d_from_two_view_pear_silhouettes(models):
 
 @pytest.mark.slow  # make validate (minutes: docs/validation.md)
 def test_loss_field_intervals_from_the_regularised_jacobian(models):
-    """A loss-field fit reports per-patch intervals: the Jacobian is taken one tangent at a
+    """A loss-multiplier fit reports per-patch intervals: the Jacobian is taken one tangent at a
     time (the same matrix as jacfwd), with the prior's rows in it, and every interval is
     finite and holds its value."""
     import dataclasses
@@ -118,15 +118,15 @@ def test_loss_field_intervals_from_the_regularised_jacobian(models):
     _, model = models
     cams, obs = fitting.load_manifest(ROOT / "data_synthetic" / "targets" / "pear_silhouettes" / "manifest.json")
     patches = fitting.make_patches(model, 4, seed=0)
-    fit = fitting.fit_silhouettes(model, _params(model), cams, obs, ("loss_field",), patches=patches,
+    fit = fitting.fit_silhouettes(model, _params(model), cams, obs, ("loss_multiplier",), patches=patches,
                                   solver=fitting.SolverOptions(max_steps=4))
     # 96^2 masks: the 128^2 default weight scaled by (128/96)^2.
     assert fit.objective.smoothness == pytest.approx(fitting.silhouettes.SILHOUETTE_SMOOTHNESS * (128 / 96) ** 2, rel=1e-12)
-    v, ci = np.asarray(fit.report.values["loss_field"]), np.asarray(fit.report.ci95["loss_field"])
+    v, ci = np.asarray(fit.report.values["loss_multiplier"]), np.asarray(fit.report.ci95["loss_multiplier"])
     assert ci.shape == (4, 2) and np.all(np.isfinite(ci)), ci
     assert np.all((ci[:, 0] < v) & (v < ci[:, 1])), (v, ci)
     notes = [w.split(":")[0] for w in fit.report.warnings if "leave" in w]
-    assert notes == ["loss_field intervals leave out the fit mesh's own error"], fit.report.warnings
+    assert notes == ["loss_multiplier intervals leave out the fit mesh's own error"], fit.report.warnings
 
     # Cluster ids: one per camera pixel at 1-px tiles (shared over times, never across cameras), -1 for the prior.
     ids = fit.objective.row_clusters(fit.data, 1)
@@ -158,9 +158,9 @@ def test_planted_cut_ranks_first_among_32_patches(models, tmp_path):
     cut = mst.plant_cut(truth, patches, patch, 5.0)
     man = mst.write_targets(tmp_path / "cut", truth, TIMES, mst.cameras(96, 6), seed=3, loss_multiplier=cut, **climate)
     cams, obs = fitting.load_manifest(man)
-    fit = fitting.fit_silhouettes(model, _params(model, **climate), cams, obs, ("loss_field",), patches=patches,
+    fit = fitting.fit_silhouettes(model, _params(model, **climate), cams, obs, ("loss_multiplier",), patches=patches,
                                   solver=fitting.SolverOptions(max_steps=150))
-    v = np.asarray(fit.report.values["loss_field"])
+    v = np.asarray(fit.report.values["loss_multiplier"])
     others = np.delete(v, patch)
     assert np.argmax(v) == patch, (patch, np.round(v, 2))
     assert v[patch] - 1 > np.max(np.abs(others - 1)), (v[patch], np.round(others, 2))

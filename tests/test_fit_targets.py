@@ -77,7 +77,7 @@ def model():
 
 def test_parameter_names():
     assert fitting.parse_parameter_names("ks, diffusivity") == ("ks", "diffusivity")
-    assert set(fitting.PARAMETERS) == {"ks", "rate", "diffusivity", "shrinkage", "temperature", "rh", "loss_field"}
+    assert set(fitting.PARAMETERS) == {"ks", "rate", "diffusivity", "shrinkage", "temperature", "rh", "loss_multiplier"}
     with pytest.raises(WitherInputError, match="unknown parameter 'D'"):
         fitting.parse_parameter_names("ks,D")
     with pytest.raises(WitherInputError, match="at least one"):
@@ -124,7 +124,7 @@ def test_patches_seeded_adjacent_and_smooth(model):
     with pytest.raises(WitherInputError, match="patches"):
         fitting.make_patches(model, 0)
     params = wj.make_params(model, wj.load_fruit("apple"), dtype="float64")
-    space = fitting.ParameterSpace.create("loss_field", params, a)
+    space = fitting.ParameterSpace.create("loss_multiplier", params, a)
     p = space.apply(params, jnp.log(m + 1.0))
     np.testing.assert_allclose(p.loss_multiplier, np.asarray(a.face_patch) + 1.0)
 

@@ -66,25 +66,25 @@ def test_gradients_match_finite_differences(sphere_1k, apple_fruit, mode, contra
     base = wj.make_params(sphere_1k, apple_fruit, **CONTRACTIONS[contraction], dtype=jnp.float64, **kw)
     loss = _loss_fn(sphere_1k, base, names)
     theta = jnp.asarray(values, jnp.float64)
-    mult = jnp.asarray(np.random.default_rng(0).uniform(0.5, 1.5, sphere_1k.n_faces))
+    loss_multiplier = jnp.asarray(np.random.default_rng(0).uniform(0.5, 1.5, sphere_1k.n_faces))
     # One reverse pass for the named parameters and the loss-multiplier field; its program's value
     # is also the loss the finite differences take (two compilations: this and jacfwd's).
     value_and_grad = eqx.filter_jit(jax.value_and_grad(loss, argnums=(0, 1)))
-    _, (g_rev, g_mult) = value_and_grad(theta, mult)
-    g_fwd = jax.jacfwd(loss)(theta, mult)
+    _, (g_rev, g_mult) = value_and_grad(theta, loss_multiplier)
+    g_fwd = jax.jacfwd(loss)(theta, loss_multiplier)
     value = lambda th, m: value_and_grad(th, m)[0]  # noqa: E731
     for i, name in enumerate(names):
         h = 1e-4 * abs(values[i])
         e = np.zeros(len(names))
         e[i] = h
-        fd = (value(theta + e, mult) - value(theta - e, mult)) / (2 * h)
+        fd = (value(theta + e, loss_multiplier) - value(theta - e, loss_multiplier)) / (2 * h)
         scale = max(abs(float(fd)), 1e-12)
         assert abs(float(g_rev[i]) - float(fd)) <= 1e-4 * scale, (name, g_rev[i], fd)
         assert abs(float(g_fwd[i]) - float(fd)) <= 1e-4 * scale, (name, g_fwd[i], fd)
     # The loss-multiplier field: reverse-mode gradient along a random direction.
     direction = jnp.asarray(np.random.default_rng(1).normal(size=sphere_1k.n_faces))
     eps = 1e-4
-    fd = (value(theta, mult + eps * direction) - value(theta, mult - eps * direction)) / (2 * eps)
+    fd = (value(theta, loss_multiplier + eps * direction) - value(theta, loss_multiplier - eps * direction)) / (2 * eps)
     assert abs(float(jnp.vdot(g_mult, direction)) - float(fd)) <= 1e-4 * abs(float(fd))
 
 

@@ -159,7 +159,7 @@ def test_fit_bounds_are_the_tables(apple, name):
     assert spec.unit.startswith(row.units) and spec.typical == row.fit_step
     mode = spec.modes[0]
     params = wj.make_params(model, fruit, mode=mode, dtype="float64")
-    patches = fitting.make_patches(model, 4) if name == "loss_field" else None
+    patches = fitting.make_patches(model, 4) if name == "loss_multiplier" else None
     space = fitting.ParameterSpace.create(name, params, patches=patches)
     start = np.asarray(space.start)
     lo, hi = row.fit_bounds(float(params.phi_min))

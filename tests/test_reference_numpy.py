@@ -91,9 +91,9 @@ def test_two_tet_one_step_by_hand(contraction):
 def test_two_tet_water_loss_by_hand():
     topo = build_topology(TWO_NODES, TWO_TETS)
     k, dt = 0.01, 2.0
-    # mult per boundary face (order of topo.bfaces): 2 on tet A's faces, 0 on B's
-    mult = np.where(topo.bface_tet == 0, 2.0, 0.0)
-    _, phi = reference_step(topo, TWO_NODES.copy(), np.ones(2), k=k, D=0.0, dt=dt, mult=mult)
+    # loss_multiplier per boundary face (order of topo.bfaces): 2 on tet A's faces, 0 on B's
+    loss_multiplier = np.where(topo.bface_tet == 0, 2.0, 0.0)
+    _, phi = reference_step(topo, TWO_NODES.copy(), np.ones(2), k=k, D=0.0, dt=dt, loss_multiplier=loss_multiplier)
     np.testing.assert_allclose(phi, [(1 - 2 * k * dt) ** 3, 1.0], rtol=1e-15)
     # floor: phi below phi_min is left alone, above it is clipped to phi_min
     _, phi = reference_step(topo, TWO_NODES.copy(), np.array([0.105, 0.05]), k=0.1, D=0.0,

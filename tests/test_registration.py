@@ -119,7 +119,7 @@ def test_structured_jacobian_with_poses_offsets_and_mass(case, scale):
     assert np.abs(jac[mass_rows, 0]).max() > 0 and not np.any(jac[mass_rows, 1:])
     day0 = np.concatenate([np.full(40 * 40, o.time_s == 0.0) for o in sub] * 2 + [np.zeros(n_mass, bool)])
     assert not np.any(jac[day0, 3:])
-    # The same columns from the column-by-column path (used for the loss field).
+    # The same columns from the column-by-column path (used for the loss-multiplier field).
     r2, jac2 = fitting.silhouettes.jacobian_by_columns(obj, x, data)
     np.testing.assert_allclose(jac2, plain, rtol=0, atol=1e-12 * np.abs(plain).max())
 

@@ -47,9 +47,9 @@ def test_warp_matches_reference_core_and_mult(sphere):
     topo = build_topology(nodes, tets)
     material = (np.linalg.norm(topo.C0, axis=1) < 0.015).astype(int)
     rng = np.random.default_rng(3)
-    mult = rng.uniform(0.0, 3.0, len(topo.bfaces))
+    loss_multiplier = rng.uniform(0.0, 3.0, len(topo.bfaces))
     kw = dict(k=1e-3, D=3e-8, dt=2.0, beta=0.8, phi_min=0.2, contraction="shape",
-              material=material, mult=mult)
+              material=material, loss_multiplier=loss_multiplier)
     a = warp_step.WarpStep(nodes, tets, **kw).rollout(100)
     r = reference_rollout(nodes, tets, n_steps=100, **kw)
     _compare(a, r)

@@ -27,16 +27,16 @@ def add_fit_arguments(p) -> None:
     """The flags of a fit (curve or silhouettes)."""
     add_simulation_arguments(p, contraction="solve")
     p.add_argument("--target", default=None, metavar="CURVE.csv", help="mass/volume curve: time_days|time_h|time_s, mass_kg|mass_g|volume_m3|volume_ml, optional sigma")
-    p.add_argument("--fit", required=True, metavar="NAMES", help="comma-separated: ks, rate, diffusivity, shrinkage, temperature, rh, loss_field")
+    p.add_argument("--fit", required=True, metavar="NAMES", help="comma-separated: ks, rate, diffusivity, shrinkage, temperature, rh, loss_multiplier")
     p.add_argument("--out", required=True, help="output folder (refused if it exists, unless --overwrite)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
-    p.add_argument("--solver", default="auto", choices=("auto", "lm", "gauss-newton", "bfgs"), help="optimiser (default auto: LM, BFGS for loss_field)")
+    p.add_argument("--solver", default="auto", choices=("auto", "lm", "gauss-newton", "bfgs"), help="optimiser (default auto: LM, BFGS for loss_multiplier)")
     p.add_argument("--max-steps", type=int, default=100, help="solver step limit per start (default 100)")
     p.add_argument("--multistart", type=int, default=0, metavar="N", help="extra starts from a Latin hypercube (default 0)")
     p.add_argument("--multistart-seed", type=int, default=0, help="seed of the hypercube and of the skin patches")
-    p.add_argument("--patches", type=int, default=32, help="skin patches of loss_field (default 32)")
+    p.add_argument("--patches", type=int, default=32, help="skin patches of loss_multiplier (default 32)")
     p.add_argument("--smoothness", type=float, default=None,
-                   help="loss_field smoothness weight (default 1 for curves; for silhouettes 1e-5 at 128^2, scaled by 128^2/pixels: fitting.silhouette_smoothness)")
+                   help="loss_multiplier smoothness weight (default 1 for curves; for silhouettes 1e-5 at 128^2, scaled by 128^2/pixels: fitting.silhouette_smoothness)")
     p.add_argument("--save-every", type=int, default=1, help="rollout steps between interpolated rows (default 1)")
     p.add_argument("--absolute", action="store_true", help="compare absolute values (default: the fruit-to-mesh size ratio is fitted in closed form)")
     p.add_argument("--quiet", action="store_true", help="print only errors")
@@ -107,8 +107,8 @@ def run(args) -> int:
         raise WitherInputError("--save-every must be at least 1")
     check_run_flags(args)
     check_steps(args, float(target.times_s[-1]), f"{args.target}: the last time")
-    n_unknown = (args.patches if "loss_field" in names else 0) + len([n for n in names if n != "loss_field"]) + (0 if args.absolute else 1)
-    if target.n <= n_unknown and "loss_field" not in names:
+    n_unknown = (args.patches if "loss_multiplier" in names else 0) + len([n for n in names if n != "loss_multiplier"]) + (0 if args.absolute else 1)
+    if target.n <= n_unknown and "loss_multiplier" not in names:
         raise WitherInputError(f"{target.source}: {target.n} points cannot determine {n_unknown} unknowns (with the size ratio); give more points")
     model, fruit, params = setup_run(args)
     report = fitting.fit_curve(model, params, target, names, method=args.solver, max_steps=args.max_steps, multistart=args.multistart,
@@ -188,9 +188,9 @@ def _print_report(report, quiet: bool) -> None:
     if quiet:
         return
     for n in report.names:
-        if n == "loss_field":
+        if n == "loss_multiplier":
             v = np.asarray(report.values[n])
-            print(f"loss_field: {len(v)} patch multipliers, largest {v.max():.3g} at patch {int(v.argmax())} (see fit.json)")
+            print(f"loss_multiplier: {len(v)} patch multipliers, largest {v.max():.3g} at patch {int(v.argmax())} (see fit.json)")
         else:
             lo, hi = report.ci95[n]
             print(f"{n} = {report.values[n]:.6g}  (95 % CI {lo:.6g} .. {hi:.6g})")

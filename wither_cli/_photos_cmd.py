@@ -33,7 +33,7 @@ def register(sub) -> None:
     p.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
     p.add_argument("--mass", default=None, metavar="MASS.csv", help="scale readings: time_days,mass_g (optional sigma_g), fitted with the masks")
     p.add_argument("--mass-sigma-g", type=float, default=0.5, help="scale noise where MASS.csv has no sigma column, g (default 0.5)")
-    p.add_argument("--fit", default="ks", metavar="NAMES", help="comma-separated: ks, diffusivity, shrinkage, loss_field, ... (default ks)")
+    p.add_argument("--fit", default="ks", metavar="NAMES", help="comma-separated: ks, diffusivity, shrinkage, loss_multiplier, ... (default ks)")
     p.add_argument("--fruit-size-mm", default=None, metavar="W[,H]",
                    help="the fruit's rough width (and height), mm, to find it in the photos (default: the --fruit preset's)")
     p.add_argument("--fit-px", type=int, default=128, help="each photo's fruit is fitted at this many pixels square (default 128)")

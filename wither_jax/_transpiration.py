@@ -66,11 +66,11 @@ def lose_water(
     """
     owner = jnp.asarray(model.face_owner)
     n_tets = model.n_tets
-    mult = params.loss_multiplier
+    loss_multiplier = params.loss_multiplier
     if params.mode == "physical":
         total = transpiration_rate(params) * fruit_mass(model, params, phi)  # kg/s
         skin_area = face_areas(positions, jnp.asarray(model.boundary_faces))
-        share = skin_area * mult / jnp.sum(skin_area)
+        share = skin_area * loss_multiplier / jnp.sum(skin_area)
         lost = jax.ops.segment_sum(share, owner, num_segments=n_tets) * total * params.dt
         w0 = initial_water(model, params)
         has_water = w0 > 0
@@ -79,7 +79,7 @@ def lose_water(
     else:
         if params.mode == "random":
             # Mean-preserving random rate per face and step (the thesis drew 1/rand()).
-            mult = mult * jax.random.uniform(key, mult.shape, mult.dtype, 0.0, 2.0)
-        log_keep = jnp.log1p(-params.rate * mult * params.dt)
+            loss_multiplier = loss_multiplier * jax.random.uniform(key, loss_multiplier.shape, loss_multiplier.dtype, 0.0, 2.0)
+        log_keep = jnp.log1p(-params.rate * loss_multiplier * params.dt)
         new = phi * jnp.exp(jax.ops.segment_sum(log_keep, owner, num_segments=n_tets))
     return jnp.where(phi > params.phi_min, jnp.maximum(params.phi_min, new), phi)

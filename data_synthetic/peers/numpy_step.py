@@ -59,16 +59,16 @@ def record_rollout(sim, n_steps):
 
 class NumpyStep:
     def __init__(self, nodes, tets, *, k, D, dt, beta=1.0, phi_min=0.1, contraction="shape",
-                 material=None, mult=None, dtype=np.float32):
+                 material=None, loss_multiplier=None, dtype=np.float32):
         if contraction not in ("shape", "thesis"):
             raise ValueError(f"unknown contraction {contraction!r}")
         topo = build_topology(nodes, tets, material)
         self.topo, self.contraction, self.dtype = topo, contraction, dtype
         self.beta, self.phi_min, self.D = dtype(beta), dtype(phi_min), float(D)
         T, N = len(topo.tets), len(topo.nodes)
-        mult = np.ones(len(topo.bface_tet)) if mult is None else np.asarray(mult, np.float64)
+        loss_multiplier = np.ones(len(topo.bface_tet)) if loss_multiplier is None else np.asarray(loss_multiplier, np.float64)
         factor = np.ones(T)
-        np.multiply.at(factor, topo.bface_tet, 1.0 - k * mult * dt)
+        np.multiply.at(factor, topo.bface_tet, 1.0 - k * loss_multiplier * dt)
         self.factor = factor.astype(dtype)
         self.flesh = topo.material == 0
         self.tets = topo.tets

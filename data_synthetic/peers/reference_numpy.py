@@ -8,7 +8,7 @@ The step, for state (positions ``x`` (N,3), water fraction ``phi`` (T,)):
 1. water loss on flesh tets with boundary faces (constant mode)::
 
        phi_e <- where(phi_e > phi_min,
-                      max(phi_min, phi_e * prod_f (1 - k mult_f dt)), phi_e)
+                      max(phi_min, phi_e * prod_f (1 - k loss_multiplier_f dt)), phi_e)
 
 2. backward-Euler finite-volume diffusion over face-adjacent flesh pairs::
 
@@ -118,16 +118,16 @@ def build_topology(nodes, tets, material=None) -> Topology:
 
 
 def boundary_faces(nodes, tets):
-    """(faces (B,3) outward oriented, owner tet (B,)): the order ``mult`` uses."""
+    """(faces (B,3) outward oriented, owner tet (B,)): the order ``loss_multiplier`` uses."""
     topo = build_topology(nodes, tets)
     return topo.bfaces, topo.bface_tet
 
 
-def water_loss(topo: Topology, phi, *, k, dt, phi_min=0.1, mult=None):
-    """Step 1 (constant mode).  ``mult`` is per boundary face, order of ``topo.bfaces``."""
-    mult = np.ones(len(topo.bface_tet)) if mult is None else np.asarray(mult, np.float64)
+def water_loss(topo: Topology, phi, *, k, dt, phi_min=0.1, loss_multiplier=None):
+    """Step 1 (constant mode).  ``loss_multiplier`` is per boundary face, order of ``topo.bfaces``."""
+    loss_multiplier = np.ones(len(topo.bface_tet)) if loss_multiplier is None else np.asarray(loss_multiplier, np.float64)
     factor = np.ones(len(phi))
-    np.multiply.at(factor, topo.bface_tet, 1.0 - k * mult * dt)
+    np.multiply.at(factor, topo.bface_tet, 1.0 - k * loss_multiplier * dt)
     flesh = topo.material == 0
     new = np.where(phi > phi_min, np.maximum(phi_min, phi * factor), phi)
     return np.where(flesh, new, phi)
@@ -175,11 +175,11 @@ def _shape_solve_move(topo: Topology, x, s):
 
 
 def reference_step(topo: Topology, x, phi, *, k, D, beta=1.0, phi_min=0.1, dt,
-                   contraction="shape", mult=None, solve=None):
+                   contraction="shape", loss_multiplier=None, solve=None):
     """One step; returns (x_new, phi_new).  ``solve`` solves the diffusion system."""
     flesh = topo.material == 0
     # 1. water loss
-    phi = water_loss(topo, phi, k=k, dt=dt, phi_min=phi_min, mult=mult)
+    phi = water_loss(topo, phi, k=k, dt=dt, phi_min=phi_min, loss_multiplier=loss_multiplier)
     # 2. diffusion (backward Euler, exact)
     if D != 0.0:
         if solve is None:
@@ -229,13 +229,13 @@ def reference_step(topo: Topology, x, phi, *, k, D, beta=1.0, phi_min=0.1, dt,
 
 
 def reference_rollout(nodes, tets, *, k, D, beta=1.0, phi_min=0.1, dt, n_steps,
-                      contraction="shape", material=None, mult=None, phi0=None):
+                      contraction="shape", material=None, loss_multiplier=None, phi0=None):
     """Roll the reference out from rest (phi = 1 unless ``phi0``).
 
     Returns a dict of NumPy arrays: ``volume`` (n_steps+1,) total signed
     volume, ``water_fraction`` (n_steps+1,), ``inverted`` (n_steps+1,) count of
     tets with V <= 0, ``positions_final`` (N,3), ``phi_final`` (T,).  Row 0 is
-    the rest state.  ``mult`` is per boundary face in the order of
+    the rest state.  ``loss_multiplier`` is per boundary face in the order of
     :func:`boundary_faces`.
     """
     topo = build_topology(nodes, tets, material)
@@ -253,7 +253,7 @@ def reference_rollout(nodes, tets, *, k, D, beta=1.0, phi_min=0.1, dt, n_steps,
     obs = [observe(x, phi)]
     for _ in range(n_steps):
         x, phi = reference_step(topo, x, phi, k=k, D=D, beta=beta, phi_min=phi_min, dt=dt,
-                                contraction=contraction, mult=mult, solve=solve)
+                                contraction=contraction, loss_multiplier=loss_multiplier, solve=solve)
         obs.append(observe(x, phi))
     vol, wf, inv = (np.array(a) for a in zip(*obs))
     return {

@@ -46,7 +46,7 @@ def _cbrt_signed(v: float):
 
 @wp.kernel
 def water_loss(phi: wp.array(dtype=float), material: wp.array(dtype=int),
-               tet_bface: wp.array2d(dtype=int), mult: wp.array(dtype=float),
+               tet_bface: wp.array2d(dtype=int), loss_multiplier: wp.array(dtype=float),
                k: float, dt: float, phi_min: float):
     e = wp.tid()
     if material[e] != 0:
@@ -55,7 +55,7 @@ def water_loss(phi: wp.array(dtype=float), material: wp.array(dtype=int),
     for j in range(4):
         b = tet_bface[e, j]
         if b >= 0:
-            f = f * (1.0 - k * mult[b] * dt)
+            f = f * (1.0 - k * loss_multiplier[b] * dt)
     p = phi[e]
     if p > phi_min:
         phi[e] = wp.max(phi_min, p * f)
@@ -217,7 +217,7 @@ class WarpStep:
     """State and static data of the Warp peer; :meth:`step` advances one dt."""
 
     def __init__(self, nodes, tets, *, k, D, dt, beta=1.0, phi_min=0.1, contraction="shape",
-                 material=None, mult=None, device="cpu"):
+                 material=None, loss_multiplier=None, device="cpu"):
         if contraction not in ("shape", "thesis"):
             raise ValueError(f"unknown contraction {contraction!r}")
         topo = build_topology(nodes, tets, material)
@@ -240,7 +240,7 @@ class WarpStep:
         start = np.searchsorted(owners, np.arange(T))
         slot = np.arange(len(owners)) - start[owners]
         tet_bface[owners, slot] = order
-        mult = np.ones(len(topo.bface_tet)) if mult is None else np.asarray(mult, np.float64)
+        loss_multiplier = np.ones(len(topo.bface_tet)) if loss_multiplier is None else np.asarray(loss_multiplier, np.float64)
 
         # neighbour slots per tet (pairs in both directions), weights dt D A/h
         both_flesh = (topo.material[topo.pairs[:, 0]] == 0) & (topo.material[topo.pairs[:, 1]] == 0)
@@ -269,7 +269,7 @@ class WarpStep:
         self.V0 = arr(topo.V0.astype(f32), float)
         self.material = arr(topo.material.astype(np.int32), int)
         self.tet_bface = arr(tet_bface, int)
-        self.mult = arr(mult.astype(f32), float)
+        self.loss_multiplier = arr(loss_multiplier.astype(f32), float)
         self.nbr = arr(nbr, int)
         self.wdt = arr(wdt, float)
         self.inv_diag = arr((1.0 / diag).astype(f32), float)
@@ -312,7 +312,7 @@ class WarpStep:
     # -- one step ------------------------------------------------------------
     def step(self):
         T, N, dev = self.n_tets, self.n_nodes, self.device
-        wp.launch(water_loss, T, inputs=[self.phi, self.material, self.tet_bface, self.mult,
+        wp.launch(water_loss, T, inputs=[self.phi, self.material, self.tet_bface, self.loss_multiplier,
                                          self.k, self.dt, self.phi_min], device=dev)
         if self.D != 0.0:
             self._diffuse()

@@ -42,8 +42,8 @@ def fit_curve(
         multistart: extra Latin-hypercube starts.
         seed: seed of the hypercube and of the skin patches.
         start: optional {name: starting value}, CLI units.
-        patches: `SkinPatches` or a patch count for ``loss_field`` (default 32).
-        smoothness: loss-field regulariser weight.
+        patches: `SkinPatches` or a patch count for ``loss_multiplier`` (default 32).
+        smoothness: loss-multiplier regulariser weight.
         save_every: steps between recorded rows of the rollout.
         fit_scale: eliminate the mesh-to-fruit size ratio (see `CurveObjective`).
         rtol, atol: solver tolerances (default by dtype).
@@ -54,7 +54,7 @@ def fit_curve(
     from ..solvers._solve import solve
 
     names = tuple(names.split(",")) if isinstance(names, str) else tuple(names)
-    if "loss_field" in names and not isinstance(patches, SkinPatches):
+    if "loss_multiplier" in names and not isinstance(patches, SkinPatches):
         patches = make_patches(model, 32 if patches is None else int(patches), seed=seed)
     space = ParameterSpace.create(names, params, patches if isinstance(patches, SkinPatches) else None, start)
     objective = CurveObjective.create(model, params, target, space, save_every=save_every, fit_scale=fit_scale, smoothness=smoothness)

@@ -8,7 +8,7 @@ the fruit's size to the mesh's: no mesh has exactly the measured fruit's
 initial mass or volume, so by default ``a`` is a nuisance parameter,
 eliminated in closed form (variable projection,
 ``a = sum w^2 y p / sum w^2 p^2``); with ``fit_scale=False`` it is 1. When the
-loss field is fitted, the smoothness residuals of `fitting.parameters.smoothness_residuals`
+loss-multiplier field is fitted, the smoothness residuals of `fitting.parameters.smoothness_residuals`
 are appended.
 
 The target enters as an argument (`CurveData`), not as a constant, so one
@@ -61,7 +61,7 @@ class CurveObjective(eqx.Module):
         params: the run's `wither_jax.Params` (everything not fitted).
         simulator: the `CurveSimulator`.
         fit_scale: eliminate the size ratio ``a`` (default) or fix it to 1.
-        smoothness: weight of the loss-field smoothness regulariser.
+        smoothness: weight of the loss-multiplier smoothness regulariser.
     """
 
     space: ParameterSpace
@@ -82,7 +82,7 @@ class CurveObjective(eqx.Module):
             space: the `ParameterSpace`.
             save_every: steps between recorded rows of the rollout.
             fit_scale: eliminate the mesh-to-fruit size ratio (see the module docstring).
-            smoothness: loss-field regulariser weight (used only when ``loss_field`` is fitted).
+            smoothness: loss-multiplier regulariser weight (used only when ``loss_multiplier`` is fitted).
             seed: seed of the initial state (``random`` mode).
 
         Returns:
@@ -90,7 +90,7 @@ class CurveObjective(eqx.Module):
         """
         sim = CurveSimulator.create(model, params, target.times_s, target.quantity, save_every=save_every, seed=seed)
         return cls(space=space, params=params, simulator=sim, fit_scale=bool(fit_scale),
-                   smoothness=float(smoothness) if "loss_field" in space.names else 0.0)
+                   smoothness=float(smoothness) if "loss_multiplier" in space.names else 0.0)
 
     @property
     def n_extra(self) -> int:
@@ -129,7 +129,7 @@ class CurveObjective(eqx.Module):
     def _residuals_of(self, x, pred, data: CurveData) -> Float[Array, " m"]:
         r = data.weights * (self.scale(pred, data) * pred - data.values)
         if self.n_extra:
-            sl = self.space.slices()["loss_field"]
+            sl = self.space.slices()["loss_multiplier"]
             r = jnp.concatenate([r, smoothness_residuals(self.space.patches, x[sl], self.smoothness)])
         return r
 

@@ -37,8 +37,8 @@ class FitReport:
         names: fitted parameter names.
         labels: one label per component of ``x``.
         x: (p,) solver vector at the end.
-        values: {name: value} in the parameters' units (a list for ``loss_field``).
-        ci95: {name: [lo, hi]} (a list of pairs for ``loss_field``).
+        values: {name: value} in the parameters' units (a list for ``loss_multiplier``).
+        ci95: {name: [lo, hi]} (a list of pairs for ``loss_multiplier``).
         stderr_x: (p,) standard errors in the solver's coordinates.
         correlation: (p, p) correlation matrix.
         condition_number: of J^T J.
@@ -81,7 +81,7 @@ def parameter_intervals(space, x, result, se, identifiable: bool, warnings: list
         warnings: list the warnings are appended to.
 
     Returns:
-        ``(values, ci95)``: dicts by parameter name (lists for ``loss_field``).
+        ``(values, ci95)``: dicts by parameter name (lists for ``loss_multiplier``).
     """
     values_x = np.asarray(space.values(np.asarray(x)), np.float64)
     log, typ = space.is_log(), space.typical()
@@ -93,7 +93,7 @@ def parameter_intervals(space, x, result, se, identifiable: bool, warnings: list
         warnings.append(f"poorly determined: {', '.join(loose)} (the 95 % interval spans more than a factor 50)")
     values, ci = {}, {}
     for name, sl in space.slices().items():
-        if name == "loss_field":
+        if name == "loss_multiplier":
             values[name] = values_x[sl].tolist()
             ci[name] = [[float(a), float(b)] for a, b in zip(lo[sl], hi[sl])]
         else:
@@ -265,7 +265,7 @@ def plot_fit(out_dir: str | os.PathLike, report: FitReport, target, title: str =
     ax.errorbar(days, np.asarray(target.values) * to_unit, yerr=yerr, fmt="o", ms=4, color="C1", label="target")
     ax.set_xlabel("time (days)")
     ax.set_ylabel(col)
-    label = ", ".join(f"{n} = {report.values[n]:.4g}" for n in report.names if n != "loss_field")
+    label = ", ".join(f"{n} = {report.values[n]:.4g}" for n in report.names if n != "loss_multiplier")
     ax.set_title((title + "\n" if title else "") + label, fontsize=9)
     ax.legend()
     fig.tight_layout()

@@ -4,7 +4,7 @@ The solver sees one flat vector ``x``. Positive quantities are fitted in log
 space relative to their starting value (``value = start * exp(x)``), the others
 linearly in a typical unit (``value = start + typical * x``), so ``x = 0`` is
 the start and every component is O(1). Hard bounds clip the value; a fit that
-ends at a bound is reported as such. ``loss_field`` is a vector: one log
+ends at a bound is reported as such. ``loss_multiplier`` is a vector: one log
 multiplier per skin patch (see `fitting.parameters.SkinPatches`).
 
 Log scale, bounds, typical step, units and modes are the rows of
@@ -33,7 +33,7 @@ class ParameterSpec:
     """One fittable parameter: a name of the fit and its row of `wither_jax.PARAMETERS`.
 
     Attributes:
-        name: the CLI name (as the ``wither simulate`` flag; ``loss_field`` for the skin field).
+        name: the CLI name (as the ``wither simulate`` flag; ``loss_multiplier`` for the skin field).
         leaf: the `wither_jax.Params` field it sets (the table row's name).
         row: the `wither_jax.Parameter` (units, bounds, log scale, fit range, modes).
     """
@@ -55,7 +55,7 @@ class ParameterSpec:
     @property
     def unit(self) -> str:
         """The CLI unit."""
-        return self.row.units + (" (per patch)" if self.name == "loss_field" else "")
+        return self.row.units + (" (per patch)" if self.name == "loss_multiplier" else "")
 
     @property
     def modes(self) -> tuple[str, ...]:
@@ -70,7 +70,7 @@ class ParameterSpec:
 PARAMETERS: dict[str, ParameterSpec] = {
     name: ParameterSpec(name, leaf, wj.PARAMETERS[leaf])
     for name, leaf in (("ks", "ks"), ("rate", "rate"), ("diffusivity", "diffusivity"), ("shrinkage", "shrinkage"),
-                       ("temperature", "temperature"), ("rh", "rh"), ("loss_field", "loss_multiplier"))
+                       ("temperature", "temperature"), ("rh", "rh"), ("loss_multiplier", "loss_multiplier"))
 }
 
 
@@ -98,11 +98,11 @@ class ParameterSpace(eqx.Module):
 
     Attributes:
         names: the fitted parameter names, in order.
-        sizes: number of components of each (1, or the patch count for ``loss_field``).
+        sizes: number of components of each (1, or the patch count for ``loss_multiplier``).
         start: (p,) starting value of every component (CLI units).
         x_lower: (p,) bounds of ``x``.
         x_upper: (p,) bounds of ``x``.
-        patches: the `SkinPatches` of ``loss_field`` (or None).
+        patches: the `SkinPatches` of ``loss_multiplier`` (or None).
     """
 
     names: tuple[str, ...] = eqx.field(static=True)
@@ -119,9 +119,9 @@ class ParameterSpace(eqx.Module):
         Arguments:
             names: parameter names (see `PARAMETERS`), or a comma-separated string.
             params: the `wither_jax.Params` of the run; their values are the start.
-            patches: `SkinPatches`, needed when ``loss_field`` is fitted.
+            patches: `SkinPatches`, needed when ``loss_multiplier`` is fitted.
             start: optional {name: value} overriding starting values (CLI units;
-                ``loss_field`` takes one value per patch or a scalar).
+                ``loss_multiplier`` takes one value per patch or a scalar).
 
         Returns:
             The `ParameterSpace`.
@@ -138,9 +138,9 @@ class ParameterSpace(eqx.Module):
             spec = PARAMETERS[n]
             if params.mode not in spec.modes:
                 raise WitherInputError(f"{n} has no effect in {params.mode} mode (it acts in {', '.join(spec.modes)} mode)")
-            if n == "loss_field":
+            if n == "loss_multiplier":
                 if patches is None:
-                    raise WitherInputError("fitting loss_field needs skin patches")
+                    raise WitherInputError("fitting loss_multiplier needs skin patches")
                 k = patches.n_patches
                 v = np.broadcast_to(np.asarray(start.get(n, 1.0), np.float64), (k,))
             else:
@@ -182,8 +182,8 @@ class ParameterSpace(eqx.Module):
         return out
 
     def labels(self) -> list[str]:
-        """One label per component: ``ks``, ``loss_field[0]``, ..."""
-        return [n if k == 1 and n != "loss_field" else f"{n}[{j}]" for n, k in zip(self.names, self.sizes) for j in range(k)]
+        """One label per component: ``ks``, ``loss_multiplier[0]``, ..."""
+        return [n if k == 1 and n != "loss_multiplier" else f"{n}[{j}]" for n, k in zip(self.names, self.sizes) for j in range(k)]
 
     def is_log(self) -> np.ndarray:
         """(p,) whether each component is in log space."""
@@ -222,7 +222,7 @@ class ParameterSpace(eqx.Module):
         v = self.values(x).astype(params.dt.dtype)
         for n, sl in self.slices().items():
             spec = PARAMETERS[n]
-            if n == "loss_field":
+            if n == "loss_multiplier":
                 new = params.loss_multiplier * patch_to_faces(self.patches, v[sl])
             else:
                 new = v[sl][0]

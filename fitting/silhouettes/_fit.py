@@ -21,7 +21,7 @@ pixels (soft prediction or mask within the boundary band), not all pixels:
 pixels far inside or outside carry no information and would shrink the
 interval. Neighbouring boundary pixels are correlated, so the interval is an
 approximation; treat it as indicative. No interval is given for the
-regularised loss field (the prior dominates the poorly seen patches).
+regularised loss-multiplier field (the prior dominates the poorly seen patches).
 """
 
 from __future__ import annotations
@@ -76,14 +76,14 @@ class SilhouetteFit:
     poses: dict = dataclasses.field(default_factory=dict)
 
 
-# The loss-field prior's default weight for silhouette fits of 128^2-pixel masks; other
+# The loss-multiplier prior's default weight for silhouette fits of 128^2-pixel masks; other
 # sizes scale it by 128^2 / pixels (`silhouette_smoothness`, `fit_silhouettes`).
 SILHOUETTE_SMOOTHNESS = 1e-5
 _SMOOTHNESS_PIXELS = 128 * 128
 
 
 def silhouette_smoothness(cameras, observations) -> float:
-    """The default loss-field smoothness weight of a silhouette fit.
+    """The default loss-multiplier smoothness weight of a silhouette fit.
 
     The misfit scales each observation by 1/area, so a Gaussian prior of a fixed
     std on neighbouring patches' log ratios weighs sigma_px^2 / (A tau^2): it falls
@@ -125,9 +125,9 @@ def fit_silhouettes(
             fitted parameters start from their values (or from ``start``).
         cameras: `Camera`s by name (a dict, or a list).
         observations: `fitting.Observation`s (``time_s``, ``camera``, ``mask``), e.g. from `load_manifest`.
-        fit: parameter names (``"ks,diffusivity"``, ``("loss_field",)``, ...; see `fitting.PARAMETERS`).
+        fit: parameter names (``"ks,diffusivity"``, ``("loss_multiplier",)``, ...; see `fitting.PARAMETERS`).
         start: optional {name: starting value} (CLI units).
-        patches: `SkinPatches` or a patch count for ``loss_field`` (default 32, drawn with ``solver.seed``).
+        patches: `SkinPatches` or a patch count for ``loss_multiplier`` (default 32, drawn with ``solver.seed``).
         mass: an optional `fitting.CurveTarget` of scale readings (``mass_kg``) fitted with
             the masks. Each block is weighted by its noise: a first fit of the masks alone
             gives the silhouettes' residual noise sigma_s; the readings' rows are then
@@ -136,7 +136,7 @@ def fit_silhouettes(
             ratio, eliminated as in `fitting.curves.CurveObjective`; the joint fit starts from the
             first one.
         loss: the `LossOptions` (the rasteriser's sharpness, the targets, the contour term,
-            the loss-field prior, the readings' noise).
+            the loss-multiplier prior, the readings' noise).
         nuisances: the `NuisanceOptions` (image offsets, the registration's poses).
         solver: the `fitting.solvers.SolverOptions` (method, steps, starts, tolerances).
         intervals: the `fitting.solvers.IntervalOptions` (cluster-robust or Gauss-Newton).
@@ -179,7 +179,7 @@ def fit_silhouettes(
     if smoothness is None:
         smoothness = silhouette_smoothness(cameras, observations)
     names = tuple(n.strip() for n in fit.split(",")) if isinstance(fit, str) else tuple(fit)
-    if "loss_field" in names and not isinstance(patches, SkinPatches):
+    if "loss_multiplier" in names and not isinstance(patches, SkinPatches):
         patches = make_patches(model, 32 if patches is None else int(patches), seed=seed)
     space = ParameterSpace.create(names, base_params, patches if isinstance(patches, SkinPatches) else None, start)
     method = pick_method(method, space)
@@ -229,7 +229,7 @@ def fit_silhouettes(
     p = space.size  # the physics
     n_total = fspace.size  # and the offsets and poses
     labels = fspace.labels()
-    if "loss_field" in space.names:
+    if "loss_multiplier" in space.names:
         # Many columns: one tangent at a time. The prior's rows stay in J, so the
         # covariance is the regularised (posterior) one, and sigma^2 comes from
         # the silhouettes' rows alone.
@@ -259,8 +259,8 @@ def fit_silhouettes(
     values, ci = parameter_intervals(space, x[:p], phys_result, se[:p], identifiable, warnings)
     offsets, offset_stats = _offset_report(fspace, np.asarray(result.x, np.float64), se, corr)
     poses, pose_stats = _pose_report(fspace, np.asarray(result.x, np.float64), se)
-    if "loss_field" in space.names:
-        warnings.append("loss_field intervals leave out the fit mesh's own error: they do not cover the mesh-to-mesh "
+    if "loss_multiplier" in space.names:
+        warnings.append("loss_multiplier intervals leave out the fit mesh's own error: they do not cover the mesh-to-mesh "
                         "spread (benchmarks/RESULTS.md, 'Planted cut')")
     if "diffusivity" in space.names:
         warnings.append("the diffusivity interval leaves out the fit mesh's own error: D barely moves the outline, so "

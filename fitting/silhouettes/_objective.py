@@ -16,7 +16,7 @@ Residuals (least squares, ``0.5 |r|^2`` is minimised):
 * optionally (``contour_weight > 0``) ``sqrt(contour_weight) * S(p) * dist(p)``
   with ``dist`` the distance to the mask (`boundary_distance_map`): a pull
   towards a target that the prediction does not overlap;
-* for ``loss_field``, the patch smoothness residuals of
+* for ``loss_multiplier``, the patch smoothness residuals of
   `fitting.parameters.smoothness_residuals`.
 
 Image offsets (a nuisance, on by default: `NuisanceOptions`' ``image_offset``): every camera
@@ -105,7 +105,7 @@ class SilhouetteObjective(eqx.Module):
 
     @property
     def n_extra(self) -> int:
-        if self.smoothness > 0 and self.space.patches is not None and "loss_field" in self.space.names:
+        if self.smoothness > 0 and self.space.patches is not None and "loss_multiplier" in self.space.names:
             return int(self.space.patches.adjacency.shape[0])
         return 0
 
@@ -224,7 +224,7 @@ class SilhouetteObjective(eqx.Module):
     def _prior(self, x):
         if not self.n_extra:
             return None
-        return smoothness_residuals(self.space.patches, x[self.space.slices()["loss_field"]], self.smoothness)
+        return smoothness_residuals(self.space.patches, x[self.space.slices()["loss_multiplier"]], self.smoothness)
 
     def plain_residuals(self, x: Float[Array, " p"], data: SilhouetteData) -> Float[Array, " m"]:
         """`residuals` without the structured forward-mode rule (plain JAX through everything)."""
@@ -362,7 +362,7 @@ class SilhouetteObjective(eqx.Module):
         return cls(space=space, params=params, model=model, state0=wj.init_state(model, params), cameras=tuple(cameras[n] for n in names),
                    faces=faces, adjacency=jnp.asarray(edge_adjacency(model.boundary_faces)), n_steps=n_steps, rows=tuple(rows), cam_index=cam_index, max_pairs=tuple(max_pairs),
                    sigma=float(sigma), contour_weight=float(contour_weight),
-                   smoothness=float(smoothness) if "loss_field" in space.names else 0.0,
+                   smoothness=float(smoothness) if "loss_multiplier" in space.names else 0.0,
                    cull_backfaces=bool(cull_backfaces), autodiff=autodiff, aggregate=aggregate, offset_slots=slots,
                    pose_slots=pose_slots, pose_frame=frame, fit_mass_scale=bool(fit_mass_scale))
 
@@ -463,7 +463,7 @@ def jacobian_by_columns(objective, x, data):
     """Residuals and forward-mode Jacobian, one tangent (column) at a time.
 
     The same matrix as ``jax.jacfwd`` at the memory of one tangent: for the 32
-    patches of a loss field, ``jacfwd`` carries 32 tangents of every pixel's
+    patches of a loss-multiplier field, ``jacfwd`` carries 32 tangents of every pixel's
     rasteriser state at once. The image offsets' columns come together, from
     each observation's own rasterisation (`SilhouetteObjective.nuisance_jacobian`).
 

@@ -33,7 +33,7 @@ class LossOptions:
             (`fitting.silhouettes.soft_target`), so the truth's silhouette fits it and the blur
             adds no curvature-dependent bias; ``"binary"``: the masks as they are (on a pear
             the blur alone moved D by -8 % and Ks by +1 %).
-        smoothness: the loss-field prior's weight (None: `silhouette_smoothness`,
+        smoothness: the loss-multiplier prior's weight (None: `silhouette_smoothness`,
             `SILHOUETTE_SMOOTHNESS` = 1e-5 for 128^2 masks, scaled by 128^2 / pixels). It is in
             units of the misfit, whose observations are scaled by 1/area: as a Gaussian prior
             of std tau on neighbouring patches' log ratios against per-pixel noise sigma_px^2,

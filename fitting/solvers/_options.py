@@ -16,7 +16,7 @@ class SolverOptions:
     """The solver of a fit (`fitting.solvers.solve`).
 
     Attributes:
-        method: ``"auto"`` (Levenberg-Marquardt; BFGS for the loss field), ``"lm"``,
+        method: ``"auto"`` (Levenberg-Marquardt; BFGS for the loss-multiplier field), ``"lm"``,
             ``"gauss-newton"`` or ``"bfgs"``.
         max_steps: the solver's step limit.
         multistart: extra Latin-hypercube starts (`fitting.solvers.latin_hypercube_starts`).

@@ -9,7 +9,7 @@
 * ``"gauss-newton"``: `optimistix.GaussNewton`, the same Jacobian;
 * ``"bfgs"``: `optimistix.BFGS` on ``0.5 * |r|^2`` with a reverse-mode gradient,
   for many parameters (the loss-multiplier field);
-* ``"auto"``: ``bfgs`` when ``loss_field`` is fitted or there are more than 8
+* ``"auto"``: ``bfgs`` when ``loss_multiplier`` is fitted or there are more than 8
   components, else ``lm``.
 
 Every solve runs with ``throw=False``; the result code is reported as it is
@@ -195,7 +195,7 @@ def _scalar_fn(z, args):
 
 # BFGS starts from the identity Hessian: its first step is the gradient itself. The
 # loss is scaled so that this step is BFGS_FIRST_STEP long (in the solver's units,
-# log-multipliers for the loss field); unscaled, a small gradient gives a tiny first
+# log-multipliers for the loss-multiplier field); unscaled, a small gradient gives a tiny first
 # step and the relative-change test stops it where it began.
 BFGS_FIRST_STEP = 0.5
 
@@ -267,7 +267,7 @@ def pick_method(method: str, space) -> str:
         raise WitherInputError(f"unknown solver {method!r}; choose one of {', '.join(SOLVERS)}")
     if method != "auto":
         return method
-    return "bfgs" if ("loss_field" in space.names or space.size > 8) else "lm"
+    return "bfgs" if ("loss_multiplier" in space.names or space.size > 8) else "lm"
 
 
 class _FlatState(eqx.Module):

@@ -76,7 +76,7 @@ def batch_params(model: Model, sweep, run_ids) -> Params:
     b = len(run_ids)
     swept = {k: jnp.asarray(v[k], dtype) for k in ("ks", "rate", "diffusivity", "shrinkage", "temperature", "rh")}
     rest = {k: jnp.broadcast_to(getattr(template, k), (b,)) for k in ("vpl", "water_content", "density", "phi_min", "dt")}
-    lm = jnp.asarray(v["loss_scale"], dtype)[:, None] * template.loss_multiplier[None, :]
+    lm = jnp.asarray(v["loss_multiplier"], dtype)[:, None] * template.loss_multiplier[None, :]
     return Params(loss_multiplier=lm, mode=template.mode, contraction=template.contraction,
                   volume_iterations=template.volume_iterations, **swept, **rest)
 

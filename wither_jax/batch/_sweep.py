@@ -15,7 +15,7 @@ A sweep file looks like::
     ks = [10.0, 16.5, 25.0]                               # values (lhs/random: choices)
     temperature = { min = 5.0, max = 25.0, num = 3 }      # grid: num points
     diffusivity = { min = 1e-10, max = 1e-9, log = true } # lhs/random: log-uniform
-    loss_scale = 1.5                                      # a fixed value
+    loss_multiplier = 1.5                                 # a fixed value
 
 Everything is validated here, before any mesh is loaded or anything computed;
 every problem is one `WitherInputError` line naming the key.
@@ -41,11 +41,11 @@ from .._params import CONTRACTIONS, MODES
 
 METHODS = ("grid", "random", "lhs")
 #: Swept parameters, in the order of the grid axes: sweep key -> its row of `wither_jax.PARAMETERS`
-#: (defaults and bounds; ``loss_scale`` is a uniform ``loss_multiplier``).
+#: (defaults and bounds; a sweep's ``loss_multiplier`` is one value over the whole skin).
 PARAMETERS = {
     name: TABLE[row]
     for name, row in (("ks", "ks"), ("rate", "rate"), ("diffusivity", "diffusivity"), ("shrinkage", "shrinkage"),
-                      ("temperature", "temperature"), ("rh", "rh"), ("loss_scale", "loss_multiplier"))
+                      ("temperature", "temperature"), ("rh", "rh"), ("loss_multiplier", "loss_multiplier"))
 }
 _TOP_KEYS = {
     "method", "samples", "seed", "fruit", "fruits_file", "mesh", "scale", "mode", "contraction",
@@ -326,9 +326,9 @@ def parse_sweep(table: dict, base_dir: str | Path = ".") -> Sweep:
     for n in PARAMETERS:
         _check_bounds(n, values[n], phi_min)
     if mode != "physical":
-        worst = float(np.max(values["rate"] * values["loss_scale"])) * dt
+        worst = float(np.max(values["rate"] * values["loss_multiplier"])) * dt
         if worst >= 1.0:
-            raise WitherInputError(f"rate*loss_scale*dt reaches {worst:g}; it must stay below 1 (use a smaller dt)")
+            raise WitherInputError(f"rate*loss_multiplier*dt reaches {worst:g}; it must stay below 1 (use a smaller dt)")
     swept = tuple(n for n in PARAMETERS if np.unique(values[n]).size > 1)
     settings = dict(method=method, mode=mode, contraction=contraction, n_steps=n_steps, save_every=save_every, dt=dt,
                     vpl=vpl, phi_min=phi_min, dtype=dtype, seed=seed, mesh=mesh, scale=scale, fruits_file=fruits_file)
