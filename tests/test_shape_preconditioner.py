@@ -71,7 +71,8 @@ def test_amg_matches_jacobi_in_fewer_iterations(mesh, request, apple_fruit):
     assert move > 0
     for p in ("amg", "amg-v"):
         assert float(jnp.abs(moved[p] - moved["jacobi"]).max()) < 1e-7 * move
-    # float64, rtol 1e-10, 5k: amg-v 18 vs jacobi 106; float32 (benchmarks/RESULTS.md) at 43k: amg 29, amg-v 19, jacobi 117
+    # float64, rtol 1e-10, 5k: amg-v 18 vs jacobi 106; float32 at 43k (benchmarks/RESULTS.md, "The `solve` contraction's
+    # preconditioner"): amg 24, amg-v 13, jacobi 143 from the previous step's move; amg 30 from zero
     assert it["amg-v"] <= 22 and 4 * it["amg-v"] < it["jacobi"], it
     assert it["amg"] <= 36 and 2 * it["amg"] < it["jacobi"], it
 

@@ -24,7 +24,7 @@ coordinate), so its preconditioner is set up once per mesh in NumPy, like the
 `Model`: smoothed-aggregation algebraic multigrid (pyamg's setup; the V-cycle
 of sparse matvecs runs in JAX, the hierarchy static). With Jacobi-PCG the
 iteration count grows with the mesh (~120 at 43k tets); with the V-cycle it
-stays nearly flat (benchmarks/RESULTS.md, issue 16).
+stays nearly flat (benchmarks/RESULTS.md, "The `solve` contraction's preconditioner").
 """
 
 from __future__ import annotations
@@ -51,10 +51,10 @@ SHAPE_CG_MAX_ITER = 500
 # (damped Jacobi plus the coarse levels' V-cycle of the restricted residual, no
 # fine-level matvec); "amg-v": the multiplicative V(1,1)-cycle on every level (fewer
 # iterations, two fine matvecs more each); "jacobi": the diagonal.
-# Measured (float32, 2 cores, benchmarks/RESULTS.md): at 5k / 43k / 252k tets, from zero,
-# "amg" 24 / 30 / 34 iterations, "amg-v" 13 / 17 / ~24, "jacobi" 55 / 117 / 176, and
-# "amg" the fastest step on every mesh (43k: 3.05x a `shape` step; 2.55x and 24 iterations
-# from the previous step's move, the default warm start).
+# Measured (float32, 2 cores; benchmarks/RESULTS.md, "The `solve` contraction's preconditioner"):
+# at 5k / 43k / 237k tets, from zero, "amg" 24 / 30 / 35 iterations; from the previous step's
+# move (the default warm start) "amg" 19 / 24 / 28, "amg-v" 10 / 13 / 18, "jacobi" 43 / 143 / 148,
+# and "amg" the fastest step on every mesh (43k: 2.82x a `shape` step, 3.42x from zero).
 PRECONDITIONERS = ("amg", "amg-v", "jacobi")
 PRECONDITIONER = "amg"
 # CG's operator: the assembled Laplacian (`_coo`, a gather and a sorted segment sum: ~2x
