@@ -19,10 +19,12 @@ system-deps:
 # uv (Astral's installer, from PyPI) resolves the same versions as pip from pyproject.toml and
 # installs them in half the time (a fresh clone here: 30 s against 64 s); pip if uv fails. Bytecode
 # compiled at install, as pip does: where PYTHONDONTWRITEBYTECODE is set no process could cache it.
-$(STAMP): pyproject.toml | system-deps
+# data_synthetic (the tests', benchmarks' and notebooks' assets and peers) is a development package of its
+# own (data_synthetic/pyproject.toml), installed beside wither-jax here and never in its wheel.
+$(STAMP): pyproject.toml data_synthetic/pyproject.toml | system-deps
 	$(PYTHON) -m venv $(VENV)
-	( $(PY) -m pip install -q uv && $(PY) -m uv pip install -q --compile-bytecode --python $(PY) -e '.[test]' ) || \
-	  ( $(PY) -m pip install -q --upgrade pip && $(PY) -m pip install -q -e '.[test]' )
+	( $(PY) -m pip install -q uv && $(PY) -m uv pip install -q --compile-bytecode --python $(PY) -e '.[test]' -e ./data_synthetic ) || \
+	  ( $(PY) -m pip install -q --upgrade pip && $(PY) -m pip install -q -e '.[test]' -e ./data_synthetic )
 	touch $(STAMP)
 
 install: $(STAMP)
