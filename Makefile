@@ -6,7 +6,7 @@ STAMP  := $(VENV)/.installed
 OUT    ?= out
 export PYOPENGL_PLATFORM ?= egl
 
-.PHONY: install demo test check validate bench clean system-deps
+.PHONY: install demo test check validate bench docs clean system-deps
 
 # Headless OpenGL (Mesa EGL) for pyrender; installed from Debian only if missing.
 system-deps:
@@ -58,9 +58,14 @@ CHECK_TESTS := layering ruff model parameter_table jaxtyping_hook transpiration 
 check: $(STAMP)
 	$(PY) -m pytest -q -n 2 $(foreach t,$(CHECK_TESTS),tests/test_$(t).py)
 
+# make docs: the HTML site in site/ (mkdocs.yml), the notebooks executed with their figures (a few
+# minutes; tests/test_docs.py builds it --strict without running them).
+docs: $(STAMP)
+	NO_MKDOCS_2_WARNING=1 WITHER_DOCS_EXECUTE=true $(PY) -m mkdocs build --strict
+
 bench: $(STAMP)
 	$(PY) -m pip install -q -e '.[bench]'
 	for b in benchmarks/bench_*.py; do $(PY) $$b --quick || exit 1; done
 
 clean:
-	rm -rf $(VENV) $(OUT) .pytest_cache
+	rm -rf $(VENV) $(OUT) .pytest_cache site
