@@ -53,7 +53,7 @@ test: $(STAMP)
 validate: $(STAMP)
 	$(PY) -m pytest -q -n 2 --dist loadscope --no-loadscope-reorder -m slow -rxX
 
-CHECK_TESTS := layering ruff model parameter_table jaxtyping_hook transpiration diffusion crank camera soft_target \
+CHECK_TESTS := layering ruff packaging atomic_write docs model parameter_table jaxtyping_hook transpiration diffusion crank camera soft_target \
 	uncertainty fit_targets shell_mesh shell_measure tetgen skin_geometry wrinkle_map fruit_presets polar
 check: $(STAMP)
 	$(PY) -m pytest -q -n 2 $(foreach t,$(CHECK_TESTS),tests/test_$(t).py)
