@@ -6,7 +6,7 @@ STAMP  := $(VENV)/.installed
 OUT    ?= out
 export PYOPENGL_PLATFORM ?= egl
 
-.PHONY: install demo test check validate bench clean system-deps
+.PHONY: install demo test check validate bench docs clean system-deps
 
 # Headless OpenGL (Mesa EGL) for pyrender; installed from Debian only if missing.
 system-deps:
@@ -19,10 +19,12 @@ system-deps:
 # uv (Astral's installer, from PyPI) resolves the same versions as pip from pyproject.toml and
 # installs them in half the time (a fresh clone here: 30 s against 64 s); pip if uv fails. Bytecode
 # compiled at install, as pip does: where PYTHONDONTWRITEBYTECODE is set no process could cache it.
-$(STAMP): pyproject.toml | system-deps
+# data_synthetic (the tests', benchmarks' and notebooks' assets and peers) is a development package of its
+# own (data_synthetic/pyproject.toml), installed beside wither-jax here and never in its wheel.
+$(STAMP): pyproject.toml data_synthetic/pyproject.toml | system-deps
 	$(PYTHON) -m venv $(VENV)
-	( $(PY) -m pip install -q uv && $(PY) -m uv pip install -q --compile-bytecode --python $(PY) -e '.[test]' ) || \
-	  ( $(PY) -m pip install -q --upgrade pip && $(PY) -m pip install -q -e '.[test]' )
+	( $(PY) -m pip install -q uv && $(PY) -m uv pip install -q --compile-bytecode --python $(PY) -e '.[test]' -e ./data_synthetic ) || \
+	  ( $(PY) -m pip install -q --upgrade pip && $(PY) -m pip install -q -e '.[test]' -e ./data_synthetic )
 	touch $(STAMP)
 
 install: $(STAMP)
@@ -51,14 +53,19 @@ test: $(STAMP)
 validate: $(STAMP)
 	$(PY) -m pytest -q -n 2 --dist loadscope --no-loadscope-reorder -m slow -rxX
 
-CHECK_TESTS := layering ruff model parameter_table jaxtyping_hook transpiration diffusion crank camera soft_target \
+CHECK_TESTS := layering ruff packaging atomic_write docs model parameter_table jaxtyping_hook transpiration diffusion crank camera soft_target \
 	uncertainty fit_targets shell_mesh shell_measure tetgen skin_geometry wrinkle_map fruit_presets polar
 check: $(STAMP)
 	$(PY) -m pytest -q -n 2 $(foreach t,$(CHECK_TESTS),tests/test_$(t).py)
+
+# make docs: the HTML site in site/ (mkdocs.yml), the notebooks executed with their figures (a few
+# minutes; tests/test_docs.py builds it --strict without running them).
+docs: $(STAMP)
+	NO_MKDOCS_2_WARNING=1 WITHER_DOCS_EXECUTE=true $(PY) -m mkdocs build --strict
 
 bench: $(STAMP)
 	$(PY) -m pip install -q -e '.[bench]'
 	for b in benchmarks/bench_*.py; do $(PY) $$b --quick || exit 1; done
 
 clean:
-	rm -rf $(VENV) $(OUT) .pytest_cache
+	rm -rf $(VENV) $(OUT) .pytest_cache site

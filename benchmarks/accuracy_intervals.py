@@ -30,7 +30,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import fitting  # noqa: E402
-from fitting._uncertainty import Z95, cluster_meat, covariance, standard_errors  # noqa: E402
+from fitting.solvers._uncertainty import Z95, cluster_meat, covariance, standard_errors  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 from data_synthetic import make_silhouette_targets as mst  # noqa: E402
@@ -45,7 +45,7 @@ def errors_by_covariance(fit, tiles):
     coordinates, at the fit (the image offsets' columns take part in the covariance, then are dropped)."""
     obj = dataclasses.replace(fit.objective, autodiff="forward")
     x = jnp.asarray(fit.report.x)
-    r, jac = fitting.jacobian_by_columns(obj, x, fit.data)
+    r, jac = fitting.silhouettes.jacobian_by_columns(obj, x, fit.data)
     n, p = fit.report.stats["n_informative_pixels"], jac.shape[1]
     jtj = jac.T @ jac
     out = {"gauss-newton": standard_errors(covariance(jtj, float(r @ r) / (n - p)))}
@@ -78,7 +78,7 @@ def main(argv=None):
         c, obs = fitting.load_manifest(man)
         t0 = time.perf_counter()
         start = mst.run_params(model, ks=mst.TRUTH["ks"] * 1.5, diffusivity=mst.TRUTH["diffusivity"] * 0.5)
-        fit = fitting.fit_silhouettes(model, start, c, obs, NAMES, max_steps=60)
+        fit = fitting.fit_silhouettes(model, start, c, obs, NAMES, solver=fitting.SolverOptions(max_steps=60))
         est = np.log([fit.report.values[k] for k in NAMES])
         se = errors_by_covariance(fit, tiles)
         rows.append({"seed": seed, "log_error": (est - np.log([mst.TRUTH[k] for k in NAMES])).tolist(),

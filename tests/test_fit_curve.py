@@ -83,7 +83,7 @@ def test_rate_and_diffusivity_from_volume_curve_constant_mode(coarse):
     kw = dict(mode="constant", dt=43200.0, dtype="float64")
     truth = wj.make_params(model, fruit, rate=2e-6, diffusivity=2e-10, **kw)
     times = np.array([0, 1, 2, 3.5, 5, 7, 9, 12, 15, 19, 24, 30]) * 86400.0
-    v = np.asarray(fitting.simulate_curve(model, truth, times, "volume_m3"))
+    v = np.asarray(fitting.curves.simulate_curve(model, truth, times, "volume_m3"))
     sigma = 0.002 * v
     y = v + sigma * np.random.default_rng(7).standard_normal(v.shape)
     target = fitting.curve_target(times, y, "volume_m3", sigma)
@@ -98,16 +98,16 @@ def test_rate_and_diffusivity_from_volume_curve_constant_mode(coarse):
     assert abs(rep.correlation[0, 1]) < 1
 
 
-@pytest.mark.slow  # make validate (~25 s); the loss field's gradients stay in make test (test_gradients.py)
+@pytest.mark.slow  # make validate (~25 s); the loss-multiplier field's gradients stay in make test (test_gradients.py)
 def test_loss_field_by_bfgs_with_smoothness(coarse):
-    """The loss field by BFGS: a mass curve sees only the area-weighted mean
+    """The loss-multiplier field by BFGS: a mass curve sees only the area-weighted mean
     multiplier; the smoothness regulariser picks the uniform field, Ks_true/Ks."""
     model, fruit = coarse
     target = fitting.load_curve(TARGETS / "sphere_mass_physical.csv")
     patches = fitting.make_patches(model, 16, seed=0)
-    rep = fitting.fit_curve(model, physical_params(model, fruit), target, "loss_field", patches=patches, max_steps=200)
+    rep = fitting.fit_curve(model, physical_params(model, fruit), target, "loss_multiplier", patches=patches, max_steps=200)
     assert rep.stats["solver"] == "bfgs" and rep.converged, rep.stats["result"]
-    lf = np.asarray(rep.values["loss_field"])
+    lf = np.asarray(rep.values["loss_multiplier"])
     assert lf.shape == (16,) and np.ptp(lf) < 1e-3 * lf.mean()
     mean = float((lf * patches.area).sum() / patches.area.sum())
     assert abs(mean / (TRUTH["sphere_mass_physical"]["ks"] / fruit.ks) - 1) < 0.01
@@ -115,7 +115,7 @@ def test_loss_field_by_bfgs_with_smoothness(coarse):
 
 def test_projected_scale_is_the_least_squares_ratio_of_numpy_or_jax_inputs():
     """The report calls it on NumPy predictions (the slow photo fit met this through the type checker)."""
-    from fitting._objective import projected_scale
+    from fitting.curves._objective import projected_scale
 
     p, w = np.array([1.0, 2.0, 4.0]), np.array([1.0, 0.5, 2.0])
     y = 1.7 * p + np.array([0.01, -0.02, 0.005])

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import fitting
-from fitting._uncertainty import Z95
+from fitting.solvers._uncertainty import Z95
 from wither_jax import WitherInputError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -38,12 +38,23 @@ def test_bad_mask_size(models, tmp_path):
         fitting.fit_silhouettes(model, _params(model), {c.name: c for c in cams}, obs, "ks")
 
 
-@pytest.mark.parametrize("kw", [dict(intervals="bootstrap"), dict(cluster_px=0), dict(target="grey")])
-def test_bad_interval_options(models, kw):
-    _, model = models
-    cams, obs = fitting.load_manifest(ROOT / "data_synthetic" / "targets" / "pear_silhouettes" / "manifest.json")
-    with pytest.raises(WitherInputError, match="intervals|cluster_px|target"):
-        fitting.fit_silhouettes(model, _params(model), cams, obs, ("ks",), **kw)
+@pytest.mark.parametrize("make, match", [
+    (lambda: fitting.IntervalOptions(kind="bootstrap"), "intervals must be 'cluster' or 'gauss-newton', got 'bootstrap'"),
+    (lambda: fitting.IntervalOptions(cluster_px=0), "cluster_px must be a positive integer, got 0"),
+    (lambda: fitting.LossOptions(target="grey"), "target must be 'soft' or 'binary', got 'grey'"),
+    (lambda: fitting.LossOptions(sigma=0.0), "sigma must be a positive number"),
+    (lambda: fitting.LossOptions(mass_sigma_kg=-1.0), "mass_sigma_kg must be a positive number of kg"),
+    (lambda: fitting.SolverOptions(method="newton"), "unknown solver 'newton'"),
+    (lambda: fitting.SolverOptions(max_steps=0), "max_steps must be a positive integer"),
+])
+def test_bad_options_fail_when_made(make, match):
+    """Each option object checks its fields when it is made, before any fit."""
+    with pytest.raises(WitherInputError, match=match):
+        make()
+
+
+def test_options_take_the_old_image_offset_flags():
+    assert [fitting.NuisanceOptions(image_offset=v).image_offset for v in (True, False, "shared")] == ["camera", "none", "shared"]
 
 
 def test_default_smoothness_scales_with_the_masks_pixels():
@@ -51,10 +62,10 @@ def test_default_smoothness_scales_with_the_masks_pixels():
     misfit is normalised by mask area), averaged over the observations' cameras."""
     cams = {c.name: c for c in mst.cameras(128, 1) + [dataclasses.replace(c, name="big") for c in mst.cameras(256, 1)]}
     obs = lambda *names: [fitting.Observation(0.0, n, np.zeros((cams[n].height, cams[n].width), bool), "") for n in names]
-    assert fitting.silhouette_smoothness(cams, obs("view0")) == fitting.SILHOUETTE_SMOOTHNESS
-    assert fitting.silhouette_smoothness(cams, obs("big", "big")) == pytest.approx(fitting.SILHOUETTE_SMOOTHNESS / 4, rel=1e-12)
+    assert fitting.silhouette_smoothness(cams, obs("view0")) == fitting.silhouettes.SILHOUETTE_SMOOTHNESS
+    assert fitting.silhouette_smoothness(cams, obs("big", "big")) == pytest.approx(fitting.silhouettes.SILHOUETTE_SMOOTHNESS / 4, rel=1e-12)
     # one 128^2 and one 256^2 mask: 128^2 / mean(128^2, 256^2) = 2/5
-    assert fitting.silhouette_smoothness(cams, obs("view0", "big")) == pytest.approx(fitting.SILHOUETTE_SMOOTHNESS * 0.4, rel=1e-12)
+    assert fitting.silhouette_smoothness(cams, obs("view0", "big")) == pytest.approx(fitting.silhouettes.SILHOUETTE_SMOOTHNESS * 0.4, rel=1e-12)
 
 
 def test_malformed_manifest_is_one_line(tmp_path):
@@ -97,24 +108,25 @@ def test_ks_and_d_from_two_view_pear_silhouettes(models):
 
 @pytest.mark.slow  # make validate (minutes: docs/validation.md)
 def test_loss_field_intervals_from_the_regularised_jacobian(models):
-    """A loss-field fit reports per-patch intervals: the Jacobian is taken one tangent at a
+    """A loss-multiplier fit reports per-patch intervals: the Jacobian is taken one tangent at a
     time (the same matrix as jacfwd), with the prior's rows in it, and every interval is
     finite and holds its value."""
     import dataclasses
 
-    from fitting._silhouette_fit import _jac
+    from fitting.silhouettes._objective import _jac
 
     _, model = models
     cams, obs = fitting.load_manifest(ROOT / "data_synthetic" / "targets" / "pear_silhouettes" / "manifest.json")
     patches = fitting.make_patches(model, 4, seed=0)
-    fit = fitting.fit_silhouettes(model, _params(model), cams, obs, ("loss_field",), patches=patches, max_steps=4)
+    fit = fitting.fit_silhouettes(model, _params(model), cams, obs, ("loss_multiplier",), patches=patches,
+                                  solver=fitting.SolverOptions(max_steps=4))
     # 96^2 masks: the 128^2 default weight scaled by (128/96)^2.
-    assert fit.objective.smoothness == pytest.approx(fitting.SILHOUETTE_SMOOTHNESS * (128 / 96) ** 2, rel=1e-12)
-    v, ci = np.asarray(fit.report.values["loss_field"]), np.asarray(fit.report.ci95["loss_field"])
+    assert fit.objective.smoothness == pytest.approx(fitting.silhouettes.SILHOUETTE_SMOOTHNESS * (128 / 96) ** 2, rel=1e-12)
+    v, ci = np.asarray(fit.report.values["loss_multiplier"]), np.asarray(fit.report.ci95["loss_multiplier"])
     assert ci.shape == (4, 2) and np.all(np.isfinite(ci)), ci
     assert np.all((ci[:, 0] < v) & (v < ci[:, 1])), (v, ci)
     notes = [w.split(":")[0] for w in fit.report.warnings if "leave" in w]
-    assert notes == ["loss_field intervals leave out the fit mesh's own error"], fit.report.warnings
+    assert notes == ["loss_multiplier intervals leave out the fit mesh's own error"], fit.report.warnings
 
     # Cluster ids: one per camera pixel at 1-px tiles (shared over times, never across cameras), -1 for the prior.
     ids = fit.objective.row_clusters(fit.data, 1)
@@ -123,7 +135,7 @@ def test_loss_field_intervals_from_the_regularised_jacobian(models):
 
     fwd = dataclasses.replace(fit.objective, autodiff="forward")
     x = jnp.asarray(fit.report.x)
-    r1, j1 = fitting.jacobian_by_columns(fwd, x, fit.data)
+    r1, j1 = fitting.silhouettes.jacobian_by_columns(fwd, x, fit.data)
     r2, j2 = (np.asarray(a) for a in _jac(fwd, x, fit.data))
     assert j1.shape == (r1.size, 4 + fit.objective.n_nuisance) and fit.objective.n_nuisance == 4 and np.abs(j1).max() > 0
     np.testing.assert_allclose(r1, r2, rtol=0, atol=1e-12)
@@ -146,9 +158,9 @@ def test_planted_cut_ranks_first_among_32_patches(models, tmp_path):
     cut = mst.plant_cut(truth, patches, patch, 5.0)
     man = mst.write_targets(tmp_path / "cut", truth, TIMES, mst.cameras(96, 6), seed=3, loss_multiplier=cut, **climate)
     cams, obs = fitting.load_manifest(man)
-    fit = fitting.fit_silhouettes(model, _params(model, **climate), cams, obs, ("loss_field",), patches=patches,
-                                  max_steps=150)
-    v = np.asarray(fit.report.values["loss_field"])
+    fit = fitting.fit_silhouettes(model, _params(model, **climate), cams, obs, ("loss_multiplier",), patches=patches,
+                                  solver=fitting.SolverOptions(max_steps=150))
+    v = np.asarray(fit.report.values["loss_multiplier"])
     others = np.delete(v, patch)
     assert np.argmax(v) == patch, (patch, np.round(v, 2))
     assert v[patch] - 1 > np.max(np.abs(others - 1)), (v[patch], np.round(others, 2))

@@ -14,8 +14,8 @@ from __future__ import annotations
 import math
 import sys
 
-from wither_jax._errors import WitherInputError
-from ._output import atomic_output_dir, check_output_dir
+from wither_jax import WitherInputError
+from ._output import atomic_out, check_out
 from ._simulate_cmd import add_simulation_arguments, check_run_flags, check_steps, setup_run
 
 
@@ -27,16 +27,16 @@ def add_fit_arguments(p) -> None:
     """The flags of a fit (curve or silhouettes)."""
     add_simulation_arguments(p, contraction="solve")
     p.add_argument("--target", default=None, metavar="CURVE.csv", help="mass/volume curve: time_days|time_h|time_s, mass_kg|mass_g|volume_m3|volume_ml, optional sigma")
-    p.add_argument("--fit", required=True, metavar="NAMES", help="comma-separated: ks, rate, diffusivity, shrinkage, temperature, rh, loss_field")
+    p.add_argument("--fit", required=True, metavar="NAMES", help="comma-separated: ks, rate, diffusivity, shrinkage, temperature, rh, loss_multiplier")
     p.add_argument("--out", required=True, help="output folder (refused if it exists, unless --overwrite)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
-    p.add_argument("--solver", default="auto", choices=("auto", "lm", "gauss-newton", "bfgs"), help="optimiser (default auto: LM, BFGS for loss_field)")
+    p.add_argument("--solver", default="auto", choices=("auto", "lm", "gauss-newton", "bfgs"), help="optimiser (default auto: LM, BFGS for loss_multiplier)")
     p.add_argument("--max-steps", type=int, default=100, help="solver step limit per start (default 100)")
     p.add_argument("--multistart", type=int, default=0, metavar="N", help="extra starts from a Latin hypercube (default 0)")
     p.add_argument("--multistart-seed", type=int, default=0, help="seed of the hypercube and of the skin patches")
-    p.add_argument("--patches", type=int, default=32, help="skin patches of loss_field (default 32)")
+    p.add_argument("--patches", type=int, default=32, help="skin patches of loss_multiplier (default 32)")
     p.add_argument("--smoothness", type=float, default=None,
-                   help="loss_field smoothness weight (default 1 for curves; for silhouettes 1e-5 at 128^2, scaled by 128^2/pixels: fitting.silhouette_smoothness)")
+                   help="loss_multiplier smoothness weight (default 1 for curves; for silhouettes 1e-5 at 128^2, scaled by 128^2/pixels: fitting.silhouette_smoothness)")
     p.add_argument("--save-every", type=int, default=1, help="rollout steps between interpolated rows (default 1)")
     p.add_argument("--absolute", action="store_true", help="compare absolute values (default: the fruit-to-mesh size ratio is fitted in closed form)")
     p.add_argument("--quiet", action="store_true", help="print only errors")
@@ -75,8 +75,8 @@ def check_fit_arguments(args) -> dict:
     """The checks both kinds of fit share, before any compute.
 
     Returns:
-        The solver keywords the flags set (``smoothness`` only when given, so
-        that each fit keeps its own default: 1 for curves, 1e-5 for silhouettes).
+        The keywords the flags set (``smoothness`` only when given, so that each fit keeps its
+        own default: 1 for curves, `fitting.silhouette_smoothness` for silhouettes).
     """
     if args.max_steps < 1:
         raise WitherInputError("--max-steps must be at least 1")
@@ -99,7 +99,7 @@ def run(args) -> int:
         raise WitherInputError("give a target curve with --target CURVE.csv")
     import fitting
 
-    out = check_output_dir(args.out, args.overwrite)
+    out = check_out(args.out, args.overwrite)
     names = fit_names(args)
     target = fitting.load_curve(args.target)
     solver_kw = check_fit_arguments(args)
@@ -107,8 +107,8 @@ def run(args) -> int:
         raise WitherInputError("--save-every must be at least 1")
     check_run_flags(args)
     check_steps(args, float(target.times_s[-1]), f"{args.target}: the last time")
-    n_unknown = (args.patches if "loss_field" in names else 0) + len([n for n in names if n != "loss_field"]) + (0 if args.absolute else 1)
-    if target.n <= n_unknown and "loss_field" not in names:
+    n_unknown = (args.patches if "loss_multiplier" in names else 0) + len([n for n in names if n != "loss_multiplier"]) + (0 if args.absolute else 1)
+    if target.n <= n_unknown and "loss_multiplier" not in names:
         raise WitherInputError(f"{target.source}: {target.n} points cannot determine {n_unknown} unknowns (with the size ratio); give more points")
     model, fruit, params = setup_run(args)
     report = fitting.fit_curve(model, params, target, names, method=args.solver, max_steps=args.max_steps, multistart=args.multistart,
@@ -119,11 +119,11 @@ def run(args) -> int:
         "run": {"fruit": fruit.name, "mesh": str(args.mesh) if args.mesh else "embedded apple", "tets": model.n_tets,
                 "mode": args.mode, "dt_s": args.dt, "dtype": "float64" if args.float64 else "float32"},
     }
-    with atomic_output_dir(out, args.overwrite) as tmp:
+    with atomic_out(out, args.overwrite) as tmp:
         fitting.write_fit_json(tmp / "fit.json", report, extra)
-        fitting.write_fitted_curve(tmp / "fitted_curve.csv", report, target)
-        fitting.write_residuals(tmp / "residuals.csv", report, target)
-        fitting.plot_fit(tmp, report, target, title=f"{fruit.name}, {args.mode} mode")
+        fitting.curves.write_fitted_curve(tmp / "fitted_curve.csv", report, target)
+        fitting.curves.write_residuals(tmp / "residuals.csv", report, target)
+        fitting.curves.plot_fit(tmp, report, target, title=f"{fruit.name}, {args.mode} mode")
     _print_report(report, args.quiet)
     if not args.quiet:
         st = report.stats
@@ -141,7 +141,7 @@ def run_silhouette_fit(args) -> int:
 
     if args.silhouettes is None:
         raise WitherInputError("give the silhouettes with --silhouettes MANIFEST.json")
-    out = check_output_dir(args.out, args.overwrite)
+    out = check_out(args.out, args.overwrite)
     names = fit_names(args)
     cameras, observations = fitting.load_manifest(args.silhouettes)
     solver_kw = check_fit_arguments(args)
@@ -153,11 +153,12 @@ def run_silhouette_fit(args) -> int:
     check_run_flags(args)
     check_steps(args, max(o.time_s for o in observations), f"{args.silhouettes}: the last observation")
     model, fruit, params = setup_run(args)
-    fit = fitting.fit_silhouettes(model, params, cameras, observations, names, method=args.solver, max_steps=args.max_steps,
-                                  patches=args.patches, sigma=sigma,
-                                  contour_weight=float(args.contour_weight), multistart=args.multistart,
-                                  seed=args.multistart_seed, intervals=args.intervals,
-                                  target=args.mask_target, image_offset=not args.no_image_offset, **solver_kw)
+    fit = fitting.fit_silhouettes(
+        model, params, cameras, observations, names, patches=args.patches,
+        loss=fitting.LossOptions(sigma=sigma, contour_weight=float(args.contour_weight), target=args.mask_target, **solver_kw),
+        nuisances=fitting.NuisanceOptions(image_offset=not args.no_image_offset),
+        solver=fitting.SolverOptions(method=args.solver, max_steps=args.max_steps, multistart=args.multistart, seed=args.multistart_seed),
+        intervals=fitting.IntervalOptions(kind=args.intervals))
     report = fit.report
     extra = {
         "silhouettes": {"manifest": str(args.silhouettes), "cameras": list(cameras), "n_observations": len(observations),
@@ -165,10 +166,10 @@ def run_silhouette_fit(args) -> int:
         "run": {"fruit": fruit.name, "mesh": str(args.mesh) if args.mesh else "embedded apple", "tets": model.n_tets,
                 "mode": args.mode, "dt_s": args.dt, "dtype": "float64" if args.float64 else "float32"},
     }
-    with atomic_output_dir(out, args.overwrite) as tmp:
+    with atomic_out(out, args.overwrite) as tmp:
         fitting.write_fit_json(tmp / "fit.json", report, extra)
-        fitting.plot_overlays(tmp, fit)
-        fitting.write_silhouette_curve(tmp / "fitted_curve.csv", fit.curve)
+        fitting.silhouettes.plot_overlays(tmp, fit)
+        fitting.curves.write_silhouette_curve(tmp / "fitted_curve.csv", fit.curve)
     _print_report(report, args.quiet)
     if not args.quiet:
         st = report.stats
@@ -187,9 +188,9 @@ def _print_report(report, quiet: bool) -> None:
     if quiet:
         return
     for n in report.names:
-        if n == "loss_field":
+        if n == "loss_multiplier":
             v = np.asarray(report.values[n])
-            print(f"loss_field: {len(v)} patch multipliers, largest {v.max():.3g} at patch {int(v.argmax())} (see fit.json)")
+            print(f"loss_multiplier: {len(v)} patch multipliers, largest {v.max():.3g} at patch {int(v.argmax())} (see fit.json)")
         else:
             lo, hi = report.ci95[n]
             print(f"{n} = {report.values[n]:.6g}  (95 % CI {lo:.6g} .. {hi:.6g})")

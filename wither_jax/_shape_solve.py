@@ -24,7 +24,7 @@ coordinate), so its preconditioner is set up once per mesh in NumPy, like the
 `Model`: smoothed-aggregation algebraic multigrid (pyamg's setup; the V-cycle
 of sparse matvecs runs in JAX, the hierarchy static). With Jacobi-PCG the
 iteration count grows with the mesh (~120 at 43k tets); with the V-cycle it
-stays nearly flat (benchmarks/RESULTS.md, issue 16).
+stays nearly flat (benchmarks/RESULTS.md, "The `solve` contraction's preconditioner").
 """
 
 from __future__ import annotations
@@ -44,17 +44,17 @@ from ._topology import Model
 # tolerance is tight: on the 3k-tet pear, 20 steps, a relative residual of 1e-5
 # left 1.6 % of the radius of position error in float32, 1e-7 leaves 4e-5
 # (float64: 1e-6 -> 1e-3, 1e-8 -> 4e-11).
-CG_RTOL = {jnp.dtype(jnp.float32): 1e-7, jnp.dtype(jnp.float64): 1e-10}
-CG_MAX_ITER = 500
+SHAPE_CG_RTOL = {jnp.dtype(jnp.float32): 1e-7, jnp.dtype(jnp.float64): 1e-10}
+SHAPE_CG_MAX_ITER = 500
 
 # "amg" (default): smoothed-aggregation multigrid, additive at the finest level
 # (damped Jacobi plus the coarse levels' V-cycle of the restricted residual, no
 # fine-level matvec); "amg-v": the multiplicative V(1,1)-cycle on every level (fewer
 # iterations, two fine matvecs more each); "jacobi": the diagonal.
-# Measured (float32, 2 cores, benchmarks/RESULTS.md): at 5k / 43k / 252k tets, from zero,
-# "amg" 24 / 30 / 34 iterations, "amg-v" 13 / 17 / ~24, "jacobi" 55 / 117 / 176, and
-# "amg" the fastest step on every mesh (43k: 3.05x a `shape` step; 2.55x and 24 iterations
-# from the previous step's move, the default warm start).
+# Measured (float32, 2 cores; benchmarks/RESULTS.md, "The `solve` contraction's preconditioner"):
+# at 5k / 43k / 237k tets, from zero, "amg" 24 / 30 / 35 iterations; from the previous step's
+# move (the default warm start) "amg" 19 / 24 / 28, "amg-v" 10 / 13 / 18, "jacobi" 43 / 143 / 148,
+# and "amg" the fastest step on every mesh (43k: 2.82x a `shape` step, 3.42x from zero).
 PRECONDITIONERS = ("amg", "amg-v", "jacobi")
 PRECONDITIONER = "amg"
 # CG's operator: the assembled Laplacian (`_coo`, a gather and a sorted segment sum: ~2x
@@ -262,16 +262,16 @@ def _linear_solver(model: Model, dtype, preconditioner: str | None = None, retur
         raise ValueError(f"unknown preconditioner {preconditioner!r}; choose one of {PRECONDITIONERS}")
     d = jnp.broadcast_to(jnp.asarray(solve_constants(model).diag, dtype)[:, None], (model.n_nodes, 3))
     vcycle = None if preconditioner == "jacobi" else _amg_vcycle(model, dtype, additive_fine=preconditioner == "amg")
-    rtol = CG_RTOL[jnp.dtype(dtype)]
+    rtol = SHAPE_CG_RTOL[jnp.dtype(dtype)]
 
     def solve(mv, b):
         if warm_start is None:
-            return pcg(mv, b, None, d, rtol, CG_MAX_ITER, precond=vcycle, return_iterations=return_iterations)
+            return pcg(mv, b, None, d, rtol, SHAPE_CG_MAX_ITER, precond=vcycle, return_iterations=return_iterations)
         w = jax.lax.stop_gradient(warm_start)
         aw = mv(w)
         waw = jnp.vdot(w, aw)
         alpha = jnp.where(waw > 0, jnp.vdot(w, b) / jnp.where(waw > 0, waw, 1.0), 0.0)
-        return pcg(mv, b, alpha * w, d, rtol, CG_MAX_ITER, precond=vcycle, return_iterations=return_iterations,
+        return pcg(mv, b, alpha * w, d, rtol, SHAPE_CG_MAX_ITER, precond=vcycle, return_iterations=return_iterations,
                    r0=b - alpha * aw)
 
     return solve

@@ -9,7 +9,7 @@ whitened and ``sigma^2 = 1`` (the reduced chi-square is reported beside it).
 Intervals are ``x +- 1.96 se`` mapped to values: multiplicative for log
 parameters, additive otherwise. ``J^T J`` with a condition number above
 `CONDITION_LIMIT` (or a zero column) triggers an identifiability warning
-(`fitting._uncertainty`, which also holds the silhouettes' cluster-robust form).
+(`fitting.solvers._uncertainty`, which also holds the silhouettes' cluster-robust form).
 """
 
 from __future__ import annotations
@@ -23,9 +23,9 @@ from pathlib import Path
 import numpy as np
 import wither_jax as wj
 
-from ._parameters import PARAMETERS
+from ..parameters._parameters import PARAMETERS
 from ._targets import TIME_UNITS
-from ._uncertainty import Z95, gauss_newton_uncertainty
+from ..solvers._uncertainty import Z95, gauss_newton_uncertainty
 
 
 
@@ -37,8 +37,8 @@ class FitReport:
         names: fitted parameter names.
         labels: one label per component of ``x``.
         x: (p,) solver vector at the end.
-        values: {name: value} in the parameters' units (a list for ``loss_field``).
-        ci95: {name: [lo, hi]} (a list of pairs for ``loss_field``).
+        values: {name: value} in the parameters' units (a list for ``loss_multiplier``).
+        ci95: {name: [lo, hi]} (a list of pairs for ``loss_multiplier``).
         stderr_x: (p,) standard errors in the solver's coordinates.
         correlation: (p, p) correlation matrix.
         condition_number: of J^T J.
@@ -81,7 +81,7 @@ def parameter_intervals(space, x, result, se, identifiable: bool, warnings: list
         warnings: list the warnings are appended to.
 
     Returns:
-        ``(values, ci95)``: dicts by parameter name (lists for ``loss_field``).
+        ``(values, ci95)``: dicts by parameter name (lists for ``loss_multiplier``).
     """
     values_x = np.asarray(space.values(np.asarray(x)), np.float64)
     log, typ = space.is_log(), space.typical()
@@ -93,7 +93,7 @@ def parameter_intervals(space, x, result, se, identifiable: bool, warnings: list
         warnings.append(f"poorly determined: {', '.join(loose)} (the 95 % interval spans more than a factor 50)")
     values, ci = {}, {}
     for name, sl in space.slices().items():
-        if name == "loss_field":
+        if name == "loss_multiplier":
             values[name] = values_x[sl].tolist()
             ci[name] = [[float(a), float(b)] for a, b in zip(lo[sl], hi[sl])]
         else:
@@ -128,7 +128,7 @@ def analyse(objective, data, result, *, jac_mode: str | None = None) -> FitRepor
     """
     import jax.numpy as jnp
 
-    from ._solve import evaluate
+    from ..solvers._solve import evaluate
 
     space = objective.space
     x = jnp.asarray(result.x, space.start.dtype)
@@ -209,15 +209,9 @@ def fit_json(report: FitReport, extra: dict | None = None) -> dict:
     return _clean(out)
 
 
-def _atomic_write_text(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-
-
 def write_fit_json(path: str | os.PathLike, report: FitReport, extra: dict | None = None) -> None:
     """Write ``fit.json`` atomically (a temporary file, then a rename)."""
-    _atomic_write_text(Path(path), json.dumps(fit_json(report, extra), indent=2, allow_nan=False) + "\n")
+    wj.atomic_write(path, json.dumps(fit_json(report, extra), indent=2, allow_nan=False) + "\n")
 
 
 def _write_table(path: str | os.PathLike, header: str, *columns) -> None:
@@ -225,7 +219,7 @@ def _write_table(path: str | os.PathLike, header: str, *columns) -> None:
     text that reads back to the same float64 (Python floats: the repr of a NumPy scalar would
     write ``np.float64(...)``)."""
     rows = zip(*(np.asarray(c, np.float64).tolist() for c in columns))
-    _atomic_write_text(Path(path), "\n".join([header] + [",".join(map(repr, row)) for row in rows]) + "\n")
+    wj.atomic_write(path, "\n".join([header] + [",".join(map(repr, row)) for row in rows]) + "\n")
 
 
 def write_fitted_curve(path: str | os.PathLike, report: FitReport, target) -> None:
@@ -271,7 +265,7 @@ def plot_fit(out_dir: str | os.PathLike, report: FitReport, target, title: str =
     ax.errorbar(days, np.asarray(target.values) * to_unit, yerr=yerr, fmt="o", ms=4, color="C1", label="target")
     ax.set_xlabel("time (days)")
     ax.set_ylabel(col)
-    label = ", ".join(f"{n} = {report.values[n]:.4g}" for n in report.names if n != "loss_field")
+    label = ", ".join(f"{n} = {report.values[n]:.4g}" for n in report.names if n != "loss_multiplier")
     ax.set_title((title + "\n" if title else "") + label, fontsize=9)
     ax.legend()
     fig.tight_layout()
