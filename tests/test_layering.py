@@ -98,16 +98,8 @@ def upward_imports(graph) -> list[str]:
     return sorted(bad)
 
 
-# TEMPORARY: the private modules wither_cli/_simulate_cmd.py still imports (its owner moves it to the
-# public names: wither_jax.WitherInputError, .PARAMETERS, .ParameterError, .check_parameters,
-# .package_versions, .write_run, .builtin_fruits, .load_fruit, .steps_to_reach, .check_fruit_size,
-# .check_memory, .MAX_STEPS, .default_apple_path, .load_model, .make_params, .Model, .simulate,
-# .init_state; wither_jax.skin.fit_to_mesh, .load_surface_obj, .embedded_apple_surface). Empty it then.
-SIMULATE_CMD_PRIVATE = {
-    "wither_jax._errors", "wither_jax._parameter_table", "wither_jax._run_files", "wither_jax.skin._embedding",
-    "wither_jax.skin._run", "wither_jax._fruits", "wither_jax._bounds", "wither_jax._loading", "wither_jax._params",
-    "wither_jax._topology", "wither_jax._rollout", "wither_jax._state",
-}
+# The private modules wither_cli/_simulate_cmd.py may import: none (it uses the public names).
+SIMULATE_CMD_PRIVATE: set[str] = set()
 
 
 def cli_private_imports(graph, allowed=None) -> list[str]:

@@ -165,12 +165,19 @@ def test_bad_inputs_leave_the_folder_alone(small_experiment, tmp_path, capsys):
         table = tmp_path / f"photos_{bad.stem}.csv"
         with open(table, "w") as f:
             f.write("path,time_days\n")
-            for r in rows[1:]:
-                f.write(f"{(folder / r[0]).as_posix()},{r[1]}\n")
-            f.write(f"{bad.as_posix()},0\n")
+            # Two days (one day alone, or one photo of a day, is refused before any photo is read):
+            # the last stored photo and the bad one on day 1.
+            for i, r in enumerate(rows[1:]):
+                f.write(f"{(folder / r[0]).as_posix()},{1 if i == len(rows) - 2 else r[1]}\n")
+            f.write(f"{bad.as_posix()},1\n")
         assert needle in run(photos=str(table))
     grams_as_kg = tmp_path / "mass_kg.csv"
     grams_as_kg.write_text("time_days,mass_g\n0,0.16\n1,0.15\n")
     assert "wrong units" in run("--mass", str(grams_as_kg), "--fruit", "apple", "--edge-length", "0.012")
-    assert "--day-size free needs --mass" in run("--day-size", "free")
+    two_days = tmp_path / "photos_two_days.csv"  # the stored photos are one day's; the last two moved to day 1
+    with open(two_days, "w") as f:
+        f.write("path,time_days\n")
+        for i, r in enumerate(rows[1:]):
+            f.write(f"{(folder / r[0]).as_posix()},{1 if i >= len(rows) - 3 else r[1]}\n")
+    assert "--day-size free needs --mass" in run("--day-size", "free", photos=str(two_days))
     assert sorted(p.name for p in out.iterdir()) == ["precious.txt"]

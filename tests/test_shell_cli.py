@@ -70,6 +70,7 @@ def test_shell_run_writes_the_relaxed_skin(tmp_path):
     assert len(rows) == 3 and all(np.isfinite(r["energy_j"]) for r in rows)
     assert all(r["energy_j"] <= r["energy_start_j"] * (1 + 1e-9) for r in rows)  # each relaxation lowers the energy
     assert skin["mismatch_strain"] > skin["predicted_onset_strain"]  # buckled: the skin is past onset
+    assert skin["solver"]["all_converged"] and all(r["converged"] and r["lowest_eigenvalue"] >= -1e-6 for r in rows)
     assert skin["amplitude_m"] > 0.1 * skin["thickness_m"]
     rest = trimesh.load(out / "surface_rest.obj", process=False)
     final = trimesh.load(out / "surface_final.obj", process=False)

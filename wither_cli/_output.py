@@ -50,8 +50,3 @@ def atomic_out(out: str | Path, overwrite: bool = False):
     check_out(out, overwrite)
     with wj.atomic_output_dir(out, overwrite) as tmp:
         yield tmp
-
-
-# TEMPORARY, for wither_cli/_simulate_cmd.py alone (its owner moves it to check_out / atomic_out):
-# its old names, bound here rather than defined a second time beside the library's.
-check_output_dir, atomic_output_dir = check_out, atomic_out

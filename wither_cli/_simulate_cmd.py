@@ -6,10 +6,8 @@ import math
 import time
 from pathlib import Path
 
-from wither_jax._errors import WitherInputError
-from wither_jax._parameter_table import PARAMETERS, SKIN_PARAMETERS, ParameterError, check_parameters
-from wither_jax._run_files import package_versions
-from ._output import atomic_output_dir, check_output_dir
+from wither_jax import PARAMETERS, SKIN_PARAMETERS, ParameterError, WitherInputError, check_parameters, package_versions
+from ._output import atomic_out, check_out
 
 # wither_jax.CONTRACTIONS, spelled out so that parsing flags does not import jax.
 CONTRACTIONS = ("shape", "solve", "thesis")
@@ -117,8 +115,7 @@ def shell_surface(args, model):
     """The skin surface the shell is refined from: the run's OBJ if it matches the mesh, else the tet boundary."""
     import numpy as np
 
-    from wither_jax.skin._embedding import fit_to_mesh, load_surface_obj
-    from wither_jax.skin._run import embedded_apple_surface
+    from wither_jax.skin import embedded_apple_surface, fit_to_mesh, load_surface_obj
 
     path = embedded_apple_surface() if args.mesh is None else (args.mesh if str(args.mesh).lower().endswith(".obj") else None)
     if path is not None:
@@ -133,7 +130,7 @@ def shell_surface(args, model):
 
 def fruit_from_flags(args):
     """The `Fruit` of ``--fruit`` (default: the apple) and ``--fruits``; an unknown name is said with the flags."""
-    from wither_jax._fruits import builtin_fruits, load_fruit
+    from wither_jax import builtin_fruits, load_fruit
 
     name = args.fruit or DEFAULT_FRUIT
     if args.fruits is None and name not in builtin_fruits():
@@ -175,7 +172,7 @@ def check_run_flags(args):
 def check_steps(args, t_max_s: float, what: str) -> int:
     """The steps of ``--dt`` that reach ``t_max_s`` (``what``: the time as said in the error),
     refused past what a rollout holds (`wither_jax.steps_to_reach`), before any work."""
-    from wither_jax._bounds import steps_to_reach
+    from wither_jax import steps_to_reach
 
     if not (math.isfinite(args.dt) and args.dt > 0):
         raise WitherInputError(f"--dt must be a positive number, got {args.dt}")
@@ -186,9 +183,7 @@ def setup_run(args):
     """Model, fruit and Params from the shared flags (validated before any compute)."""
     import jax
 
-    from wither_jax._bounds import check_fruit_size
-    from wither_jax._loading import default_apple_path, load_model
-    from wither_jax._params import make_params
+    from wither_jax import check_fruit_size, default_apple_path, load_model, make_params
 
     if args.float64:
         # The CLI is an application: it may choose the precision (a library import never does).
@@ -198,7 +193,7 @@ def setup_run(args):
         # The embedded apple, rescaled to the fruit's typical size for other fruits.
         model = load_model(default_apple_path())
         if fruit.name != "apple" or args.scale is not None:
-            from wither_jax._topology import Model
+            from wither_jax import Model
 
             extent = float((model.rest_nodes.max(0) - model.rest_nodes.min(0)).max())
             factor = args.scale if args.scale is not None else fruit.diameter_m / extent
@@ -220,7 +215,7 @@ def setup_run(args):
 def check_rows_memory(model, n_steps: int, save_every: int) -> None:
     """Refuse a run whose saved rows (positions and water of every node and tet, float32, on the
     device and again on the host) would not fit in memory, before it starts."""
-    from wither_jax._bounds import check_memory
+    from wither_jax import check_memory
 
     rows = n_steps // save_every + 2
     check_memory(2 * rows * 4 * (3 * model.n_nodes + model.n_tets),
@@ -262,13 +257,11 @@ def echo_inputs(args, params) -> dict:
 def run(args) -> int:
     import numpy as np
 
-    from wither_jax._rollout import simulate
-    from wither_jax._run_files import write_run
-    from wither_jax._state import init_state
+    from wither_jax import init_state, simulate, write_run
 
-    from wither_jax._bounds import MAX_STEPS
+    from wither_jax import MAX_STEPS
 
-    out = check_output_dir(args.out, args.overwrite)
+    out = check_out(args.out, args.overwrite)
     if args.steps is not None:
         if not 1 <= args.steps <= MAX_STEPS:
             raise WitherInputError(f"--steps must be in 1..{MAX_STEPS} (what a run holds), got {args.steps}")
@@ -352,7 +345,7 @@ def run(args) -> int:
         "wall_s": wall,
         "versions": package_versions(("wither-jax", "jax", "jaxlib", "equinox", "numpy", "trimesh", "pytetwild")),
     }
-    with atomic_output_dir(out, args.overwrite) as tmp:
+    with atomic_out(out, args.overwrite) as tmp:
         write_run(tmp, model, curve, summary, shell=shell)
     if args.quiet:
         return 0

@@ -18,6 +18,7 @@ from ._loading import default_apple_path as default_apple_path, load_default_app
 from ._geometry import face_areas as face_areas, tet_volumes as tet_volumes
 from ._observables import Observables as Observables, observe as observe
 from ._params import CONTRACTIONS as CONTRACTIONS, MODES as MODES, Params as Params, make_params as make_params
+from ._parameter_table import SKIN_PARAMETERS as SKIN_PARAMETERS
 from ._parameter_table import PARAMETERS as PARAMETERS, Parameter as Parameter, ParameterError as ParameterError, check_parameters as check_parameters
 from ._polar import polar_rotation as polar_rotation
 from ._rollout import Curve as Curve, rollout as rollout, simulate as simulate

@@ -18,11 +18,8 @@ that eigenvector and relaxed again.
 
 from __future__ import annotations
 
-import contextlib
 import functools
 import math
-import os
-import sys
 import time
 from dataclasses import dataclass
 
@@ -57,7 +54,7 @@ class NewtonSolver:
     """
 
     force_tol: float = 1e-4
-    max_iterations: int = 200
+    max_iterations: int = 500
     max_step_h: float = 1.0
     stability_tol: float = 1e-6
     max_escapes: int = 8
