@@ -44,7 +44,8 @@ def test_grape_skin_is_refined_isotropically():
     mesh = trimesh.Trimesh(v, f, process=False)
     lengths = mesh.edges_unique_length
     assert mesh.is_watertight and not capped
-    assert settings.material.theory.wavelength_m / edge >= 8.0  # the 8 edges a wavelength
+    # 8 edges a wavelength of the flaccid flesh, where the skin wrinkles (the turgid flesh's is shorter, but no skin wrinkles on it)
+    assert settings.meshing_theory.wavelength_m / edge >= 8.0
     assert lengths.std() / lengths.mean() < 0.15  # near-equilateral, no preferred direction
     source = trimesh.Trimesh(grape.vertices, grape.faces, process=True)
     assert mesh.volume == pytest.approx(source.volume, rel=0.03)

@@ -98,9 +98,6 @@ class NewtonInfo:
     factor_seconds: float = 0.0
 
 
-_DEBUG = False
-
-
 class HessianPattern:
     """The fixed sparsity of the shell's Hessian on one mesh, and where each element entry goes.
 
@@ -350,8 +347,6 @@ def newton_relax(rest: ShellRest, foundation: Foundation, material: ShellMateria
             trial = d + alpha * p
             et = total(trial)
             if math.isfinite(et) and et <= e + 1e-4 * alpha * slope:
-                if _DEBUG:
-                    print(f"    accepted alpha {alpha:.3e}")
                 return trial, et
             alpha *= 0.5
         return None
@@ -395,8 +390,6 @@ def newton_relax(rest: ShellRest, foundation: Foundation, material: ShellMateria
         if step is None:
             break  # no descent at machine precision: the residual decides convergence below
         d = step[0]
-        if _DEBUG:
-            print(f"  it {iterations} res {res:.3e} mu {mu:.2e} alpha {alpha:.2e} e {step[1]:.9e}")
     e_end = total(d)
     res_end = residual(derivs(d)[1]) if finite else float("inf")
     finite = finite and bool(np.all(np.isfinite(d)))
