@@ -37,8 +37,12 @@ demo: $(STAMP)
 	$(VENV)/bin/wither simulate --fruit grape --mesh data_synthetic/fruits/grape/surface.obj --days 12 --temperature 28 --rh 0.4 \
 	  --ks 290 --skin shell --skin-edge 0.0008 --save-every 72 --out $(OUT)/raisin --overwrite
 	$(VENV)/bin/wither render $(OUT)/raisin --out $(OUT)/raisin_render --gif --size 384 --overwrite
+	$(VENV)/bin/wither simulate --days 30 --temperature 25 --rh 0.3 --skin shell --skin-max-faces 5120 --save-every 120 \
+	  --out $(OUT)/apple_shrivel --overwrite
+	$(VENV)/bin/wither render $(OUT)/apple_shrivel --out $(OUT)/apple_shrivel_render --size 384 --overwrite
 	@echo
 	@echo "Grape -> raisin (12 days, 28 C, 40 % RH, elastic skin shell): $(OUT)/raisin_render/ (contact_sheet.png, timelapse.gif)"
+	@echo "Apple shrivelling (30 days, 25 C, 30 % RH, 9 % of its mass: the flesh softens with turgor): $(OUT)/apple_shrivel_render/"
 	@echo "Outputs of the embedded apple (30 days, 20 C, 60 % RH):"
 	@echo "  run:     $(OUT)/apple/   (curve.csv, summary.json, curves.png, frames.npz, surface_final.obj)"
 	@if [ -d $(OUT)/apple_render ]; then echo "  renders: $(OUT)/apple_render/  (before/after images, time-lapse GIF, cut-away)"; fi

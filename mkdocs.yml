@@ -19,6 +19,7 @@ nav:
       - Batch sweeps: batch.md
       - Rendering: rendering.md
       - Skin shell: skin_shell.md
+      - Turgor and softening: turgor.md
       - Fruit presets: fruit_presets.md
       - Validation: validation.md
   - Notebooks:

@@ -262,29 +262,37 @@ def relax_run(rest_nodes, tets, node_rows, surface_vertices, surface_faces, sett
         local = BucklingTheory(settings.thickness_m, settings.skin_modulus_pa, settings.skin_poisson, 1.0, settings.flesh_poisson)
         onset_here = float(np.min(_onset(local, modulus)))
         n_sub = max(1, math.ceil(abs(mismatch - prev_mismatch) / (settings.substep * onset_here)))
-        steps, t0, escapes, lowest = 0, time.perf_counter(), 0, float("nan")
-        for s in range(1, n_sub + 1):
-            w = s / n_sub
-            anchors = emb.deform(tets, (1 - w) * prev_nodes + w * nodes)
-            scale, _ = _row_geometry(rest_area, anchors, faces, settings.skin_shrinkage)
-            sub_modulus = settings.flesh_modulus_at(((1 - w) * prev_phi + w * phi[r])[emb.tet])
-            foundation = make_foundation(rest, jnp.asarray(anchors, dtype), material=material,
-                                         flesh_modulus=jnp.asarray(sub_modulus, dtype), bulk_modulus=settings.bulk_modulus_pa)
-            if settings.solver == "newton":
-                d, info = newton_relax(rest, foundation, material, d, jnp.asarray(scale, dtype), pattern, newton,
-                                       contact=contact, factor=factor)
-                steps += info.iterations
-                escapes += info.escapes
-                lowest = info.lowest_eigenvalue
-                residual, ok, energy, energy_start = info.force_residual, info.converged, info.energy, info.energy_start
-            else:
-                dj, li, n = relax_until_stationary(rest, foundation, material, jnp.asarray(d, dtype), jnp.asarray(scale, dtype),
-                                                   max_steps=settings.max_steps)
-                d = np.asarray(dj, np.float64)
-                steps += n
-                residual, energy, energy_start = float(li.force_residual), float(li.energy), float(li.energy_start)
-                ok = bool(li.converged) and residual < 1e-3
+        t0 = time.perf_counter()
+        d_start, steps, escapes = d, 0, 0
+        for attempt in range(3):  # a row that fails is relaxed again from its start in 3x the sub-steps
+            d = d_start
+            for s in range(1, n_sub + 1):
+                w = s / n_sub
+                anchors = emb.deform(tets, (1 - w) * prev_nodes + w * nodes)
+                scale, _ = _row_geometry(rest_area, anchors, faces, settings.skin_shrinkage)
+                sub_modulus = settings.flesh_modulus_at(((1 - w) * prev_phi + w * phi[r])[emb.tet])
+                foundation = make_foundation(rest, jnp.asarray(anchors, dtype), material=material,
+                                             flesh_modulus=jnp.asarray(sub_modulus, dtype), bulk_modulus=settings.bulk_modulus_pa)
+                if settings.solver == "newton":
+                    d, info = newton_relax(rest, foundation, material, d, jnp.asarray(scale, dtype), pattern, newton,
+                                           contact=contact, factor=factor)
+                    steps += info.iterations
+                    escapes += info.escapes
+                    lowest = info.lowest_eigenvalue
+                    residual, ok, energy, energy_start = info.force_residual, info.converged, info.energy, info.energy_start
+                else:
+                    dj, li, n = relax_until_stationary(rest, foundation, material, jnp.asarray(d, dtype),
+                                                       jnp.asarray(scale, dtype), max_steps=settings.max_steps)
+                    d = np.asarray(dj, np.float64)
+                    steps, lowest = steps + n, float("nan")
+                    residual, energy, energy_start = float(li.force_residual), float(li.energy), float(li.energy_start)
+                    ok = bool(li.converged) and residual < 1e-3
+                if not ok:
+                    break
             converged = ok  # the row's state is its last substep's (earlier ones are the path to it)
+            if converged or settings.solver != "newton":
+                break
+            n_sub *= 3
         # A skin that moved a quarter of the fruit off its flesh has left any sane state.
         bounded = bool(np.all(np.isfinite(d)) and np.max(np.linalg.norm(d, axis=1)) < 0.25 * extent)
         converged = converged and bounded
