@@ -39,7 +39,7 @@ def main():
         im = Image.open(frames[i]).convert("RGB")
         draw = ImageDraw.Draw(im)
         pattern = ("unconverged" if not r["converged"] else
-                   f"A {1e3 * r['amplitude_m']:.2f} mm, λ {1e3 * r['wavelength_m']:.1f} mm")
+                   f"amplitude {1e3 * r['amplitude_m']:.2f} mm, wavelength {1e3 * r['wavelength_m']:.1f} mm")
         day = times[i] / 86400.0 if len(times) == len(rows) else float("nan")
         draw.text((8, 8), f"{r['mass_loss_percent']:.1f} % mass lost, day {day:.0f}", fill=(0, 0, 0))
         draw.text((8, 22), pattern, fill=(0, 0, 0))

@@ -15,7 +15,7 @@ Imports run one way: solvers, parameters <- curves <- silhouettes <- photos.
 
 from .silhouettes import Camera, Observation, load_manifest, look_at, orbit_cameras
 from .curves import CurveTarget, FitReport, curve_target, fit_curve, load_curve, write_fit_json
-from .parameters import PARAMETERS, ParameterSpace, make_patches, parse_parameter_names
+from .parameters import FIT_PARAMETERS, ParameterSpace, make_patches, parse_parameter_names
 from .silhouettes import Registration, SilhouetteFit, fit_silhouettes, initial_registration, silhouette_smoothness
 from .silhouettes import LossOptions, NuisanceOptions
 from .solvers import IntervalOptions, SolverOptions
@@ -26,7 +26,7 @@ from .photos import BoardSpec, calibrate, read_photo_table, refine_surface, segm
 __all__ = [
     "Camera", "Observation", "load_manifest", "look_at", "orbit_cameras",
     "CurveTarget", "FitReport", "curve_target", "fit_curve", "load_curve", "write_fit_json",
-    "PARAMETERS", "ParameterSpace", "make_patches", "parse_parameter_names",
+    "FIT_PARAMETERS", "ParameterSpace", "make_patches", "parse_parameter_names",
     "Registration", "SilhouetteFit", "fit_silhouettes", "initial_registration", "silhouette_smoothness",
     "LossOptions", "NuisanceOptions", "IntervalOptions", "SolverOptions",
     "BoardSpec", "calibrate", "read_photo_table", "refine_surface", "segment_photo", "visual_hull",

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from wither_jax import WitherInputError
-from wither_jax.batch import PARAMETERS, choose_chunk, load_sweep, parse_sweep, plan_chunks
+from wither_jax.batch import SWEPT_PARAMETERS, choose_chunk, load_sweep, parse_sweep, plan_chunks
 
 
 def test_grid_is_the_product_of_its_axes():
@@ -138,7 +138,7 @@ def test_too_many_runs_for_memory_without_chunking():
         choose_chunk(sw, model, 200, 1, memory_gb=0.01)
     assert choose_chunk(sw, model, None, 2, memory_gb=0.01) == 4  # automatic: fits, a multiple of the devices
     assert choose_chunk(sw, model, 0, 1, memory_gb=100) == 400
-    assert set(PARAMETERS) >= set(sw.swept)
+    assert set(SWEPT_PARAMETERS) >= set(sw.swept)
 
 
 def test_cli_reports_a_bad_sweep_in_one_line_before_any_compute(tmp_path):

@@ -77,7 +77,7 @@ def model():
 
 def test_parameter_names():
     assert fitting.parse_parameter_names("ks, diffusivity") == ("ks", "diffusivity")
-    assert set(fitting.PARAMETERS) == {"ks", "rate", "diffusivity", "shrinkage", "temperature", "rh", "loss_multiplier"}
+    assert set(fitting.FIT_PARAMETERS) == {"ks", "rate", "diffusivity", "shrinkage", "temperature", "rh", "loss_multiplier"}
     with pytest.raises(WitherInputError, match="unknown parameter 'D'"):
         fitting.parse_parameter_names("ks,D")
     with pytest.raises(WitherInputError, match="at least one"):

@@ -352,3 +352,23 @@ def test_the_path_check_sees_an_edit(tmp_path):
     (tmp_path / "fitting").mkdir()
     (tmp_path / "fitting" / "_y.py").write_text("def f():\n    from data_synthetic import meshes\n")
     assert path_edits_and_library_reach(tmp_path) == ["fitting/_y.py:2 imports data_synthetic", "tests/test_x.py:2 edits sys.path"]
+
+
+def test_no_public_name_is_defined_in_two_files():
+    """A public function, class or UPPER_CASE constant is defined once in the three packages
+    (the command modules' `run` / `register` protocol aside)."""
+    defs: dict[str, set[str]] = {}
+    for pkg in ("wither_jax", "fitting", "wither_cli"):
+        for path in (ROOT / pkg).rglob("*.py"):
+            for node in ast.parse(path.read_text()).body:
+                if isinstance(node, (ast.FunctionDef, ast.ClassDef)):
+                    names = [node.name]
+                elif isinstance(node, (ast.Assign, ast.AnnAssign)):
+                    targets = node.targets if isinstance(node, ast.Assign) else [node.target]
+                    names = [t.id for t in targets if isinstance(t, ast.Name) and t.id.isupper()]
+                else:
+                    names = []
+                for name in names:
+                    if not name.startswith("_") and name not in ("run", "register"):
+                        defs.setdefault(name, set()).add(str(path.relative_to(ROOT)))
+    assert {n: sorted(f) for n, f in defs.items() if len(f) > 1} == {}

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import wither_jax as wj
-from wither_jax.batch import PARAMETERS as SWEPT, parse_sweep
+from wither_jax.batch import SWEPT_PARAMETERS as SWEPT, parse_sweep
 from wither_cli import build_parser, main
 
 
@@ -150,10 +150,10 @@ def test_shrinkage_bound_keeps_the_target_volume_positive_at_the_water_floor(app
     fitting.ParameterSpace.create("shrinkage", params)
 
 
-@pytest.mark.parametrize("name", list(fitting.PARAMETERS))
+@pytest.mark.parametrize("name", list(fitting.FIT_PARAMETERS))
 def test_fit_bounds_are_the_tables(apple, name):
     model, fruit = apple
-    spec = fitting.PARAMETERS[name]
+    spec = fitting.FIT_PARAMETERS[name]
     row = wj.PARAMETERS[spec.leaf]
     assert spec.row is row and row.fittable and spec.log == row.log and spec.modes == row.modes
     assert spec.unit.startswith(row.units) and spec.typical == row.fit_step
@@ -174,7 +174,7 @@ def test_fit_bounds_are_the_tables(apple, name):
         assert hi == table_hi if not row.upper_open else hi < table_hi
         np.testing.assert_allclose(np.asarray(space.values(space.x_lower)), lo, rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(np.asarray(space.values(space.x_upper)), hi, rtol=1e-12)
-    assert set(fitting.PARAMETERS[n].leaf for n in fitting.PARAMETERS) == {n for n, r in wj.PARAMETERS.items() if r.fittable}
+    assert set(fitting.FIT_PARAMETERS[n].leaf for n in fitting.FIT_PARAMETERS) == {n for n, r in wj.PARAMETERS.items() if r.fittable}
 
 
 def test_table_rows_are_consistent():

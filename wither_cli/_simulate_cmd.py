@@ -6,17 +6,11 @@ import math
 import time
 from pathlib import Path
 
-from wither_jax import PARAMETERS, SKIN_PARAMETERS, ParameterError, WitherInputError, check_parameters, package_versions
+from wither_jax import CONTRACTIONS, PARAMETERS, SECONDS_PER_DAY, SKIN_PARAMETERS, ParameterError, WitherInputError, check_parameters, package_versions
 from ._output import atomic_out, check_out
-
-# wither_jax.CONTRACTIONS, spelled out so that parsing flags does not import jax.
-CONTRACTIONS = ("shape", "solve", "thesis")
-
-SECONDS_PER_DAY = 86400.0
 
 # The fruit whose properties a run takes when --fruit is not given.
 DEFAULT_FRUIT = "apple"
-
 
 def add_mesh_arguments(p) -> None:
     """How a surface becomes tets (shared by ``mesh`` and the simulation flags)."""
@@ -26,7 +20,6 @@ def add_mesh_arguments(p) -> None:
     p.add_argument("--core", default=None, help="inner closed surface (pit/core): material 1")
     p.add_argument("--allow-any-size", action="store_true",
                    help="take a mesh of any size as it is (default: a mesh outside 1 mm .. 3 m across is refused as in other units)")
-
 
 def add_simulation_arguments(p, contraction: str = "shape") -> None:
     """The flags that define a run (shared by ``simulate``, ``fit`` and ``batch``; ``fit``
@@ -47,7 +40,6 @@ def add_simulation_arguments(p, contraction: str = "shape") -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the random mode (default: 0)")
     p.add_argument("--float64", action="store_true", help="compute in float64 (default float32)")
 
-
 def register(sub) -> None:
     p = sub.add_parser("simulate", help="simulate a withering fruit and write curves, frames and surfaces")
     add_simulation_arguments(p)
@@ -60,7 +52,6 @@ def register(sub) -> None:
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
     add_skin_arguments(p)
     p.set_defaults(run=run)
-
 
 def add_skin_arguments(p) -> None:
     """The skin model: today's texture skin, or an elastic shell that wrinkles (`wither_jax.shell`)."""
@@ -80,12 +71,10 @@ def add_skin_arguments(p) -> None:
     p.add_argument("--skin-max-faces", type=int, default=100_000, help="cap on the skin mesh's triangles (default: 100000)")
     p.add_argument("--skin-seed", type=int, default=0, help="seed of the symmetry-breaking perturbation (default: 0)")
 
-
 def _skin_flag_values(args) -> dict:
     """The mechanics flags given, by `ShellSettings` field."""
     return {name: getattr(args, row.flag[2:].replace("-", "_")) for name, row in SKIN_PARAMETERS.items()
             if getattr(args, row.flag[2:].replace("-", "_")) is not None}
-
 
 def shell_settings(args, fruit):
     """`ShellSettings` from the flags and the fruit's preset (checked before any compute)."""
@@ -110,7 +99,6 @@ def shell_settings(args, fruit):
     return ShellSettings.from_fruit(fruit, **given, edge_m=args.skin_edge, seed=args.skin_seed, max_faces=args.skin_max_faces,
                                     solver=args.skin_solver, contact=args.skin_contact == "on")
 
-
 def shell_surface(args, model):
     """The skin surface the shell is refined from: the run's OBJ if it matches the mesh, else the tet boundary."""
     import numpy as np
@@ -127,7 +115,6 @@ def shell_surface(args, model):
     used, inverse = np.unique(faces, return_inverse=True)
     return model.rest_nodes[used], inverse.reshape(-1, 3), "tet-mesh boundary"
 
-
 def fruit_from_flags(args):
     """The `Fruit` of ``--fruit`` (default: the apple) and ``--fruits``; an unknown name is said with the flags."""
     from wither_jax import builtin_fruits, load_fruit
@@ -136,7 +123,6 @@ def fruit_from_flags(args):
     if args.fruits is None and name not in builtin_fruits():
         raise WitherInputError(f"unknown fruit {name!r}; known: {', '.join(sorted(builtin_fruits()))} (add one with --fruits FILE.toml)")
     return load_fruit(name, args.fruits)
-
 
 def check_mesh_flags(args, mesh) -> None:
     """The mesh flags' numbers, and ``--size``/``--edge-length``/``--core`` refused for a TetGen mesh
@@ -155,7 +141,6 @@ def check_mesh_flags(args, mesh) -> None:
             args.size is not None or args.edge_length is not None or args.core is not None):
         raise WitherInputError("--size, --edge-length and --core apply to surface meshes, not to TetGen files")
 
-
 def check_run_flags(args):
     """The shared flags' checks that need no mesh (the fruit, the mesh flags, the physical
     parameters), before any work; returns the `Fruit` and the physical flags given."""
@@ -168,7 +153,6 @@ def check_run_flags(args):
     check_mesh_flags(args, args.mesh)
     return fruit, physical
 
-
 def check_steps(args, t_max_s: float, what: str) -> int:
     """The steps of ``--dt`` that reach ``t_max_s`` (``what``: the time as said in the error),
     refused past what a rollout holds (`wither_jax.steps_to_reach`), before any work."""
@@ -177,7 +161,6 @@ def check_steps(args, t_max_s: float, what: str) -> int:
     if not (math.isfinite(args.dt) and args.dt > 0):
         raise WitherInputError(f"--dt must be a positive number, got {args.dt}")
     return steps_to_reach(t_max_s, args.dt, what)
-
 
 def setup_run(args):
     """Model, fruit and Params from the shared flags (validated before any compute)."""
@@ -211,7 +194,6 @@ def setup_run(args):
         raise flag_error(e) from None
     return model, fruit, params
 
-
 def check_rows_memory(model, n_steps: int, save_every: int) -> None:
     """Refuse a run whose saved rows (positions and water of every node and tet, float32, on the
     device and again on the host) would not fit in memory, before it starts."""
@@ -221,13 +203,11 @@ def check_rows_memory(model, n_steps: int, save_every: int) -> None:
     check_memory(2 * rows * 4 * (3 * model.n_nodes + model.n_tets),
                  f"saving {rows} rows of the {model.n_tets}-tet mesh", "save fewer rows with a larger --save-every")
 
-
 def flag_error(e: ParameterError) -> WitherInputError:
     """A message about `make_params` arguments, said about the flags (``--phi-min must be < 1, got 2``)."""
     flags = [PARAMETERS[n].flag or n for n in e.subject]
     subject = flags[0] if len(flags) == 1 else f"{'*'.join(e.subject)} of {' and '.join(flags)}"
     return WitherInputError(f"{subject} {e.detail}")
-
 
 def describe_run(args, fruit) -> str:
     """What a run is of: the mesh and whose properties it takes, the default said as such."""
@@ -235,7 +215,6 @@ def describe_run(args, fruit) -> str:
         return fruit.name if fruit.name == "apple" and args.scale is None else f"{fruit.name} (the embedded apple mesh, rescaled)"
     whose = f"{fruit.name}'s properties" + ("" if args.fruit else " (the default fruit; choose one with --fruit)")
     return f"{Path(args.mesh).name} with {whose}"
-
 
 def echo_inputs(args, params) -> dict:
     """The physical inputs as the user gave them; the defaults Params resolved (Ks of the fruit,
@@ -252,7 +231,6 @@ def echo_inputs(args, params) -> dict:
         given = getattr(args, k, None)
         out[k] = float(given) if given is not None else shortest(getattr(params, k))
     return out
-
 
 def run(args) -> int:
     import numpy as np

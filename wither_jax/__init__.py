@@ -17,6 +17,7 @@ from ._run_files import atomic_output_dir as atomic_output_dir, check_output_dir
 from ._loading import default_apple_path as default_apple_path, load_default_apple as load_default_apple, load_model as load_model
 from ._geometry import face_areas as face_areas, tet_volumes as tet_volumes
 from ._observables import Observables as Observables, observe as observe
+from ._params import SECONDS_PER_DAY as SECONDS_PER_DAY
 from ._params import CONTRACTIONS as CONTRACTIONS, MODES as MODES, Params as Params, make_params as make_params
 from ._parameter_table import SKIN_PARAMETERS as SKIN_PARAMETERS
 from ._parameter_table import PARAMETERS as PARAMETERS, Parameter as Parameter, ParameterError as ParameterError, check_parameters as check_parameters

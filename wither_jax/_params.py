@@ -14,6 +14,8 @@ from ._parameter_table import PARAMETERS, check_parameters
 
 MODES = ("physical", "constant", "random")
 CONTRACTIONS = ("shape", "solve", "thesis")
+#: Seconds in a day (run lengths are given in days, steps in seconds).
+SECONDS_PER_DAY = 86400.0
 DEFAULT_VOLUME_ITERATIONS = 0
 
 

@@ -36,7 +36,7 @@ def fit_curve(
         params: the run's `wither_jax.Params`: fixes everything not fitted, and
             its values of the fitted parameters are the start.
         target: the `CurveTarget`.
-        names: parameter names (``"ks,diffusivity"`` or a list; see `PARAMETERS`).
+        names: parameter names (``"ks,diffusivity"`` or a list; see `FIT_PARAMETERS`).
         method: ``"auto"``, ``"lm"``, ``"gauss-newton"`` or ``"bfgs"`` (see `solve`).
         max_steps: solver step limit per start.
         multistart: extra Latin-hypercube starts.

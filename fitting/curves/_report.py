@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import wither_jax as wj
 
-from ..parameters._parameters import PARAMETERS
+from ..parameters._parameters import FIT_PARAMETERS
 from ._targets import TIME_UNITS
 from ..solvers._uncertainty import Z95, gauss_newton_uncertainty
 
@@ -195,7 +195,7 @@ def _clean(v):
 
 def fit_json(report: FitReport, extra: dict | None = None) -> dict:
     """The ``fit.json`` content: params (value, ci95, unit), converged, correlation, stats, warnings, versions."""
-    params = {n: {"value": report.values[n], "ci95": report.ci95[n], "unit": PARAMETERS[n].unit} for n in report.names}
+    params = {n: {"value": report.values[n], "ci95": report.ci95[n], "unit": FIT_PARAMETERS[n].unit} for n in report.names}
     out = {
         "params": params,
         "converged": report.converged,

@@ -67,7 +67,7 @@ class ParameterSpec:
         return self.row.fit_bounds(phi_min)
 
 
-PARAMETERS: dict[str, ParameterSpec] = {
+FIT_PARAMETERS: dict[str, ParameterSpec] = {
     name: ParameterSpec(name, leaf, wj.PARAMETERS[leaf])
     for name, leaf in (("ks", "ks"), ("rate", "rate"), ("diffusivity", "diffusivity"), ("shrinkage", "shrinkage"),
                        ("temperature", "temperature"), ("rh", "rh"), ("loss_multiplier", "loss_multiplier"))
@@ -84,8 +84,8 @@ def parse_parameter_names(text: str | list[str] | tuple[str, ...]) -> tuple[str,
     if not names:
         raise WitherInputError("parse_parameter_names needs at least one parameter name")
     for n in names:
-        if n not in PARAMETERS:
-            raise WitherInputError(f"unknown parameter {n!r}; fittable: {', '.join(PARAMETERS)}")
+        if n not in FIT_PARAMETERS:
+            raise WitherInputError(f"unknown parameter {n!r}; fittable: {', '.join(FIT_PARAMETERS)}")
     if len(set(names)) != len(names):
         raise WitherInputError(f"a parameter is named twice in {','.join(names)}")
     return tuple(names)
@@ -117,7 +117,7 @@ class ParameterSpace(eqx.Module):
         """The space of ``names`` starting from ``params`` (or from ``start`` values).
 
         Arguments:
-            names: parameter names (see `PARAMETERS`), or a comma-separated string.
+            names: parameter names (see `FIT_PARAMETERS`), or a comma-separated string.
             params: the `wither_jax.Params` of the run; their values are the start.
             patches: `SkinPatches`, needed when ``loss_multiplier`` is fitted.
             start: optional {name: value} overriding starting values (CLI units;
@@ -135,7 +135,7 @@ class ParameterSpace(eqx.Module):
         sizes, s0, lo, hi = [], [], [], []
         phi_min = float(params.phi_min)
         for n in names:
-            spec = PARAMETERS[n]
+            spec = FIT_PARAMETERS[n]
             if params.mode not in spec.modes:
                 raise WitherInputError(f"{n} has no effect in {params.mode} mode (it acts in {', '.join(spec.modes)} mode)")
             if n == "loss_multiplier":
@@ -187,11 +187,11 @@ class ParameterSpace(eqx.Module):
 
     def is_log(self) -> np.ndarray:
         """(p,) whether each component is in log space."""
-        return np.concatenate([np.full(k, PARAMETERS[n].log) for n, k in zip(self.names, self.sizes)])
+        return np.concatenate([np.full(k, FIT_PARAMETERS[n].log) for n, k in zip(self.names, self.sizes)])
 
     def typical(self) -> np.ndarray:
         """(p,) value change per unit of ``x`` for the linear components (1 for log ones)."""
-        return np.concatenate([np.full(k, PARAMETERS[n].typical) for n, k in zip(self.names, self.sizes)])
+        return np.concatenate([np.full(k, FIT_PARAMETERS[n].typical) for n, k in zip(self.names, self.sizes)])
 
     def values(self, x: Float[ArrayLike, " p"]) -> Float[ArrayLike, " p"]:
         """Parameter values (CLI units) at ``x`` (clipped to the bounds); NumPy in, NumPy out
@@ -221,7 +221,7 @@ class ParameterSpace(eqx.Module):
         """
         v = self.values(x).astype(params.dt.dtype)
         for n, sl in self.slices().items():
-            spec = PARAMETERS[n]
+            spec = FIT_PARAMETERS[n]
             if n == "loss_multiplier":
                 new = params.loss_multiplier * patch_to_faces(self.patches, v[sl])
             else:

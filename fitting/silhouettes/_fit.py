@@ -125,7 +125,7 @@ def fit_silhouettes(
             fitted parameters start from their values (or from ``start``).
         cameras: `Camera`s by name (a dict, or a list).
         observations: `fitting.Observation`s (``time_s``, ``camera``, ``mask``), e.g. from `load_manifest`.
-        fit: parameter names (``"ks,diffusivity"``, ``("loss_multiplier",)``, ...; see `fitting.PARAMETERS`).
+        fit: parameter names (``"ks,diffusivity"``, ``("loss_multiplier",)``, ...; see `fitting.FIT_PARAMETERS`).
         start: optional {name: starting value} (CLI units).
         patches: `SkinPatches` or a patch count for ``loss_multiplier`` (default 32, drawn with ``solver.seed``).
         mass: an optional `fitting.CurveTarget` of scale readings (``mass_kg``) fitted with

@@ -25,4 +25,4 @@ from ._results import (
 )
 from ._run_sweep import SweepReport as SweepReport, choose_chunk as choose_chunk, plan_chunks as plan_chunks, run_sweep as run_sweep
 from ._runner import batch_params as batch_params, default_inner as default_inner, local_mesh as local_mesh, run_batch as run_batch, saved_steps as saved_steps
-from ._sweep import METHODS as METHODS, PARAMETERS as PARAMETERS, Sweep as Sweep, load_sweep as load_sweep, parse_sweep as parse_sweep
+from ._sweep import METHODS as METHODS, SWEPT_PARAMETERS as SWEPT_PARAMETERS, Sweep as Sweep, load_sweep as load_sweep, parse_sweep as parse_sweep

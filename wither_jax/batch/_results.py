@@ -25,12 +25,12 @@ import numpy as np
 
 from .._atomic import atomic_write
 from .._errors import WitherInputError
-from ._sweep import PARAMETERS, SECONDS_PER_DAY
+from ._sweep import SWEPT_PARAMETERS, SECONDS_PER_DAY
 
 OBSERVABLES = ("time_s", "volume_m3", "water_fraction", "water_mass_kg", "mass_kg", "skin_water", "skin_area_m2", "inverted_tets")
 COLUMNS = (
     ("run_id", "fruit")
-    + tuple(PARAMETERS)
+    + tuple(SWEPT_PARAMETERS)
     + ("days", "volume_m3", "volume_ratio", "mass_kg", "mass_loss_percent", "water_fraction", "skin_water",
        "inverted_tets_max", "flag", "chunk")
 )
@@ -109,7 +109,7 @@ def write_chunk(out, chunk_id: int, sweep, run_ids, result: dict, process: int =
     arrays = {k: np.asarray(result[k]) for k in OBSERVABLES + ("nonfinite", "step")}
     arrays["run_id"] = run_ids
     arrays["fruit"] = sweep.fruit[run_ids].astype("U")
-    arrays.update({f"param_{k}": sweep.values[k][run_ids] for k in PARAMETERS})
+    arrays.update({f"param_{k}": sweep.values[k][run_ids] for k in SWEPT_PARAMETERS})
     arrays["process"] = np.array(process)
     path = chunk_path(out, chunk_id)
     atomic_write(path, lambda p: np.savez(p, **arrays))
@@ -132,7 +132,7 @@ def chunk_rows(path) -> list[dict]:
     rows = []
     for i, rid in enumerate(d["run_id"]):
         row = {"run_id": int(rid), "fruit": str(d["fruit"][i])}
-        row.update({k: float(d[f"param_{k}"][i]) for k in PARAMETERS})
+        row.update({k: float(d[f"param_{k}"][i]) for k in SWEPT_PARAMETERS})
         row.update(days=float(d["time_s"][i, -1]) / SECONDS_PER_DAY, volume_m3=float(v[i, -1]),
                    volume_ratio=float(v[i, -1] / v[i, 0]), mass_kg=float(m[i, -1]),
                    mass_loss_percent=float(100 * (1 - m[i, -1] / m[i, 0])), water_fraction=float(wf[i, -1]),

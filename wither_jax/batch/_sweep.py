@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from .._bounds import MAX_STEPS, steps_to_reach
+from .._params import SECONDS_PER_DAY
 from .._errors import WitherInputError
 from .._toml_files import read_toml
 from .._fruits import Fruit, load_fruit
@@ -42,7 +43,7 @@ from .._params import CONTRACTIONS, MODES
 METHODS = ("grid", "random", "lhs")
 #: Swept parameters, in the order of the grid axes: sweep key -> its row of `wither_jax.PARAMETERS`
 #: (defaults and bounds; a sweep's ``loss_multiplier`` is one value over the whole skin).
-PARAMETERS = {
+SWEPT_PARAMETERS = {
     name: TABLE[row]
     for name, row in (("ks", "ks"), ("rate", "rate"), ("diffusivity", "diffusivity"), ("shrinkage", "shrinkage"),
                       ("temperature", "temperature"), ("rh", "rh"), ("loss_multiplier", "loss_multiplier"))
@@ -52,7 +53,6 @@ _TOP_KEYS = {
     "days", "steps", "dt", "save_every", "dtype", "vpl", "phi_min", "chunk", "memory_gb", "parameters",
 }
 _RANGE_KEYS = {"min", "max", "num", "log"}
-SECONDS_PER_DAY = 86400.0
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -121,7 +121,7 @@ def _number(where: str, v, *, integer: bool = False, positive: bool = False) -> 
 def _check_bounds(name: str, values: np.ndarray, phi_min: float) -> None:
     """The table's bounds (checked at the extremes; the values are finite numbers by now)."""
     for v in (values.min(), values.max()):
-        why = PARAMETERS[name].problem(v, phi_min)
+        why = SWEPT_PARAMETERS[name].problem(v, phi_min)
         if why is not None:
             raise WitherInputError(f"parameters.{name} {why}")
 
@@ -183,7 +183,7 @@ def _unit_samples(method: str, n: int, dims: int, rng: np.random.Generator) -> n
 
 def _expand(method: str, axes: dict, samples: int | None, seed: int) -> dict[str, np.ndarray]:
     """Parameter name -> values for one fruit's runs."""
-    names = [n for n in PARAMETERS if n in axes]
+    names = [n for n in SWEPT_PARAMETERS if n in axes]
     if method == "grid":
         points = [axes[n][1] if axes[n][0] != "range" else _range_points(*axes[n][1]) for n in names]
         grid = list(itertools.product(*points)) if names else [()]
@@ -293,14 +293,14 @@ def parse_sweep(table: dict, base_dir: str | Path = ".") -> Sweep:
     params = table.get("parameters", {})
     if not isinstance(params, dict):
         raise WitherInputError("[parameters] must be a table")
-    unknown = set(params) - set(PARAMETERS)
+    unknown = set(params) - set(SWEPT_PARAMETERS)
     if unknown:
-        raise WitherInputError(f"[parameters] has unknown keys {sorted(unknown)}; known: {', '.join(PARAMETERS)}")
+        raise WitherInputError(f"[parameters] has unknown keys {sorted(unknown)}; known: {', '.join(SWEPT_PARAMETERS)}")
     if mode == "physical" and "rate" in params:
         raise WitherInputError("parameters.rate is the loss rate of the constant/random modes; physical mode uses ks")
     if mode != "physical" and "ks" in params:
         raise WitherInputError(f"parameters.ks only acts in physical mode; {mode} mode uses rate")
-    axes = {n: _axis(n, params[n], method) for n in PARAMETERS if n in params}
+    axes = {n: _axis(n, params[n], method) for n in SWEPT_PARAMETERS if n in params}
     # The count before the values are drawn (a 1e12-point grid must not be built to be refused).
     planned = samples if method != "grid" else math.prod(len(a[1]) if a[0] != "range" else a[1][2] for a in axes.values())
     if planned * len(names) > 10_000_000:
@@ -311,31 +311,31 @@ def parse_sweep(table: dict, base_dir: str | Path = ".") -> Sweep:
     if n_runs > 10_000_000:
         raise WitherInputError(f"sweep has {n_runs} runs; split it into sweeps of at most 10 million")
     values = {}
-    for n in PARAMETERS:
+    for n in SWEPT_PARAMETERS:
         if n in per_fruit:
             values[n] = np.tile(per_fruit[n], len(names))
         else:
-            default = PARAMETERS[n].default_for()  # None: the fruit's (ks, shrinkage)
+            default = SWEPT_PARAMETERS[n].default_for()  # None: the fruit's (ks, shrinkage)
             values[n] = np.full(n_runs, np.nan if default is None else default)
     fruit = np.repeat(np.array(names), r)
     for name, fruit_obj in fruits.items():
         sel = fruit == name
         for n in ("ks", "shrinkage"):
             if np.isnan(values[n][sel]).any():
-                values[n][sel] = PARAMETERS[n].default_for(fruit_obj, mode)
-    for n in PARAMETERS:
+                values[n][sel] = SWEPT_PARAMETERS[n].default_for(fruit_obj, mode)
+    for n in SWEPT_PARAMETERS:
         _check_bounds(n, values[n], phi_min)
     if mode != "physical":
         worst = float(np.max(values["rate"] * values["loss_multiplier"])) * dt
         if worst >= 1.0:
             raise WitherInputError(f"rate*loss_multiplier*dt reaches {worst:g}; it must stay below 1 (use a smaller dt)")
-    swept = tuple(n for n in PARAMETERS if np.unique(values[n]).size > 1)
+    swept = tuple(n for n in SWEPT_PARAMETERS if np.unique(values[n]).size > 1)
     settings = dict(method=method, mode=mode, contraction=contraction, n_steps=n_steps, save_every=save_every, dt=dt,
                     vpl=vpl, phi_min=phi_min, dtype=dtype, seed=seed, mesh=mesh, scale=scale, fruits_file=fruits_file)
     digest = hashlib.sha256(json.dumps(settings, sort_keys=True).encode())
     digest.update(json.dumps({n: f.__dict__ for n, f in fruits.items()}, sort_keys=True).encode())
     digest.update(fruit.astype("U").tobytes())
-    for n in PARAMETERS:
+    for n in SWEPT_PARAMETERS:
         digest.update(values[n].tobytes())
     return Sweep(fruits=fruits, fruit=fruit, values=values, swept=swept, chunk=chunk, memory_gb=memory_gb,
                  digest=digest.hexdigest()[:16], **settings)

@@ -90,7 +90,7 @@ def _radial_projection(vertices, faces, level):
     return centre + dirs * t_hit[:, None], np.asarray(ico.faces, np.int64)
 
 
-def refine_surface(vertices: np.ndarray, faces: np.ndarray, settings: ShellSettings, log=None):
+def refine_skin_mesh(vertices: np.ndarray, faces: np.ndarray, settings: ShellSettings, log=None):
     """The skin mesh: near-equilateral triangles of the target edge length on the surface.
 
     A star-shaped surface (every ray from its centroid crosses it once) gets an
@@ -218,7 +218,7 @@ def relax_run(rest_nodes, tets, node_rows, surface_vertices, surface_faces, sett
     if not settings.thickness_m < 0.05 * extent:
         raise WitherInputError(f"skin thickness {settings.thickness_m:g} m is {100 * settings.thickness_m / extent:.3g} % of the "
                                f"fruit's size ({extent:g} m); a skin must be thinner than 5 % of it")
-    verts, faces, edge, note, capped = refine_surface(np.asarray(surface_vertices), np.asarray(surface_faces), settings)
+    verts, faces, edge, note, capped = refine_skin_mesh(np.asarray(surface_vertices), np.asarray(surface_faces), settings)
     if log is not None:
         log(note)
     elif capped:
