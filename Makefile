@@ -48,7 +48,7 @@ demo: $(STAMP)
 	@if [ -d $(OUT)/apple_render ]; then echo "  renders: $(OUT)/apple_render/  (before/after images, time-lapse GIF, cut-away)"; fi
 
 # make test: everything but the long validations (two workers, each module's fixtures built once;
-# 7 min 37 s and 7 min 56 s with the install on 2 cores, two fresh clones on 2026-12-23 (goal <= 10 min));
+# 8 min 45 s with the install on 2 cores beside another job, a fresh clone on 2026-12-24 (goal <= 10 min));
 # make validate: the long validations (slow-marked, ~10-15 min with two workers: docs/validation.md);
 # make check: the quick unit tests, for development (<= 2 min).
 test: $(STAMP)
