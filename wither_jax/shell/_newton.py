@@ -1,19 +1,22 @@
-"""Projected Newton for the skin shell: element Hessians in JAX, one sparse Cholesky per iteration.
+"""Newton's method for the skin shell: element Hessians in JAX, one sparse Cholesky per iteration.
 
 Each element's Hessian is `jax.hessian` of the element energies of `_energy`
-(the same functions `shell_energy` sums), projected to positive semi-definite
-per element (clamped eigenvalues: Teran, Sifakis, Irving & Fedkiw, SCA 2005),
-and summed into a CSR matrix whose pattern is built once per mesh
-(`HessianPattern`). The direction solves that matrix by CHOLMOD's Cholesky
-(through cholespy); a backtracking line search on the energy (bounded by
-continuous collision detection when the skin has `contact`) takes the step.
+(the same functions `shell_energy` sums), summed into a CSR matrix whose
+pattern is built once per mesh (`HessianPattern`); the volume term's dense
+rank-one part is applied by Sherman–Morrison. The direction solves that
+matrix by CHOLMOD's supernodal Cholesky (through CVXOPT, its symbolic analysis
+reused, `CholeskyFactor`); where the Hessian is indefinite, a Levenberg–Marquardt
+shift H + μ K̄ I with the smallest μ that factorises. A backtracking line search
+on the energy (bounded by continuous collision detection when the skin has
+`contact`) takes the step.
 
-A row is converged only when both hold: the largest vertex force is below
-``force_tol`` of the flesh's push-back on a one-``h`` dent, and the state is
-stable: the lowest eigenvalue of the true (unprojected) Hessian, found by
-LOBPCG preconditioned with the projected factor, is not negative. A state that
-balances its forces on a saddle (the flat skin past onset) is pushed along
-that eigenvector and relaxed again.
+A relaxation is converged only when both hold: the largest vertex force is
+below ``force_tol`` of the flesh's push-back on a one-``h`` dent, and the state
+is stable: the lowest eigenvalue of the exact Hessian, found by shift-invert
+Lanczos on its factor, is not below ``-stability_tol`` K̄. A force balance on a
+saddle (the flat skin past onset) is pushed along that eigenvector and relaxed
+again. (Per-element PSD projection, as in Teran et al. 2005, was measured and
+not kept: benchmarks/RESULTS.md, "Skin shell: Newton against L-BFGS".)
 """
 
 from __future__ import annotations
