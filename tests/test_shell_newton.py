@@ -97,9 +97,12 @@ def test_a_folded_skin_with_contact_never_intersects_itself():
     contact = default_contact(v, f, mat)
     pattern, factor = HessianPattern(rest, len(v)), CholeskyFactor()
     d = np.random.default_rng(0).normal(size=v.shape) * 1e-2 * h
+    x = v + d
     for eps in np.linspace(0.05, 0.45, 9):
         fo = make_foundation(rest, v * (1 - eps), material=mat, bulk_modulus=10.0)
-        d, info = newton_relax(rest, fo, mat, d, jnp.ones(len(f)), pattern, contact=contact, factor=factor)
+        # The skin moves from where it was to its new anchors only as far as no crossing allows.
+        d, info = newton_relax(rest, fo, mat, d, jnp.ones(len(f)), pattern, contact=contact, factor=factor,
+                               start_positions=x)
         x = np.asarray(fo.anchors) + d
         assert ms.self_intersections(x, f) == 0 and not contact.intersects(x)
     assert info.converged and info.contact_pairs > 0  # folds touch, and do not cross

@@ -254,7 +254,8 @@ def eigenvalue_near(a, factor, sigma: float):
 
 
 def newton_relax(rest: ShellRest, foundation: Foundation, material: ShellMaterial, d0, rest_scale, pattern: HessianPattern,
-                 solver: NewtonSolver = NewtonSolver(), contact=None, factor: CholeskyFactor | None = None):
+                 solver: NewtonSolver = NewtonSolver(), contact=None, factor: CholeskyFactor | None = None,
+                 start_positions=None):
     """Minimise the shell energy over the skin's displacement by Newton's method.
 
     Each iteration factorises the Hessian H (its sparse part; the volume term's
@@ -277,6 +278,10 @@ def newton_relax(rest: ShellRest, foundation: Foundation, material: ShellMateria
         solver: `NewtonSolver` settings.
         contact: a `SkinContact` (barrier and collision-free steps), or None.
         factor: a `CholeskyFactor` to reuse (its symbolic analysis) across rows.
+        start_positions: (V, 3) where the skin was before this relaxation's anchors
+            moved (with ``contact``): the skin then moves from there to ``anchors + d0``
+            only as far as continuous collision detection allows, so a change of the
+            flesh under it cannot carry it through itself.
 
     Returns:
         ``(d (V, 3) NumPy, NewtonInfo)``.
@@ -291,6 +296,11 @@ def newton_relax(rest: ShellRest, foundation: Foundation, material: ShellMateria
     d = np.asarray(d0, np.float64)
     v = d.shape[0]
     anchors = np.asarray(foundation.anchors)
+    if contact is not None and start_positions is not None:
+        x0 = np.asarray(start_positions, np.float64)
+        free = contact.max_step(x0, anchors + d)
+        if free < 1.0:
+            d = x0 + 0.9 * free * (anchors + d - x0) - anchors
     eye = sp.identity(3 * v, format="csr")
     u = np.asarray(foundation.volume_weights, np.float64).reshape(-1)
     c_volume = float(foundation.volume_stiffness)  # the volume term's Hessian c u uᵀ (dense: not in the pattern)

@@ -243,6 +243,7 @@ def relax_run(rest_nodes, tets, node_rows, surface_vertices, surface_faces, sett
     if contact is not None and contact.intersects(verts + d):
         raise WitherInputError("the refined skin intersects itself at rest; refine the surface or coarsen --skin-edge")
     rows_out, positions, anchors_out = [], [], []
+    x_prev = verts + d  # where the skin is: each relaxation starts from here (collision-free moves, with contact)
     prev_nodes = np.asarray(node_rows[0], np.float64)
     n_rows = len(node_rows)
     phi = (np.ones((n_rows, len(tets))) if phi_rows is None else np.asarray(phi_rows, np.float64))
@@ -263,9 +264,9 @@ def relax_run(rest_nodes, tets, node_rows, surface_vertices, surface_faces, sett
         onset_here = float(np.min(_onset(local, modulus)))
         n_sub = max(1, math.ceil(abs(mismatch - prev_mismatch) / (settings.substep * onset_here)))
         t0 = time.perf_counter()
-        d_start, steps, escapes = d, 0, 0
+        d_start, x_start, steps, escapes = d, x_prev, 0, 0
         for attempt in range(3):  # a row that fails is relaxed again from its start in 3x the sub-steps
-            d = d_start
+            d, x_before = d_start, x_start
             for s in range(1, n_sub + 1):
                 w = s / n_sub
                 anchors = emb.deform(tets, (1 - w) * prev_nodes + w * nodes)
@@ -275,7 +276,7 @@ def relax_run(rest_nodes, tets, node_rows, surface_vertices, surface_faces, sett
                                              flesh_modulus=jnp.asarray(sub_modulus, dtype), bulk_modulus=settings.bulk_modulus_pa)
                 if settings.solver == "newton":
                     d, info = newton_relax(rest, foundation, material, d, jnp.asarray(scale, dtype), pattern, newton,
-                                           contact=contact, factor=factor)
+                                           contact=contact, factor=factor, start_positions=x_before)
                     steps += info.iterations
                     escapes += info.escapes
                     lowest = info.lowest_eigenvalue
@@ -287,6 +288,7 @@ def relax_run(rest_nodes, tets, node_rows, surface_vertices, surface_faces, sett
                     steps, lowest = steps + n, float("nan")
                     residual, energy, energy_start = float(li.force_residual), float(li.energy), float(li.energy_start)
                     ok = bool(li.converged) and residual < 1e-3
+                x_before = np.asarray(foundation.anchors) + d
                 if not ok:
                     break
             converged = ok  # the row's state is its last substep's (earlier ones are the path to it)
@@ -297,6 +299,7 @@ def relax_run(rest_nodes, tets, node_rows, surface_vertices, surface_faces, sett
         bounded = bool(np.all(np.isfinite(d)) and np.max(np.linalg.norm(d, axis=1)) < 0.25 * extent)
         converged = converged and bounded
         x = anchors + d
+        x_prev = x
         positions.append(x)
         anchors_out.append(anchors)
         k_v = _wavenumber(local, modulus)
