@@ -81,10 +81,6 @@ def shell_settings(args, fruit):
     from wither_jax.shell import ShellSettings
 
     given = _skin_flag_values(args)
-    for name, value in given.items():
-        why = SKIN_PARAMETERS[name].problem(value)
-        if why is not None:
-            raise WitherInputError(f"{SKIN_PARAMETERS[name].flag} {why}")
     if args.skin_edge is not None and not (math.isfinite(args.skin_edge) and 0 < args.skin_edge <= 0.05):
         raise WitherInputError(f"--skin-edge must be a length in (0, 0.05] m, got {args.skin_edge}")
     required = ("thickness_m", "skin_modulus_pa", "skin_poisson", "flesh_modulus_pa", "flesh_poisson", "skin_shrinkage")
@@ -96,8 +92,12 @@ def shell_settings(args, fruit):
         raise WitherInputError("--skin-contact on needs --skin-solver newton (give --skin-contact off with lbfgs)")
     if not (1 <= args.skin_max_faces <= 400_000):
         raise WitherInputError(f"--skin-max-faces must lie in 1..400000, got {args.skin_max_faces}")
-    return ShellSettings.from_fruit(fruit, **given, edge_m=args.skin_edge, seed=args.skin_seed, max_faces=args.skin_max_faces,
-                                    solver=args.skin_solver, contact=args.skin_contact == "on")
+    try:  # the table's bounds, checked by ShellSettings, said about the flags
+        return ShellSettings.from_fruit(fruit, **given, edge_m=args.skin_edge, seed=args.skin_seed,
+                                        max_faces=args.skin_max_faces, solver=args.skin_solver,
+                                        contact=args.skin_contact == "on")
+    except ParameterError as e:
+        raise WitherInputError(f"{SKIN_PARAMETERS[e.subject[0]].flag} {e.detail}") from None
 
 def shell_surface(args, model):
     """The skin surface the shell is refined from: the run's OBJ if it matches the mesh, else the tet boundary."""

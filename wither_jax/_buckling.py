@@ -36,8 +36,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from jaxtyping import ArrayLike
 
-def plane_strain_modulus(modulus: float, poisson: float) -> float:
+
+def plane_strain_modulus(modulus: float | ArrayLike, poisson: float) -> float | ArrayLike:
     """Ē = E / (1 - ν²), Pa."""
     return modulus / (1.0 - poisson * poisson)
 
@@ -49,13 +51,13 @@ class BucklingTheory:
     Attributes:
         thickness_m: h.
         skin_modulus_pa, skin_poisson: E_s, ν_s.
-        flesh_modulus_pa, flesh_poisson: E_f, ν_f.
+        flesh_modulus_pa, flesh_poisson: E_f (a number, or an array: the predictions then per element), ν_f.
     """
 
     thickness_m: float
     skin_modulus_pa: float
     skin_poisson: float
-    flesh_modulus_pa: float
+    flesh_modulus_pa: float | ArrayLike  # an array gives every prediction per element (per skin vertex)
     flesh_poisson: float
 
     @property
@@ -64,7 +66,7 @@ class BucklingTheory:
         return plane_strain_modulus(self.skin_modulus_pa, self.skin_poisson)
 
     @property
-    def flesh_bar(self) -> float:
+    def flesh_bar(self) -> float | ArrayLike:
         """Ē_f, Pa."""
         return plane_strain_modulus(self.flesh_modulus_pa, self.flesh_poisson)
 
@@ -74,17 +76,17 @@ class BucklingTheory:
         return self.skin_bar * self.thickness_m**3 / 12.0
 
     @property
-    def wavenumber(self) -> float:
+    def wavenumber(self) -> float | ArrayLike:
         """k₀ = (Ē_f / (4 B))^(1/3), 1/m."""
         return (self.flesh_bar / (4.0 * self.bending_stiffness)) ** (1.0 / 3.0)
 
     @property
-    def wavelength_m(self) -> float:
+    def wavelength_m(self) -> float | ArrayLike:
         """λ = 2π h (Ē_s / (3 Ē_f))^(1/3), m."""
         return 2.0 * math.pi * self.thickness_m * (self.skin_bar / (3.0 * self.flesh_bar)) ** (1.0 / 3.0)
 
     @property
-    def onset_strain(self) -> float:
+    def onset_strain(self) -> float | ArrayLike:
         """ε_c = ¼ (3 Ē_f / Ē_s)^(2/3)."""
         return 0.25 * (3.0 * self.flesh_bar / self.skin_bar) ** (2.0 / 3.0)
 
@@ -93,12 +95,12 @@ class BucklingTheory:
         return self.thickness_m * math.sqrt(max(strain / self.onset_strain - 1.0, 0.0))
 
     @property
-    def winkler_stiffness(self) -> float:
+    def winkler_stiffness(self) -> float | ArrayLike:
         """K = B k₀⁴ = Ē_f k₀ / 4, Pa/m (springs per unit area)."""
         return self.bending_stiffness * self.wavenumber**4
 
     @property
-    def pasternak_shear(self) -> float:
+    def pasternak_shear(self) -> float | ArrayLike:
         """G = B k₀² = Ē_f / (4 k₀), N/m (shear layer per unit width)."""
         return self.bending_stiffness * self.wavenumber**2
 

@@ -31,6 +31,8 @@ those functions' own (`jax.hessian`), not a second copy of the physics.
 
 from __future__ import annotations
 
+import dataclasses
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -125,11 +127,9 @@ def bed_stiffness(material: "ShellMaterial", flesh_modulus=None):
     Differentiable in ``flesh_modulus``.
     """
     th = material.theory
-    if flesh_modulus is None:
-        return jnp.asarray(th.winkler_stiffness), jnp.asarray(th.pasternak_shear)
-    e_bar = jnp.asarray(flesh_modulus) / (1.0 - material.flesh_poisson**2)
-    k = (e_bar / (4.0 * th.bending_stiffness)) ** (1.0 / 3.0)
-    return 0.25 * e_bar * k, 0.25 * e_bar / k
+    if flesh_modulus is not None:  # the same formulas, over an array of moduli
+        th = dataclasses.replace(th, flesh_modulus_pa=jnp.asarray(flesh_modulus))
+    return jnp.asarray(th.winkler_stiffness), jnp.asarray(th.pasternak_shear)
 
 
 def make_foundation(rest: ShellRest, anchors, periods=None, *, material: "ShellMaterial", flesh_modulus=None,

@@ -30,6 +30,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import scipy.sparse as sp
+from scipy.sparse.linalg import ArpackNoConvergence
 
 from .._errors import WitherInputError
 from ._energy import (Foundation, ShellMaterial, ShellRest, dihedral_angle, face_corners, hinge_corners, hinge_element,
@@ -166,6 +167,11 @@ def _derivatives(rest: ShellRest, foundation: Foundation, material: ShellMateria
 @jax.jit
 def _energy(rest, foundation, material, d, rest_scale):
     return shell_energy(rest, foundation, material, d, rest_scale)
+
+
+@jax.jit
+def _energy_gradient(rest, foundation, material, d, rest_scale):
+    return jax.grad(shell_energy, argnums=3)(rest, foundation, material, d, rest_scale)
 
 
 class NotPositiveDefinite(Exception):
@@ -328,6 +334,10 @@ def newton_relax(rest: ShellRest, foundation: Foundation, material: ShellMateria
             a = (a + contact.hessian(x)).tocsr()
         return e, g, a
 
+    def gradient(dd):
+        g = np.asarray(_energy_gradient(rest, foundation, material, jnp.asarray(dd), rest_scale), np.float64).reshape(-1)
+        return g if contact is None else g + contact.gradient(anchors + dd)
+
     def residual(g):
         return float(relative_force(jnp.asarray(g.reshape(v, 3)), foundation, material))
 
@@ -376,9 +386,13 @@ def newton_relax(rest: ShellRest, foundation: Foundation, material: ShellMateria
             break
         if res < solver.force_tol:  # a force balance: is it stable? (the exact Hessian, bending included)
             e, g, a = derivs(d, exact=True)
-            mu = factor_shifted(a, 0.0)
-            inverse = RankOneUpdate(factor, u, c_volume)
-            lam, vec = eigenvalue_near(full_operator(a), inverse, -mu * unit)
+            try:
+                mu = factor_shifted(a, 0.0)
+                inverse = RankOneUpdate(factor, u, c_volume)
+                lam, vec = eigenvalue_near(full_operator(a), inverse, -mu * unit)
+            except (NotPositiveDefinite, ArpackNoConvergence):
+                stable = None  # stability unknown: not converged
+                break
             lowest = lam / unit
             stable = bool(lowest >= -solver.stability_tol)
             if stable or escapes >= solver.max_escapes:
@@ -394,7 +408,10 @@ def newton_relax(rest: ShellRest, foundation: Foundation, material: ShellMateria
             continue
         if iterations >= solver.max_iterations:
             break
-        mu = factor_shifted(a, mu / 8.0)
+        try:
+            mu = factor_shifted(a, mu / 8.0)
+        except NotPositiveDefinite:  # no shift up to 1e12 K̄ factorises: give up, unconverged
+            break
         inverse = RankOneUpdate(factor, u, c_volume)
         iterations += 1
         p = -inverse.solve(g).reshape(v, 3)
@@ -404,7 +421,7 @@ def newton_relax(rest: ShellRest, foundation: Foundation, material: ShellMateria
             break  # no descent at machine precision: the residual decides convergence below
         d = step[0]
     e_end = total(d)
-    res_end = residual(derivs(d)[1]) if finite else float("inf")
+    res_end = residual(gradient(d)) if finite else float("inf")
     finite = finite and bool(np.all(np.isfinite(d)))
     converged = bool(finite and res_end < solver.force_tol and stable is True)
     info = NewtonInfo(iterations=iterations, energy=e_end, energy_start=e_start, force_residual=res_end,

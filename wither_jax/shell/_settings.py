@@ -9,6 +9,7 @@ import numpy as np
 
 from .._buckling import BucklingTheory
 from .._errors import WitherInputError
+from .._parameter_table import SKIN_PARAMETERS
 from ._energy import ShellMaterial
 
 # The refined skin's triangle budget: 4 bytes x ~300 floats per face of solver state and
@@ -59,16 +60,10 @@ class ShellSettings:
     contact: bool = True
 
     def __post_init__(self):
-        for name in ("thickness_m", "skin_modulus_pa", "flesh_modulus_pa"):
+        for name, row in SKIN_PARAMETERS.items():  # the bounds of the one table (the flags' too)
             v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise WitherInputError(f"{name.replace('_', ' ')} must be a positive number, got {v!r}")
-        for name in ("skin_poisson", "flesh_poisson"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and -1.0 < v < 0.5):
-                raise WitherInputError(f"{name.replace('_', ' ')} must lie in (-1, 0.5), got {v!r}")
-        if not (0.0 <= self.skin_shrinkage <= 1.0):
-            raise WitherInputError(f"skin shrinkage must lie in [0, 1], got {self.skin_shrinkage!r}")
+            if v is not None:
+                row.check(v)
         if self.edge_m is not None and not (math.isfinite(self.edge_m) and self.edge_m > 0):
             raise WitherInputError(f"skin edge must be a positive length, got {self.edge_m!r}")
         if not (1 <= self.max_faces <= MAX_FACES):
@@ -79,9 +74,6 @@ class ShellSettings:
         if any(v is not None for v in turgor):
             if any(v is None for v in turgor):
                 raise WitherInputError("the turgor model needs all of turgor_pa, cell_bulk_modulus_pa and wall_modulus_pa")
-            for name, v in zip(("turgor_pa", "cell_bulk_modulus_pa", "wall_modulus_pa"), turgor):
-                if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                    raise WitherInputError(f"{name} must be a positive number, got {v!r}")
             if not self.turgor_pa < self.cell_bulk_modulus_pa:
                 raise WitherInputError(f"turgor_pa ({self.turgor_pa:g}) must be below cell_bulk_modulus_pa "
                                        f"({self.cell_bulk_modulus_pa:g}): turgor must fall to zero before the water does")

@@ -10,6 +10,7 @@ mismatch jumps by more than a fraction of the onset strain.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 import warnings
@@ -19,7 +20,6 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._errors import WitherInputError
-from .._buckling import BucklingTheory
 from ._contact import default_contact
 from ._energy import ShellRest, make_foundation
 from ._mesh import ShellMesh
@@ -260,8 +260,8 @@ def relax_run(rest_nodes, tets, node_rows, surface_vertices, surface_faces, sett
         nodes = np.asarray(node_rows[r], np.float64)
         _, mismatch = _row_geometry(rest_area, emb.deform(tets, nodes), faces, settings.skin_shrinkage)
         modulus = settings.flesh_modulus_at(phi[r][emb.tet])
-        local = BucklingTheory(settings.thickness_m, settings.skin_modulus_pa, settings.skin_poisson, 1.0, settings.flesh_poisson)
-        onset_here = float(np.min(_onset(local, modulus)))
+        local = dataclasses.replace(settings.material.theory, flesh_modulus_pa=modulus)  # per vertex (arrays)
+        onset_here = float(np.min(local.onset_strain))
         n_sub = max(1, math.ceil(abs(mismatch - prev_mismatch) / (settings.substep * onset_here)))
         t0 = time.perf_counter()
         d_start, x_start, steps, escapes = d, x_prev, 0, 0
@@ -302,13 +302,12 @@ def relax_run(rest_nodes, tets, node_rows, surface_vertices, surface_faces, sett
         x_prev = x
         positions.append(x)
         anchors_out.append(anchors)
-        k_v = _wavenumber(local, modulus)
-        predicted_lambda = 2.0 * np.pi / k_v
+        k_v = local.wavenumber
         row = {"row": r, "mismatch_strain": mismatch,
                "mass_loss_percent": None if mass_loss_percent is None else float(mass_loss_percent[r]),
                "flesh_modulus_pa": _spread(modulus, vertex_area),
-               "predicted_wavelength_m": _spread(predicted_lambda, vertex_area),
-               "predicted_onset_strain": _spread(_onset(local, modulus), vertex_area),
+               "predicted_wavelength_m": _spread(local.wavelength_m, vertex_area),
+               "predicted_onset_strain": _spread(local.onset_strain, vertex_area),
                "substeps": n_sub, "iterations": steps, "escapes": escapes,
                "force_residual": residual, "lowest_eigenvalue": lowest, "converged": bool(converged),
                "energy_j": energy, "energy_start_j": energy_start, "seconds": time.perf_counter() - t0}
@@ -360,18 +359,6 @@ def relax_run(rest_nodes, tets, node_rows, surface_vertices, surface_faces, sett
         "settings": asdict(settings),
     }
     return ShellRun(verts, faces, np.stack(positions), np.stack(anchors_out), rows_out, summary)
-
-
-def _wavenumber(unit_theory, modulus):
-    """k₀ per vertex of the skin of ``unit_theory`` on flesh of Young's modulus ``modulus`` (V,), 1/m."""
-    e_bar = np.asarray(modulus) / (1.0 - unit_theory.flesh_poisson**2)
-    return (e_bar / (4.0 * unit_theory.bending_stiffness)) ** (1.0 / 3.0)
-
-
-def _onset(unit_theory, modulus):
-    """ε_c per vertex: ¼ (3 Ē_f / Ē_s)^(2/3)."""
-    e_bar = np.asarray(modulus) / (1.0 - unit_theory.flesh_poisson**2)
-    return 0.25 * (3.0 * e_bar / unit_theory.skin_bar) ** (2.0 / 3.0)
 
 
 def measure_pattern(x, anchors, faces, wavenumber) -> dict:
