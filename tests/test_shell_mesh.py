@@ -74,8 +74,9 @@ def test_an_edge_needing_too_many_triangles_is_refused_before_compute():
 
 
 @pytest.mark.parametrize("key, value, message", [
-    ("thickness_m", 0.0, "positive"), ("skin_modulus_pa", -1.0, "positive"), ("skin_poisson", 0.5, "(-1, 0.5)"),
-    ("flesh_poisson", -1.0, "(-1, 0.5)"), ("skin_shrinkage", 1.2, "[0, 1]"),
+    ("thickness_m", 0.0, "thickness_m must be positive"), ("skin_modulus_pa", -1.0, "skin_modulus_pa must be positive"),
+    ("skin_poisson", 0.5, "skin_poisson must be < 0.5"), ("flesh_poisson", -1.0, "flesh_poisson must be > -1"),
+    ("skin_shrinkage", 1.2, "skin_shrinkage must be <= 1"), ("thickness_m", 1e3, "thickness_m must be <= 0.01"),
 ])
 def test_bad_settings_are_refused(key, value, message):
     with pytest.raises(WitherInputError, match=message.replace("(", r"\(").replace(")", r"\)").replace("[", r"\[").replace("]", r"\]")):
