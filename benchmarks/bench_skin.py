@@ -10,7 +10,7 @@ every row to its force tolerance and stability check; L-BFGS
 from the same start. Per row: seconds, iterations, converged, the force
 residual, the lowest Hessian eigenvalue (Newton), and the energy, wavelength
 and amplitude of both, compared. Also the factorisation's memory (CHOLMOD's
-factor, nnz × 8 bytes).
+factor L: its non-zeros × 12 bytes, a value and a row index each).
 
     .venv/bin/python benchmarks/bench_skin.py [--quick] [--sizes 32,50,100] [--rows 5] [--no-lbfgs]
 """
@@ -89,7 +89,8 @@ def bench_size(frequency: int, rows: int, increment: float, lbfgs: bool, cap: in
             row["lbfgs_lambda"], row["lbfgs_amp"] = _pattern(np.asarray(d_l), np.asarray(fo.anchors), f, k0)
         out.append(row)
         eps *= 1.0 + increment
-    return {"faces": len(f), "vertices": len(v), "setup_s": setup_s, "nnz": pattern.nnz, "rows": out}
+    return {"faces": len(f), "vertices": len(v), "setup_s": setup_s, "nnz": pattern.nnz, "factor_nnz": factor.nonzeros(),
+            "rows": out}
 
 
 def main():
@@ -120,7 +121,8 @@ def main():
                 line += " | | | | | |"
             print(line, flush=True)
         print(f"# {r['faces']} triangles: pattern {r['setup_s']:.2f} s, Hessian nnz {r['nnz']} "
-              f"({8 * r['nnz'] / 2**20:.0f} MiB), Newton rows 1+: median {np.median([x['newton_s'] for x in r['rows'][1:]]):.2f} s, "
+              f"({8 * r['nnz'] / 2**20:.0f} MiB), Cholesky factor nnz {r['factor_nnz']} ({12 * r['factor_nnz'] / 2**20:.0f} MiB "
+              f"with row indices), Newton rows 1+: median {np.median([x['newton_s'] for x in r['rows'][1:]]):.2f} s, "
               f"{np.median([x['newton_it'] for x in r['rows'][1:]]):.0f} iterations", flush=True)
 
 

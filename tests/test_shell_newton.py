@@ -6,13 +6,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+import scipy.sparse as sp
 
 from wither_jax.shell import _measure as ms
 from wither_jax.shell._contact import SkinContact
 from wither_jax.shell._energy import ShellMaterial, ShellRest, make_foundation, shell_energy
 from wither_jax.shell._flat import flat_strip
 from wither_jax.shell._mesh import ShellMesh, geodesic_sphere
-from wither_jax.shell._newton import CholeskyFactor, HessianPattern, NewtonSolver, _derivatives, newton_relax
+from wither_jax.shell._newton import (CholeskyFactor, HessianPattern, NewtonSolver, NotPositiveDefinite, _derivatives,
+                                      nested_dissection, newton_relax)
 from wither_jax.shell._relax import relax
 
 FILM = ShellMaterial(1e-4, 10e6, 0.3, 10e3, 0.45)
@@ -32,6 +34,32 @@ def test_assembled_hessian_is_the_energys_own():
     g_ref = np.asarray(jax.grad(lambda x: shell_energy(rest, fo, mat, x, scale))(d)).reshape(-1)
     assert np.allclose(np.asarray(g).reshape(-1), g_ref, rtol=1e-12, atol=1e-12 * np.abs(g_ref).max())
     assert np.abs(pattern.matrix(data).toarray() - dense).max() <= 1e-10 * np.abs(dense).max()
+
+
+def test_the_nested_dissection_factor_solves_as_the_dense_matrix_does():
+    """METIS's block ordering is a permutation that keeps each vertex's x, y, z together, and the
+    factor under it solves the shell's (shifted) Hessian as a dense solve does; an indefinite one is refused."""
+    v, f = geodesic_sphere(6)
+    mat = ShellMaterial(0.02, 2e3, 0.3, 1.0, 0.45)
+    rest = ShellRest.build(ShellMesh.closed(f, len(v)), v)
+    fo = make_foundation(rest, v * 0.9, material=mat)
+    d = jnp.asarray(np.random.default_rng(1).normal(size=v.shape) * 0.01)
+    pattern = HessianPattern(rest, len(v))
+    a = pattern.matrix(_derivatives(rest, fo, mat, d, jnp.ones(len(f)), pattern.slot, nnz=pattern.nnz)[2])
+    p = nested_dissection(a, 3)
+    assert np.array_equal(np.sort(p), np.arange(a.shape[0]))
+    assert np.array_equal(p.reshape(-1, 3) % 3, np.tile(np.arange(3), (len(v), 1)))
+    dense = a.toarray()
+    lowest = np.linalg.eigvalsh(dense)[0]
+    assert lowest < 0  # compressed past onset: the factor must refuse it
+    with pytest.raises(NotPositiveDefinite):
+        CholeskyFactor().factor(a)
+    shifted = a + (1.0 - lowest) * sp.identity(a.shape[0], format="csr")
+    b = np.random.default_rng(2).normal(size=a.shape[0])
+    x_ref = np.linalg.solve(shifted.toarray(), b)
+    for block in (3, None):
+        x = CholeskyFactor(block=block).factor(shifted).solve(b)
+        assert np.abs(x - x_ref).max() <= 1e-10 * np.abs(x_ref).max()
 
 
 @pytest.mark.parametrize("ratio", [0.9, 1.25, 1.5, 2.0])

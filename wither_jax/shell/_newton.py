@@ -24,6 +24,7 @@ from __future__ import annotations
 import functools
 import math
 import time
+import dataclasses
 from dataclasses import dataclass
 
 import jax
@@ -55,6 +56,9 @@ class NewtonSolver:
         escape_h: the push, as the largest vertex move, in skin thicknesses.
         check_stability: compute the lowest eigenvalue at the solution (False:
             ``stable`` is reported as unknown, None, and the row cannot count as converged).
+        exact_bending: iterate on the exact Hessian (True), or on the hinges' Gauss-Newton
+            part B w ∇θ∇θᵀ (False: cheaper to assemble, but indefinite near wrinkled minima, so
+            every step is shifted and convergence is linear; the stability check is always exact).
     """
 
     force_tol: float = 1e-4
@@ -64,6 +68,7 @@ class NewtonSolver:
     max_escapes: int = 8
     escape_h: float = 0.25
     check_stability: bool = True
+    exact_bending: bool = True
 
     def __post_init__(self):
         if not (self.force_tol > 0 and self.max_iterations >= 1 and self.max_step_h > 0 and self.stability_tol >= 0
@@ -87,6 +92,8 @@ class NewtonInfo:
         contact_pairs: barrier pairs active at the end (0 without contact).
         seconds: wall time.
         factor_seconds: of which sparse Cholesky (analysis and factorisation).
+        history: per iteration, (force residual, shift μ, step length α, energy, the direction's largest
+            vertex move in h) before its step.
     """
 
     iterations: int
@@ -100,6 +107,7 @@ class NewtonInfo:
     contact_pairs: int = 0
     seconds: float = 0.0
     factor_seconds: float = 0.0
+    history: list = dataclasses.field(default_factory=list)
 
 
 class HessianPattern:
@@ -160,7 +168,9 @@ def _derivatives(rest: ShellRest, foundation: Foundation, material: ShellMateria
         dtheta = jax.vmap(jax.grad(lambda x: dihedral_angle(x)))(corners).reshape(-1, 12)
         hh = (bending * rest.hinge_weight)[:, None, None] * dtheta[:, :, None] * dtheta[:, None, :]
     springs = jnp.repeat(foundation.winkler * foundation.vertex_area, 3)
-    data = jax.ops.segment_sum(jnp.concatenate([hf.reshape(-1), hh.reshape(-1), springs]), slot, num_segments=nnz)
+    # The barrier keeps XLA from fusing the element Hessians into the scatter (a serial loop on CPU: 10x slower).
+    entries = jax.lax.optimization_barrier(jnp.concatenate([hf.reshape(-1), hh.reshape(-1), springs]))
+    data = jax.ops.segment_sum(entries, slot, num_segments=nnz)
     return energy, grad, data
 
 
@@ -178,18 +188,42 @@ class NotPositiveDefinite(Exception):
     """The matrix has no Cholesky factor."""
 
 
+def nested_dissection(a: sp.csr_matrix, block: int) -> np.ndarray:
+    """A fill-reducing ordering of the symmetric ``a`` (n, n): METIS's nested dissection of the graph of
+    its ``block`` × ``block`` blocks (DOF ``block`` v + c of node v), each block's DOFs kept together.
+
+    Returns the permutation p (new → old) such that ``a[p][:, p]`` is factorised. On the shell's
+    Hessians it leaves 29 % less fill than the approximate minimum degree CHOLMOD falls back to
+    without METIS (CVXOPT's wheels have none): 8.3 M against 11.6 M non-zeros of L at 20k triangles.
+    """
+    import pymetis
+
+    n = a.shape[0] // block
+    g = sp.csr_matrix((np.ones(a.nnz), a.indices, a.indptr), shape=a.shape)[::block, ::block].tocsr()
+    g.setdiag(0)
+    g.eliminate_zeros()
+    g = (g + g.T).tocsr()  # METIS needs a symmetric graph without self-loops
+    perm, _ = pymetis.nested_dissection(pymetis.CSRAdjacency(g.indptr, g.indices))
+    perm = np.array(perm, dtype="l")  # C long: the integer buffer CVXOPT reads (not int64's 'q' spelling)
+    if not np.array_equal(np.sort(perm), np.arange(n)):
+        raise RuntimeError("METIS returned no permutation")
+    return (block * perm[:, None] + np.arange(block, dtype="l")).reshape(-1)
+
+
 class CholeskyFactor:
     """CHOLMOD's supernodal Cholesky (through CVXOPT) of symmetric CSR matrices, its analysis reused.
 
     ``factor(a)`` factorises ``a`` (its lower triangle is read), reusing the
     symbolic analysis (fill-reducing ordering, elimination tree) of the last
     matrix with the same sparsity; raises `NotPositiveDefinite`. ``solve(b)``
-    then solves with the last factor.
+    then solves with the last factor. ``block``: the size of the matrix's node blocks
+    (3: a vertex's x, y, z), ordered together by `nested_dissection`; None: CHOLMOD's own ordering.
     """
 
-    def __init__(self):
+    def __init__(self, block: int | None = 3):
         self._key = None
         self._symbolic = None
+        self.block = block
         self.seconds = 0.0
 
     def factor(self, a: sp.csr_matrix) -> "CholeskyFactor":
@@ -210,7 +244,11 @@ class CholeskyFactor:
                 self._m = cvxopt.spmatrix(a.data[self._take], cvxopt.matrix(rows[self._take]),
                                           cvxopt.matrix(cols[self._take]), (n, n))
                 cholmod.options["supernodal"] = 2
-                self._symbolic = cholmod.symbolic(self._m, uplo="L")
+                if self.block and n % self.block == 0:
+                    order = cvxopt.matrix(nested_dissection(a, self.block))
+                    self._symbolic = cholmod.symbolic(self._m, p=order, uplo="L")
+                else:
+                    self._symbolic = cholmod.symbolic(self._m, uplo="L")
                 self._key = key
             else:  # the same pattern: new values, the analysis kept
                 self._m.V = cvxopt.matrix(np.ascontiguousarray(a.data[self._take], np.float64))
@@ -221,6 +259,15 @@ class CholeskyFactor:
             self.seconds += time.perf_counter() - t0
         self._n = n
         return self
+
+    def nonzeros(self) -> int:
+        """The non-zeros of the last factor L (its memory: 8 bytes each, plus indices). Reading it out
+        converts CHOLMOD's factor, so the next `factor` analyses afresh."""
+        from cvxopt import cholmod
+
+        count = len(cholmod.getfactor(self._symbolic).V)
+        self._key = None
+        return count
 
     def solve(self, b):
         import cvxopt
@@ -342,15 +389,16 @@ def newton_relax(rest: ShellRest, foundation: Foundation, material: ShellMateria
         return float(relative_force(jnp.asarray(g.reshape(v, 3)), foundation, material))
 
     def factor_shifted(a, mu):
-        """Factor a + μ K̄ I for the smallest μ tried of {0} (only when the last μ was small) ∪ {μ_start · 4^k};
-        returns μ."""
-        if mu < 1e-3:
+        """Factor a + μ K̄ I for the smallest μ tried of {0} (when μ < 1e-2) ∪ {μ_start · 4^k},
+        μ_start = max(μ, 1e-2) (a failed factorisation costs as much as one that succeeds: the search starts
+        near where shifts are needed, not at 1e-4); returns μ."""
+        if mu < 1e-2:
             try:
                 factor.factor(a)
                 return 0.0
             except NotPositiveDefinite:
                 pass
-        mu = max(mu, 1e-4)
+        mu = max(mu, 1e-2)
         while True:
             try:
                 factor.factor(a + (mu * unit) * eye)
@@ -370,22 +418,26 @@ def newton_relax(rest: ShellRest, foundation: Foundation, material: ShellMateria
             trial = d + alpha * p
             et = total(trial)
             if math.isfinite(et) and et <= e + 1e-4 * alpha * slope:
-                return trial, et
+                return trial, et, alpha
             alpha *= 0.5
         return None
 
     e_start = total(d)
+    history = []
     iterations = escapes = 0
     mu = 0.0
     lowest, stable, finite = float("nan"), None, True
     while True:
-        e, g, a = derivs(d)
+        e, g, a = derivs(d, exact=solver.exact_bending)
         res = residual(g)
         if not (math.isfinite(e) and math.isfinite(res)):
             finite = False
             break
         if res < solver.force_tol:  # a force balance: is it stable? (the exact Hessian, bending included)
-            e, g, a = derivs(d, exact=True)
+            if not solver.check_stability:
+                break
+            if not solver.exact_bending:
+                e, g, a = derivs(d, exact=True)
             try:
                 mu = factor_shifted(a, 0.0)
                 inverse = RankOneUpdate(factor, u, c_volume)
@@ -417,6 +469,8 @@ def newton_relax(rest: ShellRest, foundation: Foundation, material: ShellMateria
         p = -inverse.solve(g).reshape(v, 3)
         alpha = min(1.0, solver.max_step_h * h / max(float(np.max(np.linalg.norm(p, axis=1))), 1e-300))
         step = line_search(e, g, p, alpha)
+        history.append((res, mu, step[2] if step is not None else 0.0, e,
+                        float(np.max(np.linalg.norm(p, axis=1))) / h))
         if step is None:
             break  # no descent at machine precision: the residual decides convergence below
         d = step[0]
@@ -427,5 +481,6 @@ def newton_relax(rest: ShellRest, foundation: Foundation, material: ShellMateria
     info = NewtonInfo(iterations=iterations, energy=e_end, energy_start=e_start, force_residual=res_end,
                       lowest_eigenvalue=lowest, stable=stable, escapes=escapes, converged=converged,
                       contact_pairs=contact.active_pairs(anchors + d) if contact is not None else 0,
-                      seconds=time.perf_counter() - t_start, factor_seconds=factor.seconds - factor_start)
+                      seconds=time.perf_counter() - t_start, factor_seconds=factor.seconds - factor_start,
+                      history=history)
     return d, info

@@ -231,6 +231,7 @@ def relax_run(rest_nodes, tets, node_rows, surface_vertices, surface_faces, sett
     rest_area = _area(verts, faces)
     vertex_area = np.bincount(faces.reshape(-1), np.repeat(rest_area / 3.0, 3), minlength=len(verts))
     newton = solver if solver is not None else NewtonSolver()
+    intermediate = dataclasses.replace(newton, check_stability=False)
     pattern = HessianPattern(rest, len(verts)) if settings.solver == "newton" else None
     factor = CholeskyFactor() if settings.solver == "newton" else None
     contact = default_contact(verts, faces, material) if settings.contact else None
@@ -275,12 +276,17 @@ def relax_run(rest_nodes, tets, node_rows, surface_vertices, surface_faces, sett
                 foundation = make_foundation(rest, jnp.asarray(anchors, dtype), material=material,
                                              flesh_modulus=jnp.asarray(sub_modulus, dtype), bulk_modulus=settings.bulk_modulus_pa)
                 if settings.solver == "newton":
-                    d, info = newton_relax(rest, foundation, material, d, jnp.asarray(scale, dtype), pattern, newton,
-                                           contact=contact, factor=factor, start_positions=x_before)
+                    # Only the row's own state (its last sub-step) is checked for stability: a saddle on the way
+                    # stays a saddle (or falls) as the mismatch grows, and the last sub-step's check leaves it.
+                    last = s == n_sub
+                    d, info = newton_relax(rest, foundation, material, d, jnp.asarray(scale, dtype), pattern,
+                                           newton if last else intermediate, contact=contact, factor=factor,
+                                           start_positions=x_before)
                     steps += info.iterations
                     escapes += info.escapes
                     lowest = info.lowest_eigenvalue
-                    residual, ok, energy, energy_start = info.force_residual, info.converged, info.energy, info.energy_start
+                    residual, energy, energy_start = info.force_residual, info.energy, info.energy_start
+                    ok = info.converged if last else bool(np.isfinite(residual) and residual < newton.force_tol)
                 else:
                     dj, li, n = relax_until_stationary(rest, foundation, material, jnp.asarray(d, dtype),
                                                        jnp.asarray(scale, dtype), max_steps=settings.max_steps)
