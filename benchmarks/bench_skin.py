@@ -12,7 +12,7 @@ residual, the lowest Hessian eigenvalue (Newton), and the energy, wavelength
 and amplitude of both, compared. Also the factorisation's memory (CHOLMOD's
 factor L: its non-zeros × 12 bytes, a value and a row index each).
 
-    .venv/bin/python benchmarks/bench_skin.py [--quick] [--sizes 32,50,100] [--rows 5] [--no-lbfgs]
+    .venv/bin/python benchmarks/bench_skin.py [--quick] [--sizes 32,50,100] [--rows 5] [--no-lbfgs] [--probe 100]
 """
 
 from __future__ import annotations
@@ -32,7 +32,9 @@ import numpy as np  # noqa: E402
 from wither_jax.shell import _measure as ms  # noqa: E402
 from wither_jax.shell._energy import ShellMaterial, ShellRest, make_foundation  # noqa: E402
 from wither_jax.shell._mesh import ShellMesh, geodesic_sphere  # noqa: E402
-from wither_jax.shell._newton import CholeskyFactor, HessianPattern, newton_relax  # noqa: E402
+import scipy.sparse as sp  # noqa: E402
+
+from wither_jax.shell._newton import CholeskyFactor, HessianPattern, _derivatives, newton_relax  # noqa: E402
 from wither_jax.shell._relax import relax_until_stationary  # noqa: E402
 
 
@@ -93,6 +95,37 @@ def bench_size(frequency: int, rows: int, increment: float, lbfgs: bool, cap: in
             "rows": out}
 
 
+def probe_size(frequency: int) -> dict:
+    """One Newton iteration's parts on a size too large for whole rows here: the pattern, the
+    derivatives (energy, gradient, Hessian), a factorisation with its memory, and a solve."""
+    v, f = geodesic_sphere(frequency)
+    edge = float(np.mean(np.linalg.norm(v[f] - v[np.roll(f, 1, axis=1)], axis=-1)))
+    material = material_for(8.0 * edge)
+    rest = ShellRest.build(ShellMesh.closed(f, len(v)), v)
+    t = time.perf_counter()
+    pattern, factor = HessianPattern(rest, len(v)), CholeskyFactor()
+    out = {"faces": len(f), "unknowns": 3 * len(v), "nnz": pattern.nnz, "setup_s": time.perf_counter() - t}
+    fo = make_foundation(rest, v * (1 - 2.0 * sphere_onset(material, 1.0)), material=material, bulk_modulus=10.0)
+    d = jnp.asarray(np.random.default_rng(0).normal(size=v.shape) * 0.1 * material.thickness)
+    args = (rest, fo, material, d, jnp.ones(len(f)), pattern.slot)
+    jax.block_until_ready(_derivatives(*args, nnz=pattern.nnz))  # compiled
+    t = time.perf_counter()
+    _, g, data = jax.block_until_ready(_derivatives(*args, nnz=pattern.nnz))
+    out["derivatives_s"] = time.perf_counter() - t
+    a = pattern.matrix(data)
+    # Shifted far enough to be positive definite (a Newton step's shift search pays the same per try).
+    a = a + (1e3 * float(np.mean(np.asarray(fo.winkler * fo.vertex_area)))) * sp.identity(a.shape[0], format="csr")
+    for key in ("analysis_and_factor_s", "factor_s"):  # the first analyses (ordering, symbolic), the second reuses it
+        t = time.perf_counter()
+        factor.factor(a)
+        out[key] = time.perf_counter() - t
+    t = time.perf_counter()
+    factor.solve(np.asarray(g).reshape(-1))
+    out["solve_s"] = time.perf_counter() - t
+    out["factor_nnz"] = factor.nonzeros()
+    return out
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="one small sphere (3k triangles), 3 rows")
@@ -101,7 +134,16 @@ def main():
     ap.add_argument("--increment", type=float, default=0.1, help="mismatch growth per row, of itself")
     ap.add_argument("--no-lbfgs", action="store_true", help="Newton only")
     ap.add_argument("--cap", type=int, default=3000, help="L-BFGS steps per row at most (a run's default)")
+    ap.add_argument("--probe", default="", help="frequencies to time one iteration's parts on, no rows (e.g. 100: 200k)")
     args = ap.parse_args()
+    for n in [int(s) for s in args.probe.split(",") if s]:
+        p = probe_size(n)
+        print(f"# probe {p['faces']} triangles, {p['unknowns']} unknowns: pattern {p['setup_s']:.1f} s, Hessian nnz {p['nnz']}, "
+              f"derivatives {p['derivatives_s']:.2f} s, analysis + factorisation {p['analysis_and_factor_s']:.2f} s, "
+              f"factorisation {p['factor_s']:.2f} s, solve {p['solve_s']:.2f} s, factor nnz {p['factor_nnz']} "
+              f"({12 * p['factor_nnz'] / 2**30:.2f} GiB)", flush=True)
+    if args.probe and args.sizes == ap.get_default("sizes"):
+        return
     sizes = [12] if args.quick else [int(s) for s in args.sizes.split(",")]
     rows = 3 if args.quick else args.rows
     print(f"# bench_skin: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, jax {jax.__version__} "
