@@ -34,7 +34,7 @@ demo: $(STAMP)
 	@if $(VENV)/bin/wither render --help >/dev/null 2>&1; then \
 	  $(VENV)/bin/wither render $(OUT)/apple --out $(OUT)/apple_render --gif --cutaway --overwrite; \
 	fi
-	$(VENV)/bin/wither simulate --fruit grape --mesh data_synthetic/fruits/grape/surface.obj --days 12 --temperature 28 --rh 0.4 \
+	$(VENV)/bin/wither simulate --fruit grape --days 12 --temperature 28 --rh 0.4 \
 	  --ks 290 --skin shell --skin-edge 0.0008 --save-every 72 --out $(OUT)/raisin --overwrite
 	$(VENV)/bin/wither render $(OUT)/raisin --out $(OUT)/raisin_render --gif --size 384 --overwrite
 	$(VENV)/bin/wither simulate --days 30 --temperature 25 --rh 0.3 --skin shell --skin-max-faces 5120 --save-every 120 \

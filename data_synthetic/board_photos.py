@@ -118,14 +118,15 @@ def render_photos(out_dir, spec: BoardSpec, n: int = 8, seed: int = 0, width: in
 
 
 def fruit_on_board(fruit: str = "apple", offset_m=(0.0, 0.0), turn_deg: float = 0.0):
-    """The textured ``data_synthetic/fruits/<fruit>/surface.obj`` (metres) standing on the board:
+    """The textured packaged ``surface.obj`` of a preset fruit (metres; `wither_jax.fruit_files`) standing on the board:
     its lowest point on z = 0, its axis vertical, turned by ``turn_deg`` about z and moved by
     ``offset_m`` (x, y) from the board's centre. Returns a trimesh with the fruit's fresh texture."""
     import trimesh
+    import wither_jax as wj
     from PIL import Image
 
-    folder = Path(__file__).resolve().parent / "fruits" / fruit
-    mesh = trimesh.load(folder / "surface.obj", force="mesh")
+    files = wj.fruit_files(fruit)
+    mesh = trimesh.load(files.surface, force="mesh")
     mesh.merge_vertices(merge_tex=True, merge_norm=True)  # the OBJ splits vertices at the texture seam
     uv = mesh.visual.uv
     c, s = np.cos(np.radians(turn_deg)), np.sin(np.radians(turn_deg))
@@ -133,7 +134,7 @@ def fruit_on_board(fruit: str = "apple", offset_m=(0.0, 0.0), turn_deg: float = 
     m[:3, :3] = [[c, -s, 0], [s, c, 0], [0, 0, 1]]
     m[:3, 3] = [offset_m[0], offset_m[1], -mesh.bounds[0, 2]]
     mesh.apply_transform(m)
-    mesh.visual = trimesh.visual.TextureVisuals(uv=uv, image=Image.open(folder / "fresh.png").convert("RGB"))
+    mesh.visual = trimesh.visual.TextureVisuals(uv=uv, image=Image.open(files.fresh).convert("RGB"))
     return mesh
 
 

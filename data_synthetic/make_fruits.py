@@ -1,15 +1,18 @@
 """Procedural fruit assets for wither-jax (seeded, reproducible).
 
-    python data_synthetic/make_fruits.py              # data_synthetic/fruits/<name>/
-    python data_synthetic/make_fruits.py --embedded   # + wither_jax/data/apple.*
+    python data_synthetic/make_fruits.py              # wither_jax/data/fruits/<preset>/, data_synthetic/fruits/torus/
+    python data_synthetic/make_fruits.py --embedded   # + the presets' tet meshes (wither_jax/data/fruits/<preset>/mesh.*)
     python data_synthetic/make_fruits.py --spheres    # + data_synthetic/meshes/
 
-Each fruit folder gets ``surface.obj`` (closed, outward wound, with UVs and
-normals), ``core.obj`` (plum only), ``fresh.png`` / ``withered.png`` (256²
-RGB), ``height.png`` (256² 16-bit wrinkle height) and ``fruit.toml``; the
-apple's textures are also copied to ``wither_jax/data/textures/``. The
-textures' mean CIE L*a*b* is calibrated to the ``[<fruit>.colour]`` tables of
-``wither_jax/data/fruits.toml`` (withered always, fresh where a value is given).
+The preset fruits (the built-in fruits of ``wither_jax/data/fruits.toml``) are
+written into the package (`wither_jax.fruit_files`), the torus (the thesis's
+test shape, no fruit) here. Each folder gets ``surface.obj`` (closed, outward
+wound, with UVs and normals), ``core.obj`` (plum only), ``fresh.png`` /
+``withered.png`` (256² RGB) and ``height.png`` (256² 16-bit wrinkle height);
+the torus also a ``fruit.toml`` of its constants (the presets' are in
+``fruits.toml``, the one table). The textures' mean CIE L*a*b* is calibrated
+to the ``[<fruit>.colour]`` tables of ``fruits.toml`` (withered always, fresh
+where a value is given).
 
 Surfaces are grids over (latitude, longitude) -- or (major, minor) angle for
 the torus -- so UVs come for free. Positions are written once; only the
@@ -26,7 +29,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import shutil
 import tempfile
 from pathlib import Path
 
@@ -37,6 +39,7 @@ import trimesh
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
+PACKAGED = ROOT / "wither_jax" / "data" / "fruits"  # the presets' folders (`wither_jax.fruit_files` reads them)
 
 from wither_jax._meshing import load_surface, tetrahedralize  # noqa: E402
 from wither_jax._topology import signed_volumes  # noqa: E402
@@ -305,7 +308,7 @@ def colour_table() -> dict:
     """The ``[<fruit>.colour]`` tables of ``wither_jax/data/fruits.toml`` (the one place the colours live)."""
     import tomllib
 
-    table = tomllib.loads((ROOT / "wither_jax" / "data" / "fruits.toml").read_text())
+    table = tomllib.loads((PACKAGED.parent / "fruits.toml").read_text())
     out = {name: entry["colour"] for name, entry in table.items() if isinstance(entry, dict) and "colour" in entry}
     out["torus"] = out.get("apple", {})  # the thesis's test shape is dressed as the apple
     return out
@@ -355,15 +358,24 @@ def textures(name: str, rng):
 
 # ------------------------------------------------------------------ fruits
 
-FRUITS = {
-    # name: water fraction X0, Ks [mg/(kg s MPa)], density [kg/m^3], Ks source
-    "apple": (0.84, 16.5, 840.0, TABLE1),
-    "pear": (0.84, 80.0, 1000.0, "assumed (pear is not in thesis Table 1)"),
-    "plum": (0.84, 127.0, 1050.0, TABLE1),
-    "grape": (0.83, 122.0, 1090.0, TABLE1),
-    "orange": (0.87, 121.0, 950.0, TABLE1),
-    "torus": (0.84, 16.5, 840.0, "like apple (thesis Fig. 15 test shape)"),
-}
+# The shapes made here, in the order that seeds their random draws (``[SEED, index]``).
+SHAPES = ("apple", "grape", "orange", "pear", "plum", "torus")
+PRESETS = SHAPES[:-1]  # the built-in fruits: written into the package
+# The torus's constants (no fruit: the apple's water and Ks, thesis Fig. 15's test shape); the presets' are in fruits.toml.
+TORUS = (0.84, 16.5, 840.0, "like apple (thesis Fig. 15 test shape)")
+# Tets of each preset's packaged mesh: the apple ~5k; the others at fTetWild's default edge (1/20 of the
+# diagonal), the mesh `wither simulate --mesh surface.obj` made of them before they were packaged.
+EMBEDDED_TETS = {"apple": 5000}
+
+
+def rng_of(name: str):
+    """The seeded random generator of one shape's surface and textures."""
+    return np.random.default_rng([SEED, SHAPES.index(name)])
+
+
+def folder_of(name: str) -> Path:
+    """Where a shape's files live: the package for a preset, data_synthetic/fruits for the torus."""
+    return PACKAGED / name if name in PRESETS else HERE / "fruits" / name
 
 
 def surfaces(name: str, rng):
@@ -412,9 +424,10 @@ def _toml(name, verts, x0, ks, rho, source, has_core):
     return "\n".join(lines) + "\n"
 
 
-def make_fruit(name: str, out_root: Path = HERE / "fruits") -> Path:
-    rng = np.random.default_rng([SEED, sorted(FRUITS).index(name)])
-    out = out_root / name
+def make_fruit(name: str, out: Path | None = None) -> Path:
+    """Write one shape's surface(s) and textures into ``out`` (default: `folder_of`); returns the folder."""
+    rng = rng_of(name)
+    out = folder_of(name) if out is None else Path(out)
     out.mkdir(parents=True, exist_ok=True)
     (v, f, uv, fuv), core = surfaces(name, rng)
     write_obj(out / "surface.obj", v, f, uv, fuv, f"wither-jax synthetic {name}")
@@ -424,12 +437,8 @@ def make_fruit(name: str, out_root: Path = HERE / "fruits") -> Path:
     iio.imwrite(out / "fresh.png", fresh)
     iio.imwrite(out / "withered.png", withered)
     iio.imwrite(out / "height.png", height)
-    if name == "apple" and out_root == HERE / "fruits":  # the packaged copies (wither_jax/data/textures)
-        packaged = ROOT / "wither_jax" / "data" / "textures"
-        for kind, img in (("fresh", fresh), ("withered", withered), ("height", height)):
-            iio.imwrite(packaged / f"apple_{kind}.png", img)
-    x0, ks, rho, source = FRUITS[name]
-    _atomic_text(out / "fruit.toml", _toml(name, v, x0, ks, rho, source, core is not None))
+    if name not in PRESETS:
+        _atomic_text(out / "fruit.toml", _toml(name, v, *TORUS, core is not None))
     return out
 
 
@@ -471,30 +480,34 @@ def make_spheres(out=HERE / "meshes", sizes=(("1k", 1000), ("5k", 5000), ("43k",
         print(f"sphere_r35mm_{label}: {len(nodes)} nodes, {len(tets)} tets")
 
 
-def make_embedded(n_target: int = 5000, out=ROOT / "wither_jax" / "data"):
-    """The simulator's default apple: wither_jax/data/apple.{node,ele,face,obj}."""
-    src = HERE / "fruits" / "apple" / "surface.obj"
-    if not src.is_file():
-        make_fruit("apple")
-    surface = load_surface(src)
-    nodes, tets, mat = _mesh_to_target(surface, n_target)
+def make_embedded(name: str = "apple"):
+    """A preset's packaged tet mesh, ``mesh.{node,ele,face}`` beside its surface (and core)."""
+    out = PACKAGED / name
+    if not (out / "surface.obj").is_file():
+        make_fruit(name)
+    surface = load_surface(out / "surface.obj")
+    core = load_surface(out / "core.obj") if (out / "core.obj").is_file() else None
+    if name in EMBEDDED_TETS:
+        nodes, tets, mat = _mesh_to_target(surface, EMBEDDED_TETS[name])
+    else:
+        nodes, tets, mat = tetrahedralize(surface, core=core)
     assert np.all(signed_volumes(nodes, tets) > 0)
-    out.mkdir(parents=True, exist_ok=True)
-    write_tetgen(out / "apple", nodes, tets, faces="boundary", tet_attributes=mat, digits=9)
-    shutil.copyfile(src, out / "apple.obj")
-    print(f"embedded apple: {len(nodes)} nodes, {len(tets)} tets")
+    write_tetgen(out / "mesh", nodes, tets, faces="boundary", tet_attributes=mat, digits=9)
+    print(f"embedded {name}: {len(nodes)} nodes, {len(tets)} tets, {int(mat.sum())} in the core")
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("names", nargs="*", default=sorted(FRUITS), help="fruits to make (default: all)")
-    ap.add_argument("--embedded", action="store_true", help="also write wither_jax/data/apple.*")
+    ap.add_argument("names", nargs="*", default=list(SHAPES), help="fruits to make (default: all)")
+    ap.add_argument("--embedded", action="store_true", help="also write the named presets' tet meshes (wither_jax/data/fruits/<name>/mesh.*)")
     ap.add_argument("--spheres", action="store_true", help="also write data_synthetic/meshes/")
     args = ap.parse_args(argv)
     for name in args.names:
         print("wrote", make_fruit(name).relative_to(ROOT))
     if args.embedded:
-        make_embedded()
+        for name in args.names:
+            if name in PRESETS:
+                make_embedded(name)
     if args.spheres:
         make_spheres()
 

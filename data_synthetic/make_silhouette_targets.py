@@ -42,10 +42,9 @@ import wither_jax as wj  # noqa: E402
 from fitting import Observation  # noqa: E402
 from fitting.silhouettes import camera_from_description, write_manifest, write_mask  # noqa: E402
 
-PEAR_OBJ = HERE / "fruits" / "pear" / "surface.obj"
+PEAR_OBJ = wj.fruit_files("pear").surface  # the packaged pear
 TEST_MESHES = HERE / "meshes" / "tests"  # committed tet meshes of `fit_model` / `truth_model` (make_test_meshes.py)
-FRUITS_TOML = HERE / "fruits" / "fruits.toml"  # the pear for `wither ... --fruits FILE --fruit pear`
-PEAR = wj.load_fruit("pear", FRUITS_TOML)
+PEAR = wj.load_fruit("pear")
 # A warm, dry store so that silhouettes change by several pixels in 40 days
 # (V/V0 0.60), without the skin reaching phi_min (min phi 0.24): at the floor the
 # loss becomes limited by the skin tets' thickness, i.e. by the mesh.
@@ -62,7 +61,7 @@ DAY = 86400.0
 def pear_surface(n_lat: int = 12, n_lon: int = 16) -> trimesh.Trimesh:
     """The procedural pear of `make_fruits.py` re-sampled at another resolution (same seed, same
     placement and scale as the committed 32 x 44 surface)."""
-    rng = np.random.default_rng([mf.SEED, sorted(mf.FRUITS).index("pear")])
+    rng = mf.rng_of("pear")
     shape = mf.pear_shape(rng)
     vh, *_ = mf.revolve(shape, 32, 44)
     centre = (vh.max(0) + vh.min(0)) / 2
@@ -138,7 +137,7 @@ def truth_model(edge_length: float = 0.006, *, committed: bool = True) -> wj.Mod
     committed mesh of that edge length if there is one, unless ``committed=False``; see `fit_model`)."""
     if committed and (model := committed_model(truth_mesh_name(edge_length))) is not None:
         return model
-    return wj.load_model(PEAR_OBJ, edge_length=edge_length)
+    return wj.load_model(PEAR_OBJ, edge_length=edge_length, cache_dir=ROOT / "build" / "wither-cache")  # not in the package
 
 
 def cameras(size: int = 96, n_views: int = 2, distance: float = 0.2, yfov: float = 0.55):
@@ -205,7 +204,7 @@ def write_targets(out: str | os.PathLike, model, times_s, cams, *, seed: int = 0
             write_mask(out / name, m)
             obs.append(Observation(float(t), cam.name, m, name))
     write_manifest(out / "manifest.json", cams, obs)
-    doc = {"fruit": "pear", "truth_mesh": {"surface": str(PEAR_OBJ.relative_to(ROOT)), "tets": model.n_tets,
+    doc = {"fruit": "pear", "truth_mesh": {"surface": str(PEAR_OBJ.relative_to(ROOT)) if PEAR_OBJ.is_relative_to(ROOT) else str(PEAR_OBJ), "tets": model.n_tets,
                                            "skin_faces": int(len(faces))},
            "climate": {k: sim.get(k, v) for k, v in CLIMATE.items()}, "settings": {**MODE, **SETTINGS},
            "params": {**TRUTH, **{k: v for k, v in sim.items() if k != "loss_multiplier" and k not in CLIMATE}},

@@ -61,11 +61,7 @@ def irregular_times(rng, days: float, n: int) -> np.ndarray:
 
 def fine_apple(n_target: int = 15000):
     """The apple surface tetrahedralised anew at ~``n_target`` tets (cached beside the surface)."""
-    surface = HERE / "fruits" / "apple" / "surface.obj"
-    if not surface.is_file():
-        from data_synthetic.make_fruits import make_fruit  # same directory
-
-        make_fruit("apple")
+    surface = wj.fruit_files("apple").surface
     embedded = wj.load_model(wj.default_apple_path())
     vol = float(embedded.rest_volume.sum())
     edge = float(np.cbrt(6 * np.sqrt(2) * vol / n_target))

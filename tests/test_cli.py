@@ -71,7 +71,9 @@ def test_a_run_on_your_own_mesh_says_whose_properties_it_takes(tmp_path, capsys)
     [
         ([], "apple"),
         (["--fruit", "apple"], "apple"),
-        (["--fruit", "plum"], "plum (the embedded apple mesh, rescaled)"),
+        (["--fruit", "plum"], "plum"),
+        (["--fruit", "grape", "--scale", "2"], "grape (its embedded mesh, scaled by 2)"),
+        (["--fruits", "k.toml", "--fruit", "kiwi"], "kiwi (the embedded apple mesh, rescaled)"),
         (["--mesh", "m/pear.obj", "--fruit", "pear"], "pear.obj with pear's properties"),
         (["--mesh", "m/pear.obj"], "pear.obj with apple's properties (the default fruit; choose one with --fruit)"),
     ],

@@ -128,8 +128,7 @@ def test_fit_silhouettes_from_the_command_line(tmp_path, capsys):
     mesh = mst.TEST_MESHES / f"{mst.fit_mesh_name(12, 16, 0.012)}.node"
     out = tmp_path / "fit"
     rc = main(["fit", "--silhouettes", str(ROOT / "data_synthetic" / "targets" / "pear_silhouettes" / "manifest.json"),
-               "--mesh", str(mesh), "--fruits", str(mst.FRUITS_TOML),
-               "--fruit", "pear", "--temperature", "25", "--rh", "0.4", "--dt", "172800", "--diffusivity", "1e-10",
+               "--mesh", str(mesh), "--fruit", "pear", "--temperature", "25", "--rh", "0.4", "--dt", "172800", "--diffusivity", "1e-10",
                "--fit", "ks", "--out", str(out), "--quiet"])
     assert rc == 0, capsys.readouterr().err
     fit = json.loads((out / "fit.json").read_text())

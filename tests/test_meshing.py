@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import trimesh
 
+import wither_jax as wj
 from wither_jax import _meshing
 from wither_jax._errors import WitherInputError
 from wither_jax._meshing import load_surface, tetrahedralize, tetrahedralize_cached
@@ -13,7 +14,10 @@ from wither_jax._topology import signed_volumes
 from wither_jax._tetgen import boundary_faces
 
 
-FRUITS = Path(__file__).resolve().parents[1] / "data_synthetic" / "fruits"
+def _surface(name):
+    """A preset's packaged surface, or the torus of data_synthetic/fruits."""
+    files = wj.fruit_files(name)
+    return files.surface if files else Path(__file__).resolve().parents[1] / "data_synthetic" / "fruits" / name / "surface.obj"
 
 
 @pytest.fixture(scope="module")
@@ -116,9 +120,9 @@ def test_inside_out_is_flipped(tmp_path, sphere):
 @pytest.mark.parametrize("name", ["apple", "pear", "plum", "grape", "orange", "torus"])
 def test_synthetic_fruit_surfaces_load_closed(name):
     """UV seams are split on load; merging them must give a closed surface."""
-    raw = trimesh.load(FRUITS / name / "surface.obj", force="mesh", process=True)
+    raw = trimesh.load(_surface(name), force="mesh", process=True)
     assert raw.visual.uv is not None and len(raw.visual.uv) == len(raw.vertices)
-    m = load_surface(FRUITS / name / "surface.obj")
+    m = load_surface(_surface(name))
     assert m.is_watertight and m.volume > 0 and len(m.faces) <= 3000
 
 

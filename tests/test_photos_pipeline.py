@@ -2,7 +2,7 @@
 segmentation (`fitting.segment_photo`) against the true silhouettes, the visual hull
 (`fitting.visual_hull`) against the true volume, and the refusals.
 
-The photos (data_synthetic/board_photos.py): the textured apple of data_synthetic/fruits/apple, shaded by
+The photos (data_synthetic/board_photos.py): the textured packaged apple (`wither_jax.fruit_files`), shaded by
 a lamp, standing 5 mm off the board's centre and turned 30 degrees, 8 hand-held views (0.40-0.55 m,
 25-60 degrees elevation), a distorting lens, light falloff, noise, JPEG. Run with ``-s`` to see
 the measured errors.

@@ -6,6 +6,7 @@ import imageio.v3 as iio
 import numpy as np
 import pytest
 
+import wither_jax as wj
 from wither_cli import main
 
 
@@ -28,7 +29,8 @@ def test_render_end_to_end(run_dir, tmp_path, capsys):
     before, after = iio.imread(out / "before.png"), iio.imread(out / "after.png")
     assert before.shape == (96, 96, 3) and not np.array_equal(before, after)
     info = json.loads((out / "render.json").read_text())
-    assert info["rows"] == 3 and info["skin"].endswith("apple.obj") and info["notes"] == ""
+    assert info["rows"] == 3 and info["skin"] == str(wj.fruit_files("apple").surface) and info["notes"] == ""
+    assert info["textures"] == "packaged apple textures"
     assert iio.imread(out / "timelapse.gif").shape[0] == 3
     assert "wrote" in capsys.readouterr().out
 

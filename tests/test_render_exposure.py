@@ -13,7 +13,6 @@ here measured: grey quads at ΔE 12-49 (grey 0.5: 25.6 at roughness 0.85,
 16.1 (grape), 39.8 (orange), 11.2 (plum).
 """
 
-from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -21,12 +20,10 @@ import pytest
 
 from wither_jax import load_default_apple
 from wither_jax._fruits import builtin_fruits
-from wither_jax.skin import Renderer, Skin, frame_camera, load_surface_obj, load_textures, skin_mesh, srgb_to_cielab
+from wither_jax.skin import Renderer, Skin, frame_camera, fruit_textures, load_surface_obj, skin_mesh, srgb_to_cielab
 from wither_jax.skin._renderer import RenderCamera, look_at_z_up
 from wither_jax.skin._run import embedded_apple_surface
-from wither_jax.skin._textures import default_textures
 
-FRUITS = Path(__file__).resolve().parent.parent / "data_synthetic" / "fruits"
 SIZE = 256  # image side; render_run bakes textures at the image side (256..1024)
 QUAD_TOLERANCE = 3.5  # sRGB greys 0.35-0.8
 MID_TOLERANCE = 2.0  # greys 0.5-0.8, where pyrender's sheen hardly shows
@@ -106,7 +103,7 @@ def _central_disc(depth: np.ndarray) -> np.ndarray:
     return mask & ((y - yy.mean()) ** 2 + (x - xx.mean()) ** 2 <= (DISC * radius) ** 2)
 
 
-@pytest.mark.parametrize("name", ["apple", "grape", "orange", "plum", "apple (packaged)"])
+@pytest.mark.parametrize("name", ["apple", "grape", "orange", "plum"])
 def test_rendered_withered_skin_has_the_cited_colour(apple_model, renderer, name):
     """A fully withered skin, rendered as `render_run` does, shows the cited withered L*a*b*.
 
@@ -125,12 +122,8 @@ def test_rendered_withered_skin_has_the_cited_colour(apple_model, renderer, name
     is shading: the disc's normals tilt from the light (-2 to -3 L*) and the
     sheen lifts dark skins and desaturates bright ones (b* -4 on the apple).
     """
-    fruit = builtin_fruits()[name.split()[0]]
-    if name == "apple (packaged)":
-        textures = default_textures()
-    else:
-        d = FRUITS / name
-        textures = load_textures(d / "fresh.png", d / "withered.png", d / "height.png")
+    fruit = builtin_fruits()[name]
+    textures = fruit_textures(name)
     model, surface = apple_model
     skin = Skin.build(model.rest_nodes, model.tets, surface, textures, texture_size=SIZE)
     phi_ref = np.ones(model.n_tets)

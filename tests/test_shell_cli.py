@@ -3,13 +3,11 @@
 import json
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 import trimesh
 
-GRAPE = Path(__file__).resolve().parent.parent / "data_synthetic" / "fruits" / "grape" / "surface.obj"
 
 
 def _wither(*args, cwd=None):
@@ -39,7 +37,7 @@ def test_bad_shell_values_get_one_line_errors_before_compute(tmp_path, flags, me
     # of a real process is checked below): a new interpreter per flag cost ~4 s of imports each.
     from wither_cli import main
 
-    code = main(["simulate", "--fruit", "grape", "--mesh", str(GRAPE), "--skin", "shell", *flags, "--out", str(tmp_path / "run")])
+    code = main(["simulate", "--fruit", "grape", "--skin", "shell", *flags, "--out", str(tmp_path / "run")])
     err = capsys.readouterr().err
     assert code == 2
     lines = err.strip().splitlines()
@@ -55,13 +53,19 @@ def test_shell_flags_without_the_shell_are_refused(tmp_path):
 
 
 def test_shell_run_writes_the_relaxed_skin(tmp_path):
+    """On the grape's own packaged mesh and skin (no --mesh), the shell refined from its surface."""
+    import wither_jax as wj
+
     out = tmp_path / "grape"
-    r = _wither("simulate", "--fruit", "grape", "--mesh", str(GRAPE), "--days", "6", "--temperature", "28", "--rh", "0.4",
+    r = _wither("simulate", "--fruit", "grape", "--days", "6", "--temperature", "28", "--rh", "0.4",
                 "--ks", "250", "--save-every", "72", "--skin", "shell", "--skin-edge", "0.0009", "--quiet", "--out", str(out))
     assert r.returncode == 0, r.stderr
     assert r.stdout == ""
     summary = json.loads((out / "summary.json").read_text())
     skin = summary["skin"]
+    grape = wj.fruit_files("grape")
+    assert summary["mesh"]["source"] == "embedded grape" and skin["surface"] == str(grape.surface)
+    assert summary["mesh"]["nodes"] == len(wj.load_model(grape.mesh).rest_nodes)
     for key in ("model", "thickness_m", "skin_modulus_pa", "flesh_modulus_pa", "faces", "predicted_wavelength_m",
                 "predicted_onset_strain", "wavelength_m", "amplitude_m", "mismatch_strain", "solver"):
         assert key in skin

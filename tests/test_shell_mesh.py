@@ -10,7 +10,8 @@ import wither_jax as wj
 from wither_jax import WitherInputError
 from wither_jax.shell import ShellSettings, estimated_faces, hinge_table, periodic_patch, refine_skin_mesh
 
-FRUITS = Path(__file__).resolve().parent.parent / "data_synthetic" / "fruits"
+TORUS = Path(__file__).resolve().parent.parent / "data_synthetic" / "fruits" / "torus" / "surface.obj"
+GRAPE = wj.fruit_files("grape").surface
 
 
 def test_hinges_of_a_closed_surface():
@@ -38,7 +39,7 @@ def test_periodic_patch_has_every_edge_twice():
 
 
 def test_grape_skin_is_refined_isotropically():
-    grape = trimesh.load(FRUITS / "grape" / "surface.obj", process=False, force="mesh")
+    grape = trimesh.load(GRAPE, process=False, force="mesh")
     settings = ShellSettings.from_fruit(wj.load_fruit("grape"))
     v, f, edge, note, capped = refine_skin_mesh(grape.vertices, grape.faces, settings)
     mesh = trimesh.Trimesh(v, f, process=False)
@@ -53,21 +54,21 @@ def test_grape_skin_is_refined_isotropically():
 
 
 def test_the_cap_cuts_resolution_and_says_so():
-    grape = trimesh.load(FRUITS / "grape" / "surface.obj", process=False, force="mesh")
+    grape = trimesh.load(GRAPE, process=False, force="mesh")
     settings = ShellSettings.from_fruit(wj.load_fruit("grape"), max_faces=2000)
     _, f, _, note, capped = refine_skin_mesh(grape.vertices, grape.faces, settings)
     assert capped and len(f) <= 2000 and "capped" in note
 
 
 def test_a_torus_falls_back_to_subdivision():
-    torus = trimesh.load(FRUITS / "torus" / "surface.obj", process=False, force="mesh")
+    torus = trimesh.load(TORUS, process=False, force="mesh")
     settings = ShellSettings.from_fruit(wj.load_fruit("grape"), edge_m=2e-3, max_faces=50_000)
     v, f, edge, _, _ = refine_skin_mesh(torus.vertices * 0.5, torus.faces, settings)
     assert trimesh.Trimesh(v, f, process=False).is_watertight and len(f) >= len(torus.faces)
 
 
 def test_an_edge_needing_too_many_triangles_is_refused_before_compute():
-    grape = trimesh.load(FRUITS / "grape" / "surface.obj", process=False, force="mesh")
+    grape = trimesh.load(GRAPE, process=False, force="mesh")
     settings = ShellSettings.from_fruit(wj.load_fruit("grape"), edge_m=1e-5)
     with pytest.raises(WitherInputError, match="needs ~"):
         estimated_faces(grape.vertices, grape.faces, settings)

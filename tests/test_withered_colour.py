@@ -10,18 +10,15 @@ issue 13 asks; CIEDE2000 is printed beside it. The old (uncalibrated) textures
 were 13-56 ΔE*ab away (docs/fruit_presets.md), so this fails on them.
 """
 
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from wither_jax import load_default_apple
 from wither_jax._fruits import builtin_fruits
-from wither_jax.skin import Skin, SkinLook, load_surface_obj, load_textures, srgb_to_cielab
+from wither_jax.skin import Skin, SkinLook, fruit_textures, load_surface_obj, srgb_to_cielab
 from wither_jax.skin._run import embedded_apple_surface
-from wither_jax.skin._textures import default_textures
 
-FRUITS = Path(__file__).resolve().parent.parent / "data_synthetic" / "fruits"
 NAMES = ("apple", "grape", "orange", "plum")
 TOLERANCE = 10.0
 
@@ -38,18 +35,11 @@ def apple_model():
     return model, load_surface_obj(embedded_apple_surface())
 
 
-def _textures(name):
-    if name == "apple (packaged)":
-        return default_textures()
-    d = FRUITS / name
-    return load_textures(d / "fresh.png", d / "withered.png", d / "height.png")
-
-
 def _skin(apple_model, name):
     # Every fruit's UVs cover its texture the same way (latitude-longitude), so the embedded
     # apple's skin carries any fruit's textures; the mean colour is what is tested.
     model, surface = apple_model
-    return Skin.build(model.rest_nodes, model.tets, surface, _textures(name), texture_size=128)
+    return Skin.build(model.rest_nodes, model.tets, surface, fruit_textures(name), texture_size=128)
 
 
 def _baked_lab(skin, model, water):
@@ -62,9 +52,9 @@ def test_spots_are_off_by_default():
     assert SkinLook().spots is False
 
 
-@pytest.mark.parametrize("name", [*NAMES, "apple (packaged)"])
+@pytest.mark.parametrize("name", NAMES)
 def test_fully_withered_skin_has_the_reference_colour(apple_model, name):
-    fruit = builtin_fruits()[name.split()[0]]
+    fruit = builtin_fruits()[name]
     skin = _skin(apple_model, name)
     model = apple_model[0]
     frame, lab = _baked_lab(skin, model, 0.0)  # all water lost

@@ -16,7 +16,7 @@ import sys
 
 from wither_jax import WitherInputError
 from ._output import atomic_out, check_out
-from ._simulate_cmd import add_simulation_arguments, check_run_flags, check_steps, setup_run
+from ._simulate_cmd import add_simulation_arguments, check_run_flags, check_steps, mesh_source, setup_run
 
 
 
@@ -116,7 +116,7 @@ def run(args) -> int:
                                fit_scale=not args.absolute, **solver_kw)
     extra = {
         "target": {"path": str(args.target), "quantity": target.quantity, "n_points": target.n, "has_sigma": target.sigma is not None},
-        "run": {"fruit": fruit.name, "mesh": str(args.mesh) if args.mesh else "embedded apple", "tets": model.n_tets,
+        "run": {"fruit": fruit.name, "mesh": mesh_source(args, fruit), "tets": model.n_tets,
                 "mode": args.mode, "dt_s": args.dt, "dtype": "float64" if args.float64 else "float32"},
     }
     with atomic_out(out, args.overwrite) as tmp:
@@ -163,7 +163,7 @@ def run_silhouette_fit(args) -> int:
     extra = {
         "silhouettes": {"manifest": str(args.silhouettes), "cameras": list(cameras), "n_observations": len(observations),
                         "iou": fit.iou},
-        "run": {"fruit": fruit.name, "mesh": str(args.mesh) if args.mesh else "embedded apple", "tets": model.n_tets,
+        "run": {"fruit": fruit.name, "mesh": mesh_source(args, fruit), "tets": model.n_tets,
                 "mode": args.mode, "dt_s": args.dt, "dtype": "float64" if args.float64 else "float32"},
     }
     with atomic_out(out, args.overwrite) as tmp:

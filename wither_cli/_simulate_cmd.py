@@ -24,9 +24,11 @@ def add_mesh_arguments(p) -> None:
 def add_simulation_arguments(p, contraction: str = "shape") -> None:
     """The flags that define a run (shared by ``simulate``, ``fit`` and ``batch``; ``fit``
     defaults to the ``solve`` contraction, whose result does not depend on the mesh)."""
-    p.add_argument("--fruit", default=None, help=f"fruit name: apple, grape, orange, plum, or one in --fruits (default: {DEFAULT_FRUIT})")
+    p.add_argument("--fruit", default=None, help=f"fruit name: apple, grape, orange, pear, plum (each with its own packaged mesh and "
+                                                 f"skin), or one in --fruits (default: {DEFAULT_FRUIT})")
     p.add_argument("--fruits", default=None, metavar="FILE.toml", help="TOML file of extra fruits")
-    p.add_argument("--mesh", default=None, help="surface .obj (tetrahedralised, cached) or TetGen .node (used as it is); default: the embedded apple")
+    p.add_argument("--mesh", default=None, help="surface .obj (tetrahedralised, cached) or TetGen .node (used as it is); default: the fruit's packaged "
+                        "mesh (the embedded apple's, rescaled, for a fruit of --fruits without one)")
     add_mesh_arguments(p)
     p.add_argument("--mode", choices=("physical", "constant", "random"), default="physical", help="water-loss law (default: physical)")
     p.add_argument("--contraction", choices=CONTRACTIONS, default=contraction,
@@ -99,13 +101,18 @@ def shell_settings(args, fruit):
     except ParameterError as e:
         raise WitherInputError(f"{SKIN_PARAMETERS[e.subject[0]].flag} {e.detail}") from None
 
-def shell_surface(args, model):
-    """The skin surface the shell is refined from: the run's OBJ if it matches the mesh, else the tet boundary."""
+def shell_surface(args, model, fruit):
+    """The skin surface the shell is refined from: the run's OBJ (the fruit's packaged one without
+    ``--mesh``) if it matches the mesh, else the tet boundary."""
     import numpy as np
 
-    from wither_jax.skin import embedded_apple_surface, fit_to_mesh, load_surface_obj
+    from wither_jax import fruit_files
+    from wither_jax.skin import fit_to_mesh, load_surface_obj
 
-    path = embedded_apple_surface() if args.mesh is None else (args.mesh if str(args.mesh).lower().endswith(".obj") else None)
+    if args.mesh is None:
+        path = (fruit_files(fruit.name) or fruit_files(DEFAULT_FRUIT)).surface
+    else:
+        path = args.mesh if str(args.mesh).lower().endswith(".obj") else None
     if path is not None:
         surface = load_surface_obj(path)
         fitted = fit_to_mesh(surface, model.rest_nodes) if surface is not None else None
@@ -126,7 +133,7 @@ def fruit_from_flags(args):
 
 def check_mesh_flags(args, mesh) -> None:
     """The mesh flags' numbers, and ``--size``/``--edge-length``/``--core`` refused for a TetGen mesh
-    (used as it is) or without one (``mesh`` None: the embedded apple), before loading it."""
+    (used as it is) or without one (``mesh`` None: the fruit's packaged mesh), before loading it."""
     for name in ("size", "edge_length", "scale"):
         v = getattr(args, name)
         if v is not None and not (math.isfinite(v) and v > 0):
@@ -166,23 +173,14 @@ def setup_run(args):
     """Model, fruit and Params from the shared flags (validated before any compute)."""
     import jax
 
-    from wither_jax import check_fruit_size, default_apple_path, load_model, make_params
+    from wither_jax import fruit_model, load_model, make_params
 
     if args.float64:
         # The CLI is an application: it may choose the precision (a library import never does).
         jax.config.update("jax_enable_x64", True)
     fruit, physical = check_run_flags(args)
-    if args.mesh is None:
-        # The embedded apple, rescaled to the fruit's typical size for other fruits.
-        model = load_model(default_apple_path())
-        if fruit.name != "apple" or args.scale is not None:
-            from wither_jax import Model
-
-            extent = float((model.rest_nodes.max(0) - model.rest_nodes.min(0)).max())
-            factor = args.scale if args.scale is not None else fruit.diameter_m / extent
-            if not args.allow_any_size:
-                check_fruit_size(extent * factor, "the embedded apple rescaled by --scale" if args.scale is not None else f"the embedded apple at {fruit.name}'s size")
-            model = Model.from_arrays(model.rest_nodes * factor, model.tets, model.material)
+    if args.mesh is None:  # the fruit's packaged mesh; the embedded apple's, rescaled, for a fruit without one
+        model = fruit_model(fruit, scale=args.scale, any_size=args.allow_any_size)
     else:
         model = load_model(args.mesh, scale=args.scale, size=args.size, edge_length=args.edge_length, core=args.core,
                            any_size=args.allow_any_size)
@@ -209,10 +207,23 @@ def flag_error(e: ParameterError) -> WitherInputError:
     subject = flags[0] if len(flags) == 1 else f"{'*'.join(e.subject)} of {' and '.join(flags)}"
     return WitherInputError(f"{subject} {e.detail}")
 
+def mesh_source(args, fruit) -> str:
+    """The run's mesh as ``summary.json`` names it: the ``--mesh`` path, else `wither_jax.FruitFiles.source`
+    (``"embedded grape"``), or ``"embedded apple"`` for a fruit without a packaged mesh."""
+    from wither_jax import fruit_files
+
+    if args.mesh:
+        return str(args.mesh)
+    return (fruit_files(fruit.name) or fruit_files(DEFAULT_FRUIT)).source
+
 def describe_run(args, fruit) -> str:
     """What a run is of: the mesh and whose properties it takes, the default said as such."""
     if args.mesh is None:
-        return fruit.name if fruit.name == "apple" and args.scale is None else f"{fruit.name} (the embedded apple mesh, rescaled)"
+        from wither_jax import fruit_files
+
+        if fruit_files(fruit.name) is None:
+            return f"{fruit.name} (the embedded apple mesh, rescaled)"
+        return fruit.name if args.scale is None else f"{fruit.name} (its embedded mesh, scaled by {args.scale:g})"
     whose = f"{fruit.name}'s properties" + ("" if args.fruit else " (the default fruit; choose one with --fruit)")
     return f"{Path(args.mesh).name} with {whose}"
 
@@ -267,7 +278,7 @@ def run(args) -> int:
     if args.skin == "shell":
         from wither_jax.shell import MAX_FACES, estimated_faces
 
-        surf_v, surf_f, surf_source = shell_surface(args, model)
+        surf_v, surf_f, surf_source = shell_surface(args, model, fruit)
         n_faces = estimated_faces(surf_v, surf_f, settings, check=False)
         if args.skin_edge is not None and n_faces > settings.max_faces:  # an edge that needs too many triangles
             raise WitherInputError(f"--skin-edge {args.skin_edge:g} m needs ~{n_faces} triangles on this skin, more than the cap "
@@ -305,7 +316,7 @@ def run(args) -> int:
     summary = {
         "title": f"{describe_run(args, fruit)}, {args.mode} mode, {args.temperature:g} C, RH {args.rh:g}",
         "fruit": fruit.__dict__,
-        "mesh": {"source": str(args.mesh) if args.mesh else "embedded apple", **model.stats()},
+        "mesh": {"source": mesh_source(args, fruit), **model.stats()},
         "inputs": {
             "mode": args.mode,
             "contraction": args.contraction,

@@ -14,7 +14,8 @@ from ._atomic import atomic_write as atomic_write
 from ._bounds import FRUIT_SIZE_M as FRUIT_SIZE_M, MAX_STEPS as MAX_STEPS, check_fruit_size as check_fruit_size, check_memory as check_memory, steps_to_reach as steps_to_reach
 from ._fruits import Fruit as Fruit, builtin_fruits as builtin_fruits, load_fruit as load_fruit
 from ._run_files import atomic_output_dir as atomic_output_dir, check_output_dir as check_output_dir, package_versions as package_versions, write_run as write_run
-from ._loading import default_apple_path as default_apple_path, load_default_apple as load_default_apple, load_model as load_model
+from ._loading import FruitFiles as FruitFiles, default_apple_path as default_apple_path, fruit_files as fruit_files, fruit_model as fruit_model
+from ._loading import load_default_apple as load_default_apple, load_model as load_model
 from ._geometry import face_areas as face_areas, tet_volumes as tet_volumes
 from ._observables import Observables as Observables, observe as observe
 from ._params import SECONDS_PER_DAY as SECONDS_PER_DAY

@@ -96,22 +96,12 @@ def choose_chunk(sweep, model, chunk: int | None, n_devices: int, memory_gb: flo
 
 
 def _models(sweep):
-    """The `Model` of each fruit: the sweep's mesh, or the embedded apple sized to the fruit."""
-    from .._loading import default_apple_path, load_model
-    from .._topology import Model
+    """The `Model` of each fruit: the sweep's mesh, or the fruit's own packaged one (`wither_jax.fruit_model`:
+    the embedded apple's, sized to the fruit, for a fruit without one)."""
+    from .._loading import fruit_model, load_model
 
-    models = {}
-    for name, fruit in sweep.fruits.items():
-        if sweep.mesh is not None:
-            models[name] = load_model(sweep.mesh, scale=sweep.scale)
-            continue
-        model = load_model(default_apple_path())
-        if name != "apple" or sweep.scale is not None:
-            extent = float((model.rest_nodes.max(0) - model.rest_nodes.min(0)).max())
-            factor = sweep.scale if sweep.scale is not None else fruit.diameter_m / extent
-            model = Model.from_arrays(model.rest_nodes * factor, model.tets, model.material)
-        models[name] = model
-    return models
+    return {name: load_model(sweep.mesh, scale=sweep.scale) if sweep.mesh is not None
+            else fruit_model(fruit, scale=sweep.scale, any_size=True) for name, fruit in sweep.fruits.items()}
 
 
 def run_sweep(

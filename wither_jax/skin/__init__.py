@@ -27,4 +27,4 @@ from ._run import embedded_apple_surface as embedded_apple_surface, render_run a
 from ._skin import Skin as Skin, SkinFrame as SkinFrame, SkinLook as SkinLook
 from ._skin_water import UVRaster as UVRaster, rasterize_uv as rasterize_uv
 from ._spots import SpotField as SpotField, make_spots as make_spots
-from ._textures import SkinTextures as SkinTextures, default_textures as default_textures, load_textures as load_textures
+from ._textures import SkinTextures as SkinTextures, default_textures as default_textures, fruit_textures as fruit_textures, load_textures as load_textures

@@ -4,15 +4,15 @@ from __future__ import annotations
 
 import json
 import time
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
 from .._errors import WitherInputError
+from .._loading import fruit_files
 from ._embedding import SkinSurface, fit_to_mesh, load_surface_obj, spherical_uv_surface
 from ._skin import Skin, SkinLook
-from ._textures import SkinTextures, default_textures, load_textures, textures_beside
+from ._textures import SkinTextures, default_textures, fruit_textures, load_textures, textures_beside
 
 
 def _note(log, msg: str) -> None:
@@ -21,14 +21,21 @@ def _note(log, msg: str) -> None:
 
 
 def embedded_apple_surface() -> Path:
-    """The embedded apple's high-res surface with UVs (``wither_jax/data/apple.obj``)."""
-    return Path(str(resources.files("wither_jax").joinpath("data/apple.obj")))
+    """The embedded apple's high-res surface with UVs (``surface.obj`` of `wither_jax.fruit_files` ``("apple")``)."""
+    return fruit_files("apple").surface
+
+
+def _preset_of_run(run: dict):
+    """The `FruitFiles` of the preset whose packaged mesh the run took (``mesh.source`` is `FruitFiles.source`), or None."""
+    source = str(run["summary"].get("mesh", {}).get("source", ""))
+    return fruit_files(source.removeprefix("embedded ")) if source.startswith("embedded ") else None
 
 
 def _surface_path_of_run(run: dict, run_dir: Path | None) -> Path | None:
     source = str(run["summary"].get("mesh", {}).get("source", ""))
-    if source == "embedded apple":
-        return embedded_apple_surface()
+    if source.startswith("embedded "):
+        files = _preset_of_run(run)
+        return None if files is None else files.surface
     if not source:
         return None
     p = Path(source)
@@ -44,11 +51,13 @@ def skin_for_run(run: dict, *, run_dir: str | Path | None = None, surface: str |
     """The `Skin` of a loaded run (`wither_jax._run_files.load_run`), with its surface and textures.
 
     The surface is, in order: ``surface``; the OBJ the run was meshed from
-    (``summary.json``'s ``mesh.source``; the packaged one for the embedded
-    apple; ``X.obj`` beside a TetGen ``X.node``); else the tet mesh's boundary
+    (``summary.json``'s ``mesh.source``; the packaged one for a preset's embedded
+    mesh; ``X.obj`` beside a TetGen ``X.node``); else the tet mesh's boundary
     with spherical UVs (said through ``log``). Textures: ``fresh``/``withered``/
     ``height``; else those beside the surface (``fruit.toml`` or
-    ``fresh.png``...); else the packaged apple textures (said through ``log``).
+    ``fresh.png``..., as beside a preset's packaged surface); else the packaged
+    textures of the run's fruit (``summary.json``'s ``fruit.name``) if it is a
+    preset, else the apple's (said through ``log``).
 
     Arguments:
         run: the dict `load_run` returns.
@@ -65,6 +74,7 @@ def skin_for_run(run: dict, *, run_dir: str | Path | None = None, surface: str |
     frames = run["frames"]
     rest, tets = frames["rest_nodes"], frames["tets"]
     notes = []
+    preset = _preset_of_run(run)
     path = Path(surface) if surface is not None else _surface_path_of_run(run, Path(run_dir) if run_dir else None)
     skin_surface: SkinSurface | None = None
     shell = run.get("shell")
@@ -91,12 +101,13 @@ def skin_for_run(run: dict, *, run_dir: str | Path | None = None, surface: str |
         textures = load_textures(fresh, withered, height)
     elif height is not None:
         raise WitherInputError("height (a wrinkle map) needs fresh and withered too")
-    elif path is not None and path != embedded_apple_surface():
+    elif path is not None and preset is not None and path == preset.surface:
+        textures = fruit_textures(preset.name)
+    elif path is not None:
         textures = textures_beside(path)
     if textures is None:
-        if not (path is not None and path == embedded_apple_surface()):
-            notes.append("no textures found beside the surface; using the packaged apple textures")
-        textures = default_textures()
+        textures = fruit_textures(str(run["summary"].get("fruit", {}).get("name", ""))) or default_textures()
+        notes.append(f"no textures found beside the surface; using the {textures.source}")
     skin = Skin.build(rest, tets, skin_surface, textures, boundary_faces=frames["boundary_faces"], texture_size=texture_size, look=look)
     if shell is not None and surface is None:
         skin.shell_vertex = shell_vertex

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -94,16 +93,20 @@ def load_textures(fresh: str | Path, withered: str | Path, height: str | Path | 
     return SkinTextures(f, w, h, f"{fp.parent}" if fp.parent == wp.parent else f"{fp}, {wp}")
 
 
-def default_texture_dir() -> Path:
-    """The packaged apple textures (``wither_jax/data/textures``)."""
-    return Path(str(resources.files("wither_jax").joinpath("data/textures")))
+def fruit_textures(name: str) -> SkinTextures | None:
+    """The packaged textures of the preset fruit ``name`` (`wither_jax.fruit_files`; 256²), or None for a fruit without any."""
+    from .._loading import fruit_files
+
+    files = fruit_files(name)
+    if files is None:
+        return None
+    t = load_textures(files.fresh, files.withered, files.height)
+    return SkinTextures(t.fresh, t.withered, t.height, f"packaged {name} textures")
 
 
 def default_textures() -> SkinTextures:
     """The packaged apple textures (fresh, withered, height; 256²)."""
-    d = default_texture_dir()
-    t = load_textures(d / "apple_fresh.png", d / "apple_withered.png", d / "apple_height.png")
-    return SkinTextures(t.fresh, t.withered, t.height, "packaged apple textures")
+    return fruit_textures("apple")
 
 
 def textures_beside(surface: Path) -> SkinTextures | None:
