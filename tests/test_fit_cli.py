@@ -143,9 +143,9 @@ class _Captured(Exception):
     pass
 
 
-def _silhouette_fit_kwargs(tmp_path, monkeypatch, argv):
+def _silhouette_fit_kwargs(tmp_path, monkeypatch, argv, function="fit_silhouettes"):
     """The keywords (option objects) `wither fit --silhouettes ... ARGV` hands `fit_silhouettes`
-    (the fit itself is replaced)."""
+    (``function="fit_curve"``: `wither fit --target ... ARGV`, `fit_curve`; the fit itself is replaced)."""
     import fitting
 
     seen = {}
@@ -154,11 +154,24 @@ def _silhouette_fit_kwargs(tmp_path, monkeypatch, argv):
         seen.update(kwargs)
         raise _Captured
 
-    monkeypatch.setattr(fitting, "fit_silhouettes", fake_fit)
+    monkeypatch.setattr(fitting, function, fake_fit)
     manifest = ROOT / "data_synthetic" / "targets" / "pear_silhouettes" / "manifest.json"
+    given = ["--silhouettes", str(manifest)] if function == "fit_silhouettes" else ["--target", str(TARGET)]
     with pytest.raises(_Captured):
-        main(["fit", "--silhouettes", str(manifest), *RUN, *argv, "--out", str(tmp_path / "out")])
+        main(["fit", *given, *RUN, *argv, "--out", str(tmp_path / "out")])
     return seen
+
+
+def test_curve_fit_flags_become_its_option_objects(tmp_path, monkeypatch):
+    import fitting
+
+    seen = _silhouette_fit_kwargs(tmp_path, monkeypatch, ["--fit", "ks"], function="fit_curve")
+    assert seen["curve"] == fitting.curves.CurveOptions() and seen["solver"] == fitting.SolverOptions(max_steps=100)
+    flags = ["--fit", "ks", "--absolute", "--save-every", "2", "--smoothness", "0.5", "--solver", "lm", "--max-steps", "7",
+             "--multistart", "1", "--multistart-seed", "3"]
+    seen = _silhouette_fit_kwargs(tmp_path, monkeypatch, flags, function="fit_curve")
+    assert seen["curve"] == fitting.curves.CurveOptions(save_every=2, fit_scale=False, smoothness=0.5)
+    assert seen["solver"] == fitting.SolverOptions(method="lm", max_steps=7, multistart=1, seed=3)
 
 
 @pytest.mark.parametrize("argv, expected", [([], "default"), (["--smoothness", "0.5"], 0.5)])

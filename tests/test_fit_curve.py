@@ -105,7 +105,8 @@ def test_loss_field_by_bfgs_with_smoothness(coarse):
     model, fruit = coarse
     target = fitting.load_curve(TARGETS / "sphere_mass_physical.csv")
     patches = fitting.make_patches(model, 16, seed=0)
-    rep = fitting.fit_curve(model, physical_params(model, fruit), target, "loss_multiplier", patches=patches, max_steps=200)
+    rep = fitting.fit_curve(model, physical_params(model, fruit), target, "loss_multiplier", patches=patches,
+                             solver=fitting.SolverOptions(max_steps=200))
     assert rep.stats["solver"] == "bfgs" and rep.converged, rep.stats["result"]
     lf = np.asarray(rep.values["loss_multiplier"])
     assert lf.shape == (16,) and np.ptp(lf) < 1e-3 * lf.mean()
@@ -122,3 +123,40 @@ def test_projected_scale_is_the_least_squares_ratio_of_numpy_or_jax_inputs():
     a_ref = np.sum(w**2 * y * p) / np.sum(w**2 * p**2)
     for args in ((p, y, w), (jnp.asarray(p), jnp.asarray(y), jnp.asarray(w))):
         assert float(projected_scale(*args)) == pytest.approx(a_ref, rel=1e-6)
+
+
+@pytest.mark.parametrize("make, message", [
+    (lambda: fitting.curves.CurveOptions(save_every=0), "save_every must be a positive integer, got 0"),
+    (lambda: fitting.curves.CurveOptions(smoothness=-1.0), "smoothness must be a number >= 0, got -1.0"),
+    (lambda: fitting.curves.CurveOptions(smoothness=float("nan")), "smoothness must be a number >= 0, got nan"),
+])
+def test_curve_options_are_checked_when_made(make, message):
+    with pytest.raises(wj.WitherInputError) as e:
+        make()
+    assert str(e.value) == message
+
+
+def test_options_of_another_kind_are_refused_in_words_without_the_type_checker():
+    """Here beartype refuses them by the annotations (tests/conftest.py); a user's process has no such
+    hook, and gets the options' own one-line errors."""
+    import subprocess
+    import sys
+
+    code = f"""
+import wither_jax as wj, fitting
+model, fruit = wj.load_model({str(COARSE)!r}), wj.load_fruit("apple")
+target = fitting.load_curve({str(TARGETS / "sphere_mass_physical.csv")!r})
+params = wj.make_params(model, fruit, dt=86400.0)
+for make in (lambda: fitting.fit_curve(model, params, target, "ks", solver={{"max_steps": 3}}),
+             lambda: fitting.fit_curve(model, params, target, "ks", curve=fitting.SolverOptions()),
+             lambda: fitting.curves.CurveOptions(save_every=2.0), lambda: fitting.curves.CurveOptions(fit_scale="no")):
+    try:
+        make()
+    except wj.WitherInputError as e:
+        print(e)
+"""
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)  # this checkout
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.splitlines() == ["solver must be a fitting SolverOptions, got dict",
+                                     "curve must be a fitting CurveOptions, got SolverOptions",
+                                     "save_every must be a positive integer, got 2.0", "fit_scale must be True or False, got 'no'"]

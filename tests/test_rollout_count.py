@@ -81,7 +81,7 @@ def test_one_rollout_per_lm_step_and_per_report(counter, problem):
     assert res.num_steps == 3
     assert c["runs"] == res.num_steps, c  # one linearisation per step, the final loss from the solver's state
 
-    rep = fitting.fit_curve(model, params, target, "ks,diffusivity", max_steps=3)
+    rep = fitting.fit_curve(model, params, target, "ks,diffusivity", solver=fitting.SolverOptions(max_steps=3))
     c = counter()
     # The column scales' Jacobian is the first step's, and the report's the solver's at its last accepted step.
     assert c["runs"] == rep.stats["num_steps"], c
@@ -92,7 +92,7 @@ def test_a_curve_fit_traces_the_rollout_once(counter, problem):
     # rollout is traced (and compiled) once, for the column scales, the solver and the
     # report alike; it used to be compiled once more inside the solver's loop.
     model, params, target = problem
-    rep = fitting.fit_curve(model, params, target, "ks,diffusivity", max_steps=4)
+    rep = fitting.fit_curve(model, params, target, "ks,diffusivity", solver=fitting.SolverOptions(max_steps=4))
     c = counter()
     assert rep.stats["num_steps"] >= 2
     assert c["traces"] == 1, c

@@ -102,7 +102,7 @@ def run(args) -> int:
     out = check_out(args.out, args.overwrite)
     names = fit_names(args)
     target = fitting.load_curve(args.target)
-    solver_kw = check_fit_arguments(args)
+    loss_kw = check_fit_arguments(args)
     if args.save_every < 1:
         raise WitherInputError("--save-every must be at least 1")
     check_run_flags(args)
@@ -111,9 +111,10 @@ def run(args) -> int:
     if target.n <= n_unknown and "loss_multiplier" not in names:
         raise WitherInputError(f"{target.source}: {target.n} points cannot determine {n_unknown} unknowns (with the size ratio); give more points")
     model, fruit, params = setup_run(args)
-    report = fitting.fit_curve(model, params, target, names, method=args.solver, max_steps=args.max_steps, multistart=args.multistart,
-                               seed=args.multistart_seed, patches=args.patches, save_every=args.save_every,
-                               fit_scale=not args.absolute, **solver_kw)
+    report = fitting.fit_curve(
+        model, params, target, names, patches=args.patches,
+        curve=fitting.curves.CurveOptions(save_every=args.save_every, fit_scale=not args.absolute, **loss_kw),
+        solver=fitting.SolverOptions(method=args.solver, max_steps=args.max_steps, multistart=args.multistart, seed=args.multistart_seed))
     extra = {
         "target": {"path": str(args.target), "quantity": target.quantity, "n_points": target.n, "has_sigma": target.sigma is not None},
         "run": {"fruit": fruit.name, "mesh": mesh_source(args, fruit), "tets": model.n_tets,
@@ -144,7 +145,7 @@ def run_silhouette_fit(args) -> int:
     out = check_out(args.out, args.overwrite)
     names = fit_names(args)
     cameras, observations = fitting.load_manifest(args.silhouettes)
-    solver_kw = check_fit_arguments(args)
+    loss_kw = check_fit_arguments(args)
     sigma = float(args.sigma)
     if not (math.isfinite(sigma) and sigma > 0):
         raise WitherInputError(f"--sigma must be a positive number of px^2, got {args.sigma:g}")
@@ -155,7 +156,7 @@ def run_silhouette_fit(args) -> int:
     model, fruit, params = setup_run(args)
     fit = fitting.fit_silhouettes(
         model, params, cameras, observations, names, patches=args.patches,
-        loss=fitting.LossOptions(sigma=sigma, contour_weight=float(args.contour_weight), target=args.mask_target, **solver_kw),
+        loss=fitting.LossOptions(sigma=sigma, contour_weight=float(args.contour_weight), target=args.mask_target, **loss_kw),
         nuisances=fitting.NuisanceOptions(image_offset=not args.no_image_offset),
         solver=fitting.SolverOptions(method=args.solver, max_steps=args.max_steps, multistart=args.multistart, seed=args.multistart_seed),
         intervals=fitting.IntervalOptions(kind=args.intervals))

@@ -4,6 +4,7 @@ from ._targets import TIME_UNITS, VALUE_UNITS, CurveTarget, curve_target, load_c
 from ._simulate_curve import CurveSimulator, simulate_curve, steps_for
 from ._objective import CurveData, CurveObjective, curve_data
 from ._report import FitReport, analyse, fit_json, plot_fit, versions, write_fit_json, write_fitted_curve, write_residuals, write_silhouette_curve
+from ._options import CurveOptions
 from ._fit_curve import fit_curve
 
 __all__ = [
@@ -12,5 +13,5 @@ __all__ = [
     "CurveData", "CurveObjective", "curve_data",
     "FitReport", "analyse", "fit_json", "plot_fit", "versions", "write_fit_json", "write_fitted_curve", "write_residuals",
     "write_silhouette_curve",
-    "fit_curve",
+    "CurveOptions", "fit_curve",
 ]

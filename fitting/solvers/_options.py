@@ -20,7 +20,7 @@ class SolverOptions:
             ``"gauss-newton"`` or ``"bfgs"``.
         max_steps: the solver's step limit.
         multistart: extra Latin-hypercube starts (`fitting.solvers.latin_hypercube_starts`).
-        seed: the seed of the hypercube (and of a silhouette fit's skin patches).
+        seed: the seed of the hypercube (and of a fit's skin patches).
         rtol, atol: the solver's tolerances (None: by dtype).
     """
 
