@@ -47,7 +47,6 @@ from wither_jax._tetgen import write_tetgen  # noqa: E402
 
 TEX = 256
 SEED = 20240611
-TABLE1 = "thesis Table 1 after Becker & Fricke 1996 and Bastin & Henken 1997"
 DENSITY_NOTE = "typical, unverified"
 
 

@@ -133,8 +133,10 @@ def fruit_model(fruit: Fruit, *, scale: float | None = None, any_size: bool = Fa
 
     Returns:
         The `Model`.
-    """
 
+    Raises:
+        WitherInputError: a mesh outside `wither_jax.FRUIT_SIZE_M` after scaling (unless ``any_size``).
+    """
     files = fruit_files(fruit.name)
     model = load_model(default_apple_path() if files is None else files.mesh, any_size=True)
     extent = float((model.rest_nodes.max(0) - model.rest_nodes.min(0)).max())

@@ -202,7 +202,7 @@ def embed_nodes(tets: np.ndarray, node_of_vertex: np.ndarray, n_nodes: int) -> S
 def fit_to_mesh(surface: SkinSurface, rest_nodes: np.ndarray, rel_tol: float = 0.03) -> SkinSurface | None:
     """The surface rescaled (about the origin) to match a rescaled run mesh; None if it does not match.
 
-    `wither simulate --scale` and the embedded apple used for other fruits
+    `wither simulate --scale` and the embedded apple used for a fruit without its own mesh
     multiply the mesh coordinates by one factor; the OBJ on disk does not know.
     """
     ext_s = np.ptp(surface.vertices, axis=0)
