@@ -2,16 +2,15 @@
 
 import os
 import re
-from pathlib import Path
 
 import numpy as np
 import pytest
 
+import wither_jax as wj
 from wither_jax._errors import WitherInputError
 from wither_jax._tetgen import boundary_faces, read_tetgen, write_tetgen
 
 
-DATA = Path(__file__).resolve().parents[1] / "wither_jax" / "data"
 
 # Two tets sharing the face (2, 3, 4), 1-based, with comments, blank lines,
 # a node attribute, boundary markers, a region attribute and -nn columns.
@@ -168,13 +167,18 @@ def test_write_rejects_bad_arrays(tmp_path):
     assert not list(tmp_path.iterdir())
 
 
-def test_embedded_apple():
-    m = read_tetgen(DATA / "apple")
-    assert 3500 <= len(m.tets) <= 6500
+@pytest.mark.parametrize("name", sorted(wj.builtin_fruits()))
+def test_embedded_meshes(name):
+    """Each preset's packaged TetGen mesh (the apple's ~5k tets): positive tets, in metres, its
+    ``.face`` the outward-wound boundary."""
+    m = read_tetgen(wj.fruit_files(name).mesh)
+    if name == "apple":
+        assert 3500 <= len(m.tets) <= 6500
     p = m.nodes[m.tets]
     vol = np.einsum("ti,ti->t", np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), p[:, 3] - p[:, 0])
     assert np.all(vol > 0)
-    assert 0.06 < np.ptp(m.nodes[:, 0]) < 0.09  # metres
+    diameter = wj.builtin_fruits()[name].diameter_m
+    assert 0.8 * diameter < np.ptp(m.nodes, 0).max() < 2 * diameter  # metres, the fruit's size
     np.testing.assert_array_equal(np.sort(np.sort(m.faces, 1), 0), np.sort(np.sort(boundary_faces(m.tets), 1), 0))
     # Faces wound outward: their signed-volume sum (divergence theorem) > 0.
     f = m.nodes[m.faces]
