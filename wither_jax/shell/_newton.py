@@ -54,6 +54,8 @@ class NewtonSolver:
             above ``-stability_tol`` the state is stable.
         max_escapes: pushes off saddles per relaxation.
         escape_h: the push, as the largest vertex move, in skin thicknesses.
+        chord_steps: after each Newton step, up to this many more steps with the same factor
+            (each on the new gradient, kept only while it halves the force residual).
         check_stability: compute the lowest eigenvalue at the solution (False:
             ``stable`` is reported as unknown, None, and the row cannot count as converged).
         exact_bending: iterate on the exact Hessian (True), or on the hinges' Gauss-Newton
@@ -67,12 +69,13 @@ class NewtonSolver:
     stability_tol: float = 1e-6
     max_escapes: int = 8
     escape_h: float = 0.25
+    chord_steps: int = 4
     check_stability: bool = True
     exact_bending: bool = True
 
     def __post_init__(self):
         if not (self.force_tol > 0 and self.max_iterations >= 1 and self.max_step_h > 0 and self.stability_tol >= 0
-                and self.max_escapes >= 0 and self.escape_h > 0):
+                and self.max_escapes >= 0 and self.escape_h > 0 and self.chord_steps >= 0):
             raise WitherInputError(f"invalid Newton settings: {self}")
 
 
@@ -88,6 +91,7 @@ class NewtonInfo:
             of the flesh's springs (K A_v); NaN if not computed.
         stable: lowest_eigenvalue >= -stability_tol (None: not checked).
         escapes: saddles left along their negative eigenvector.
+        chord_steps: steps taken with an earlier iteration's factor (not counted in ``iterations``).
         converged: force_residual < force_tol and stable, with finite values.
         contact_pairs: barrier pairs active at the end (0 without contact).
         seconds: wall time.
@@ -104,6 +108,7 @@ class NewtonInfo:
     stable: bool | None
     escapes: int
     converged: bool
+    chord_steps: int = 0
     contact_pairs: int = 0
     seconds: float = 0.0
     factor_seconds: float = 0.0
@@ -424,7 +429,7 @@ def newton_relax(rest: ShellRest, foundation: Foundation, material: ShellMateria
 
     e_start = total(d)
     history = []
-    iterations = escapes = 0
+    iterations = escapes = chords = 0
     mu = 0.0
     lowest, stable, finite = float("nan"), None, True
     while True:
@@ -466,20 +471,35 @@ def newton_relax(rest: ShellRest, foundation: Foundation, material: ShellMateria
             break
         inverse = RankOneUpdate(factor, u, c_volume)
         iterations += 1
-        p = -inverse.solve(g).reshape(v, 3)
-        alpha = min(1.0, solver.max_step_h * h / max(float(np.max(np.linalg.norm(p, axis=1))), 1e-300))
-        step = line_search(e, g, p, alpha)
-        history.append((res, mu, step[2] if step is not None else 0.0, e,
-                        float(np.max(np.linalg.norm(p, axis=1))) / h))
-        if step is None:
+        stuck = False
+        for chord in range(solver.chord_steps + 1):
+            # chord > 0: the same factor again, on the new gradient (Shamanskii's lagged Newton), while
+            # each such step at least halves the force residual: a gradient and a solve instead of a
+            # Hessian and a factorisation.
+            if chord:
+                g = gradient(d)
+                res_chord = residual(g)
+                if not (math.isfinite(res_chord) and solver.force_tol <= res_chord <= 0.5 * res):
+                    break
+                res = res_chord
+                chords += 1
+            p = -inverse.solve(g).reshape(v, 3)
+            alpha = min(1.0, solver.max_step_h * h / max(float(np.max(np.linalg.norm(p, axis=1))), 1e-300))
+            step = line_search(e, g, p, alpha)
+            history.append((res, mu, step[2] if step is not None else 0.0, e,
+                            float(np.max(np.linalg.norm(p, axis=1))) / h))
+            if step is None:
+                stuck = not chord
+                break
+            d, e = step[0], step[1]
+        if stuck:
             break  # no descent at machine precision: the residual decides convergence below
-        d = step[0]
     e_end = total(d)
     res_end = residual(gradient(d)) if finite else float("inf")
     finite = finite and bool(np.all(np.isfinite(d)))
     converged = bool(finite and res_end < solver.force_tol and stable is True)
     info = NewtonInfo(iterations=iterations, energy=e_end, energy_start=e_start, force_residual=res_end,
-                      lowest_eigenvalue=lowest, stable=stable, escapes=escapes, converged=converged,
+                      lowest_eigenvalue=lowest, stable=stable, escapes=escapes, converged=converged, chord_steps=chords,
                       contact_pairs=contact.active_pairs(anchors + d) if contact is not None else 0,
                       seconds=time.perf_counter() - t_start, factor_seconds=factor.seconds - factor_start,
                       history=history)
