@@ -96,6 +96,7 @@ class NewtonInfo:
         contact_pairs: barrier pairs active at the end (0 without contact).
         seconds: wall time.
         factor_seconds: of which sparse Cholesky (analysis and factorisation).
+        factorisations: Cholesky factorisations tried (the shift search's failed ones included).
         history: per iteration, (force residual, shift μ, step length α, energy, the direction's largest
             vertex move in h) before its step.
     """
@@ -112,6 +113,7 @@ class NewtonInfo:
     contact_pairs: int = 0
     seconds: float = 0.0
     factor_seconds: float = 0.0
+    factorisations: int = 0
     history: list = dataclasses.field(default_factory=list)
 
 
@@ -221,7 +223,8 @@ class CholeskyFactor:
     ``factor(a)`` factorises ``a`` (its lower triangle is read), reusing the
     symbolic analysis (fill-reducing ordering, elimination tree) of the last
     matrix with the same sparsity; raises `NotPositiveDefinite`. ``solve(b)``
-    then solves with the last factor. ``block``: the size of the matrix's node blocks
+    then solves with the last factor. ``seconds`` and ``count``: the time spent in, and the number of,
+    factorisations tried (failed ones included). ``block``: the size of the matrix's node blocks
     (3: a vertex's x, y, z), ordered together by `nested_dissection`; None: CHOLMOD's own ordering.
     """
 
@@ -230,12 +233,14 @@ class CholeskyFactor:
         self._symbolic = None
         self.block = block
         self.seconds = 0.0
+        self.count = 0
 
     def factor(self, a: sp.csr_matrix) -> "CholeskyFactor":
         import cvxopt
         from cvxopt import cholmod
 
         t0 = time.perf_counter()
+        self.count += 1
         a = a.tocsr()
         a.sum_duplicates()  # canonical: sorted, unique entries
         n = a.shape[0]
@@ -348,7 +353,7 @@ def newton_relax(rest: ShellRest, foundation: Foundation, material: ShellMateria
         raise WitherInputError("the Newton shell solver needs float64 (jax_enable_x64)")
     t_start = time.perf_counter()
     factor = CholeskyFactor() if factor is None else factor
-    factor_start = factor.seconds
+    factor_start, count_start = factor.seconds, factor.count
     h = float(material.thickness)
     unit = float(np.mean(np.asarray(foundation.winkler * foundation.vertex_area)))  # K̄: eigenvalues in these units
     d = np.asarray(d0, np.float64)
@@ -502,5 +507,6 @@ def newton_relax(rest: ShellRest, foundation: Foundation, material: ShellMateria
                       lowest_eigenvalue=lowest, stable=stable, escapes=escapes, converged=converged, chord_steps=chords,
                       contact_pairs=contact.active_pairs(anchors + d) if contact is not None else 0,
                       seconds=time.perf_counter() - t_start, factor_seconds=factor.seconds - factor_start,
+                      factorisations=factor.count - count_start,
                       history=history)
     return d, info
