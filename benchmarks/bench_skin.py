@@ -34,7 +34,8 @@ from wither_jax.shell._energy import ShellMaterial, ShellRest, make_foundation  
 from wither_jax.shell._mesh import ShellMesh, geodesic_sphere  # noqa: E402
 import scipy.sparse as sp  # noqa: E402
 
-from wither_jax.shell._newton import CholeskyFactor, HessianPattern, _derivatives, newton_relax  # noqa: E402
+from wither_jax.shell._cholesky import CholeskyFactor  # noqa: E402
+from wither_jax.shell._newton import HessianPattern, _derivatives, newton_relax  # noqa: E402
 from wither_jax.shell._relax import relax_until_stationary  # noqa: E402
 
 

@@ -13,8 +13,8 @@ from wither_jax.shell._contact import SkinContact
 from wither_jax.shell._energy import ShellMaterial, ShellRest, make_foundation, shell_energy
 from wither_jax.shell._flat import flat_strip
 from wither_jax.shell._mesh import ShellMesh, geodesic_sphere
-from wither_jax.shell._newton import (CholeskyFactor, HessianPattern, NewtonSolver, NotPositiveDefinite, _derivatives,
-                                      nested_dissection, newton_relax)
+from wither_jax.shell._cholesky import CholeskyFactor, NotPositiveDefinite, nested_dissection
+from wither_jax.shell._newton import HessianPattern, NewtonSolver, _derivatives, newton_relax
 from wither_jax.shell._relax import relax
 
 FILM = ShellMaterial(1e-4, 10e6, 0.3, 10e3, 0.45)

@@ -23,7 +23,8 @@ from .._errors import WitherInputError
 from ._contact import default_contact
 from ._energy import ShellRest, make_foundation
 from ._mesh import ShellMesh
-from ._newton import CholeskyFactor, HessianPattern, NewtonSolver, newton_relax
+from ._cholesky import CholeskyFactor
+from ._newton import HessianPattern, NewtonSolver, newton_relax
 from ._relax import relax_until_stationary
 from ._settings import MAX_FACES, ShellSettings
 
