@@ -3,18 +3,30 @@
 Two aggregations of the faces into a pixel value S(p), p a pixel centre:
 
 * ``contour`` (default). With c(p) the distance (pixels) from p to the nearest
-  *contour edge* -- an edge of a kept face whose neighbour across it is not
-  kept or faces the other way, i.e. the projected outline -- and sign +1 where
-  p is inside any kept face, -1 elsewhere:
+  point of the *outline* and sign +1 where p is inside any kept face, -1 elsewhere:
 
       S(p) = sigmoid(sign(p) * c(p)**2 / sigma)
+
+  The outline is the seen part of the contour edges (an edge of a kept face whose
+  neighbour across it is not kept or faces the other way): the part on the boundary
+  of the projected union. A contour edge that other triangles hide -- a fold of a
+  roughened skin seen edge-on -- lies inside the silhouette, and taken as outline it
+  dims the inside along it (S = 1/2 on it: -0.7 % of a thesis-contracted pear's
+  area at 160^2, -19 % of a sphere with 4 % radial noise). Each contour edge is
+  probed at the centres of `OUTLINE_PROBES` equal cells, a hair off its outer
+  side, against every kept face (through the same tile-face pairs); its outline is
+  the span of the cells whose probe no face covers. With it, sum S is the exact
+  projected area to <= 0.1 % on such surfaces (tests/test_outline.py), and S the
+  formula with the exact distance to the union's boundary to 0.013.
 
   Its 0.5 level set *is* the hard silhouette, for every sigma, so a fit is not
   biased by the blur. (SoftRas's product below is not: near the outline
   several thin, nearly edge-on faces each add a little coverage, and at
   sigma = 0.5 px^2 its 0.5 level lies ~0.8 px outside the outline -- a 7 %
   larger area on a 50-px pear, which a silhouette fit turned into a 28 % error
-  in Ks.) Interior edges do not enter, so S is not dimmed along them.
+  in Ks.) Interior edges and hidden contour edges do not enter, so S is not dimmed
+  along them. The outline test is discrete, on stop_gradient'ed positions (as the
+  binning): S is differentiable wherever the outline's cells do not change.
 * ``softras``. Per face j, d_j(p) the distance from p to the projected
   triangle's boundary and sign_j +1 inside, -1 outside:
 
@@ -72,7 +84,8 @@ from jaxtyping import Array, ArrayLike, Bool, Float, Int
 from wither_jax import WitherInputError
 
 from ._camera import Camera, project
-from ._raster_pairs import _COORD_CLAMP, AGGREGATES, CUTOFF, _dense_tile, _face_data, _pad_dummy, _pair_function
+from ._raster_pairs import (_COORD_CLAMP, AGGREGATES, CUTOFF, _dense_tile, _face_data, _hard_pairs, _pad_dummy, _pair_function,
+                            _pair_geometry)
 
 # -------------------------------------------------------------- the tiling
 
@@ -146,13 +159,129 @@ def _bin_pairs(tri, valid, radius, nty: int, ntx: int, tile: int, max_pairs: int
 
 
 def _contour_edges(faces, adjacency, orient, valid):
-    """(F, 3) whether edge k (v_k -> v_k+1) of a valid face bounds the silhouette:
-    no valid neighbour across it, or one facing the other way."""
+    """(F, 3) whether edge k (v_k -> v_k+1) of a valid face is a *contour edge* of the mesh:
+    no valid neighbour across it, or one facing the other way. (Whether it is seen, i.e.
+    lies on the outline of the projected union, is `_visible_outline`'s question.)"""
     if adjacency is None:
         return jnp.zeros(faces.shape, bool)
     nb = jnp.maximum(adjacency, 0)
     across = (adjacency >= 0) & valid[nb] & (orient[nb] == orient[:, None])
     return valid[:, None] & ~across
+
+
+# Where a contour edge is probed for being outline: at the centres of OUTLINE_PROBES equal cells
+# of its length, a hair (OUTLINE_PROBE_OFFSET px) off it on the side away from its face.
+OUTLINE_PROBES = 8
+OUTLINE_PROBE_OFFSET = 2e-3  # px: ~20 float32 ulps at 1000 px, far below any skin triangle's size
+_PROBE_SLOTS = 32  # probes per tile per round of the tiled coverage test
+_PROBE_BLOCK = 128  # probes per block of the dense coverage test
+_FAR = -4 * _COORD_CLAMP
+
+
+def _outline_probes(tri, orient, sil):
+    """Probe points of the contour edges: (F, 3, K) x and y, and (F, 3) which edges are probed
+    (contour edges of non-degenerate faces; a degenerate face's edges are also its
+    non-degenerate neighbours' contour edges, and are probed from there)."""
+    v = tri.reshape(-1, 3, 2)
+    a, b, c = v, jnp.roll(v, -1, axis=1), jnp.roll(v, -2, axis=1)  # edge k: v_k -> v_k+1; v_k+2 opposite
+    e = b - a
+    n = jnp.stack([e[..., 1], -e[..., 0]], axis=-1)
+    length = jnp.sqrt(jnp.sum(n * n, axis=-1))
+    ok = sil & (orient[:, None] != 0) & (length > 0)
+    # Away from the face: against the opposite vertex's side.
+    side = jnp.sign(jnp.sum(n * (c - a), axis=-1))
+    out = -side[..., None] * n / jnp.where(ok, length, 1.0)[..., None]
+    t = (jnp.arange(OUTLINE_PROBES, dtype=tri.dtype) + 0.5) / OUTLINE_PROBES
+    q = a[:, :, None, :] + t[:, None] * e[:, :, None, :] + OUTLINE_PROBE_OFFSET * out[:, :, None, :]
+    return q[..., 0], q[..., 1], ok
+
+
+def _covered_dense(tri, orient, valid, qx, qy, probe):
+    """(S,) whether each probed point lies inside a valid face: every face against blocks of
+    probes, the probed ones first, only as many blocks as there are probed points."""
+    n_s = qx.shape[0]
+    order = jnp.argsort(~probe, stable=True)
+    n_probe = jnp.sum(probe)
+    pad = (-n_s) % _PROBE_BLOCK + _PROBE_BLOCK
+    sx = jnp.concatenate([qx[order], jnp.full((pad,), _FAR, qx.dtype)])
+    sy = jnp.concatenate([qy[order], jnp.full((pad,), _FAR, qy.dtype)])
+
+    def body(carry):
+        b, cov = carry
+        x = jax.lax.dynamic_slice(sx, (b * _PROBE_BLOCK,), (_PROBE_BLOCK,))
+        y = jax.lax.dynamic_slice(sy, (b * _PROBE_BLOCK,), (_PROBE_BLOCK,))
+        inside, _ = _pair_geometry(tri[:, None, :], orient[:, None], x[None, :], y[None, :], False)
+        hit = jnp.any(inside & valid[:, None], axis=0)
+        return b + 1, jax.lax.dynamic_update_slice(cov, hit, (b * _PROBE_BLOCK,))
+
+    _, cov = jax.lax.while_loop(lambda c: c[0] * _PROBE_BLOCK < n_probe, body,
+                                (jnp.int32(0), jnp.zeros(sx.shape, bool)))
+    return jnp.zeros((n_s,), bool).at[order].set(cov[:n_s] & probe[order])
+
+
+def _covered_tiled(tri, orient, valid, qx, qy, probe, tile_id, face_id, nty: int, ntx: int, tile: int):
+    """`_covered_dense` through the (tile, face) pair list: each probe against its tile's faces.
+
+    A probe belongs to the tile holding it; a face that holds it reaches that tile when the
+    pair list was binned with a radius of at least 1/2 px (a tile is reached through its pixel
+    centres, `_tile_ranges`). The probes are laid out ``_PROBE_SLOTS`` a tile and round after
+    round until every tile's probes are done (most tiles have none: one or two rounds)."""
+    n_tiles, n_s, m = nty * ntx, qx.shape[0], _PROBE_SLOTS
+    inside_grid = probe & (qx >= 0) & (qx < ntx * tile) & (qy >= 0) & (qy < nty * tile)
+    tx, ty = jnp.floor(qx / tile).astype(jnp.int32), jnp.floor(qy / tile).astype(jnp.int32)
+    key = jnp.where(inside_grid, ty * ntx + tx, n_tiles)
+    order = jnp.argsort(key, stable=True)
+    ks = key[order]
+    rank = jnp.arange(n_s, dtype=jnp.int32) - jnp.searchsorted(ks, ks, side="left").astype(jnp.int32)
+    real = ks < n_tiles
+    sx, sy = qx[order], qy[order]
+    t, o, v = (a[face_id] for a in _pad_dummy(tri, orient, valid))
+    n_rounds = jnp.max(jnp.where(real, rank, -1)) // m + 1
+
+    def body(r, cov):
+        now = real & (rank >= r * m) & (rank < (r + 1) * m)
+        slot = jnp.where(now, ks * m + rank - r * m, n_tiles * m)
+        gx = jnp.full((n_tiles * m + 1,), _FAR, qx.dtype).at[slot].set(sx)[:-1].reshape(n_tiles, m)
+        gy = jnp.full((n_tiles * m + 1,), _FAR, qy.dtype).at[slot].set(sy)[:-1].reshape(n_tiles, m)
+        hit = _hard_pairs(t, o, v, gx[tile_id], gy[tile_id], tile_id, n_tiles, None).reshape(-1)
+        return cov | (now & jnp.concatenate([hit, jnp.zeros((1,), bool)])[slot])
+
+    cov = jax.lax.fori_loop(0, n_rounds, body, jnp.zeros((n_s,), bool))
+    # Probes outside the tile grid are not tested: taken as uncovered (outline).
+    return jnp.zeros((n_s,), bool).at[order].set(cov)
+
+
+def _visible_outline(tri, orient, valid, sil, covered_fn):
+    """(F, 3, 2) the part of each contour edge that lies on the outline of the projected union,
+    as a span ``[lo, hi]`` of its parameter (v_k + t e_k); ``lo > hi`` where none does, or
+    the edge is no contour edge.
+
+    A contour edge that other triangles hide -- a fold of a roughened skin seen edge-on,
+    inside the silhouette -- is not outline, and counted as outline it dims the inside along
+    it (S = 1/2 on the fold: -0.7 % of a thesis-contracted pear's area). Each edge is probed
+    at the centres of `OUTLINE_PROBES` cells; the span is the hull of the cells whose probe no
+    valid face covers (an edge partly hidden keeps only its seen part, to half a cell). The
+    test is discrete and taken on stop_gradient'ed positions, as the binning is: S stays
+    differentiable wherever the spans' cells do not change."""
+    tri, orient = jax.lax.stop_gradient((tri, orient))
+    qx, qy, ok = _outline_probes(tri, orient, sil)
+    k = qx.shape[-1]
+    probe = jnp.broadcast_to(ok[..., None], qx.shape).reshape(-1)
+    covered = covered_fn(tri, orient, valid, qx.reshape(-1), qy.reshape(-1), probe).reshape(qx.shape)
+    seen = ok[..., None] & ~covered
+    cell = jnp.arange(k, dtype=tri.dtype)
+    lo = jnp.min(jnp.where(seen, cell, k), axis=-1) / k
+    hi = (jnp.max(jnp.where(seen, cell, -1), axis=-1) + 1) / k
+    return jnp.stack([jnp.where(lo < hi, lo, 1.0), jnp.where(lo < hi, hi, 0.0)], axis=-1)
+
+
+_NO_SPAN = (1.0, 0.0)
+
+
+def _bin_radius(sigma):
+    """How far outside a face its (tile, face) pairs reach: the cutoff's distance, and at least
+    1/2 px, so that a face holding a point also reaches the point's tile (`_covered_tiled`)."""
+    return jnp.maximum(jnp.sqrt(CUTOFF * sigma), 0.5)
 
 
 def _raster_impl(vertices, faces, adjacency, camera: Camera, sigma, *, capacity: int, tile: int,
@@ -164,9 +293,21 @@ def _raster_impl(vertices, faces, adjacency, camera: Camera, sigma, *, capacity:
     sil = _contour_edges(faces, adjacency, orient, valid)
     fn = _pair_function(hard, forward, aggregate)
     sigma = jnp.asarray(sigma, tri.dtype)
-    radius = 0.0 if hard else jnp.sqrt(CUTOFF * sigma)
+    radius = 0.0 if hard else _bin_radius(sigma)
     nty, ntx, px, py = _tile_grid(width, height, tile, tri.dtype)
     n_tiles = nty * ntx
+    outline = aggregate == "contour" and not hard and adjacency is not None
+    if not dense:
+        tile_id, face_id, total = _bin_pairs(tri, valid, radius, nty, ntx, tile, capacity)
+    if outline:  # the contour edges' seen spans (F, 3, 2)
+        if dense:
+            sil = _visible_outline(tri, orient, valid, sil, _covered_dense)
+        else:
+            tiled = functools.partial(_covered_tiled, tile_id=tile_id, face_id=face_id, nty=nty, ntx=ntx, tile=tile)
+            sil = jax.lax.cond(total <= capacity, lambda: _visible_outline(tri, orient, valid, sil, tiled),
+                               lambda: _visible_outline(tri, orient, valid, sil, _covered_dense))
+    else:  # unused by the other aggregations
+        sil = jnp.broadcast_to(jnp.asarray(_NO_SPAN, tri.dtype), (*sil.shape, 2))
 
     @jax.checkpoint
     def slow_impl(tri, orient, valid, sigma):
@@ -182,11 +323,10 @@ def _raster_impl(vertices, faces, adjacency, camera: Camera, sigma, *, capacity:
     if dense:
         out = slow(None)
     else:
-        tile_id, face_id, total = _bin_pairs(tri, valid, radius, nty, ntx, tile, capacity)
 
         def fast(_):
             t, o, v = (a[face_id] for a in _pad_dummy(tri, orient, valid))
-            e = jnp.concatenate([sil, jnp.zeros((1, 3), bool)])[face_id]
+            e = jnp.concatenate([sil, jnp.broadcast_to(jnp.asarray(_NO_SPAN, sil.dtype), (1, 3, 2))])[face_id]
             return fn(t, o, v, e, px[tile_id], py[tile_id], tile_id, n_tiles, sigma)
 
         out = jax.lax.cond(total <= capacity, fast, slow, None)
@@ -361,7 +501,7 @@ def _occupancy_impl(vertices, faces, camera, sigma, tile, cull_backfaces):
     pix = jnp.clip(pix, -_COORD_CLAMP, _COORD_CLAMP)
     tri, _, valid = _face_data(pix, depth, faces, camera.znear, camera.zfar, cull_backfaces)
     nty, ntx, _, _ = _tile_grid(camera.width, camera.height, tile, tri.dtype)
-    counts = jnp.sum(_overlap(tri, valid, jnp.sqrt(CUTOFF * sigma), nty, ntx, tile), axis=1, dtype=jnp.int32)
+    counts = jnp.sum(_overlap(tri, valid, _bin_radius(sigma), nty, ntx, tile), axis=1, dtype=jnp.int32)
     return jnp.max(counts), jnp.sum(counts)
 
 

@@ -63,9 +63,10 @@ def _edge_function(ax, ay, bx, by, px, py):
     return jnp.where(swap, -c, c)
 
 
-def _pair_geometry(tri, orient, px, py, with_distance: bool):
+def _pair_geometry(tri, orient, px, py, with_distance: bool, span=None):
     """Per (face, pixel): inside flag and, per edge, (t, rx, ry, d2) of the
-    closest point v_k + t e_k of edge k to the pixel (r = p - closest).
+    closest point v_k + t e_k of edge k to the pixel (r = p - closest), t in [0, 1] or,
+    with ``span`` (``[..., 3, 2]``, broadcasting like `tri`), in edge k's ``[lo, hi]``.
 
     `tri`/`orient` carry a face axis that broadcasts against the pixel arrays
     (callers pass `[T, K, 1]` against `[T, 1, P]`)."""
@@ -81,7 +82,8 @@ def _pair_geometry(tri, orient, px, py, with_distance: bool):
             len2 = ex * ex + ey * ey
             ok = len2 > 0
             inv_len2 = jnp.where(ok, 1.0 / jnp.where(ok, len2, 1.0), 0.0)  # zero-length edge: t = 0
-            t = jnp.clip((qx * ex + qy * ey) * inv_len2, 0.0, 1.0)
+            lo, hi = (0.0, 1.0) if span is None else (span[..., k, 0], span[..., k, 1])
+            t = jnp.clip((qx * ex + qy * ey) * inv_len2, lo, hi)
             rx, ry = qx - t * ex, qy - t * ey
             per_edge.append((t, rx, ry, rx * rx + ry * ry))
     return inside, per_edge
@@ -158,11 +160,13 @@ def _edge_gradients(tri, coef, per_edge, d2k, d2):
 _soft_pairs.defvjp(_soft_pairs_fwd, _soft_pairs_bwd)
 
 
-def _contour_terms(tri, orient, valid, sil, px, py):
-    """Per pair: inside flag, squared distance to the face's nearest *contour*
-    edge (inf where it has none), and the per-edge geometry."""
-    inside, per_edge = _pair_geometry(tri, orient, px, py, True)
-    d2k = [jnp.where(sil[..., k] & valid, per_edge[k][3], jnp.inf) for k in range(3)]
+def _contour_terms(tri, orient, valid, span, px, py):
+    """Per pair: inside flag, squared distance to the face's nearest *outline* point
+    (inf where it has none), and the per-edge geometry. ``span`` ``[..., 3, 2]``: the
+    part ``[lo, hi]`` of each edge's parameter that is outline, ``lo > hi`` for none
+    (`fitting.silhouettes._raster._visible_outline`)."""
+    inside, per_edge = _pair_geometry(tri, orient, px, py, True, span)
+    d2k = [jnp.where((span[..., k, 0] <= span[..., k, 1]) & valid, per_edge[k][3], jnp.inf) for k in range(3)]
     return inside & valid, jnp.minimum(jnp.minimum(d2k[0], d2k[1]), d2k[2]), d2k, per_edge
 
 
@@ -176,7 +180,7 @@ def _contour_value(ins, d2, sigma):
 def _contour_pairs_impl(tri, orient, valid, sil, px, py, tile_id, n_tiles: int, sigma):
     """Contour silhouette of every tile's pixels: the hard inside test (any face)
     and the distance to the nearest contour edge (segment max / min per tile)."""
-    ins, d2, _, _ = _contour_terms(tri[:, None, :], orient[:, None], valid[:, None], sil[:, None, :], px, py)
+    ins, d2, _, _ = _contour_terms(tri[:, None, :], orient[:, None], valid[:, None], sil[:, None, :, :], px, py)
     ins_t = jax.ops.segment_max(ins.astype(jnp.int32), tile_id, num_segments=n_tiles, indices_are_sorted=True) > 0
     d2_t = jax.ops.segment_min(d2, tile_id, num_segments=n_tiles, indices_are_sorted=True)
     return _contour_value(ins_t, d2_t, sigma), (ins_t, d2_t, d2)
@@ -229,7 +233,7 @@ def _contour_pairs_bwd(n_tiles, res, g):
     # Only the pair(s) holding a pixel's nearest contour edge move it; ties (an
     # edge seen from both its faces without culling) share the gradient.
     tri, orient, valid, sil, px, py, tile_id, sigma, out, ins_t, d2_t, d2_fwd = res
-    _, d2, d2k, per_edge = _contour_terms(tri[:, None, :], orient[:, None], valid[:, None], sil[:, None, :], px, py)
+    _, d2, d2k, per_edge = _contour_terms(tri[:, None, :], orient[:, None], valid[:, None], sil[:, None, :, :], px, py)
     live = d2_t <= CUTOFF * sigma
     dsd = jnp.where(live, g * out * (1.0 - out) * jnp.where(ins_t, 1.0, -1.0) / sigma, 0.0)  # dL/d(d2)
     hit = (d2_fwd == d2_t[tile_id]) & live[tile_id]
