@@ -70,7 +70,7 @@ def _case(subdivisions, size, reps, sigma, with_dense, cull, aggregate="contour"
 
 def _forward_mode(subdivisions, size, reps, sigma, cull, n_tangents=16):
     """(rule ms, plain JAX ms, largest difference / largest value) of ``n_tangents`` JVPs of one silhouette."""
-    import fitting.silhouettes._raster as raster
+    import fitting.silhouettes._raster_pairs as raster  # where `_pair_function` looks the rule up
 
     v, f = _mesh(subdivisions)
     cam = camera_from_description(3.0, 20.0, 30.0, 0.8, size, size)

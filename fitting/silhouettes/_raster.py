@@ -251,6 +251,14 @@ def _covered_tiled(tri, orient, valid, qx, qy, probe, tile_id, face_id, nty: int
     return jnp.zeros((n_s,), bool).at[order].set(cov)
 
 
+def _contour_capacity(n_edges: int) -> int:
+    """How many contour edges `_visible_outline` probes in its compact pass: an eighth of all
+    edges, at least 1024 (a fruit's outline in one view has a few percent: 589 of 15360 edges
+    of a 5k-face sphere; 324 of 6828 on the folded pear), rounded up to 256. More go the
+    exact, slower way over every edge."""
+    return int(min(n_edges, -(-max(1024, n_edges // 8) // 256) * 256))
+
+
 def _visible_outline(tri, orient, valid, sil, covered_fn):
     """(F, 3, 2) the part of each contour edge that lies on the outline of the projected union,
     as a span ``[lo, hi]`` of its parameter (v_k + t e_k); ``lo > hi`` where none does, or
@@ -262,17 +270,45 @@ def _visible_outline(tri, orient, valid, sil, covered_fn):
     at the centres of `OUTLINE_PROBES` cells; the span is the hull of the cells whose probe no
     valid face covers (an edge partly hidden keeps only its seen part, to half a cell). The
     test is discrete and taken on stop_gradient'ed positions, as the binning is: S stays
-    differentiable wherever the spans' cells do not change."""
+    differentiable wherever the spans' cells do not change. Only the contour edges are probed
+    (gathered into `_contour_capacity` slots; if there are more, every edge)."""
     tri, orient = jax.lax.stop_gradient((tri, orient))
-    qx, qy, ok = _outline_probes(tri, orient, sil)
-    k = qx.shape[-1]
-    probe = jnp.broadcast_to(ok[..., None], qx.shape).reshape(-1)
-    covered = covered_fn(tri, orient, valid, qx.reshape(-1), qy.reshape(-1), probe).reshape(qx.shape)
-    seen = ok[..., None] & ~covered
-    cell = jnp.arange(k, dtype=tri.dtype)
-    lo = jnp.min(jnp.where(seen, cell, k), axis=-1) / k
-    hi = (jnp.max(jnp.where(seen, cell, -1), axis=-1) + 1) / k
-    return jnp.stack([jnp.where(lo < hi, lo, 1.0), jnp.where(lo < hi, hi, 0.0)], axis=-1)
+    n_faces = tri.shape[0]
+    n_edges = 3 * n_faces
+    cap = _contour_capacity(n_edges)
+    flat = sil.reshape(-1)
+
+    def spans(face, edge, ok):
+        """(E, 2) spans of the edges ``(face, edge)`` (``ok``: contour edges among them)."""
+        t3 = tri.reshape(-1, 3, 2)[face]  # (E, 3, 2)
+        rolled = jnp.stack([jnp.take_along_axis(t3, ((edge + j) % 3)[:, None, None], axis=1)[:, 0] for j in range(3)], 1)
+        qx, qy, probed = _outline_probes(rolled.reshape(-1, 6), orient[face], jnp.stack(
+            [ok, jnp.zeros_like(ok), jnp.zeros_like(ok)], axis=1))
+        qx, qy, probed = qx[:, 0], qy[:, 0], probed[:, 0]  # (E, K): edge 0 of the rolled triangle
+        k = qx.shape[-1]
+        probe = jnp.broadcast_to(probed[:, None], qx.shape).reshape(-1)
+        covered = covered_fn(tri, orient, valid, qx.reshape(-1), qy.reshape(-1), probe).reshape(qx.shape)
+        seen = probed[:, None] & ~covered
+        cell = jnp.arange(k, dtype=tri.dtype)
+        lo = jnp.min(jnp.where(seen, cell, k), axis=-1) / k
+        hi = (jnp.max(jnp.where(seen, cell, -1), axis=-1) + 1) / k
+        return jnp.stack([jnp.where(lo < hi, lo, 1.0), jnp.where(lo < hi, hi, 0.0)], axis=-1)
+
+    def compact():
+        idx = jnp.nonzero(flat, size=cap, fill_value=n_edges)[0]
+        ok = idx < n_edges
+        safe = jnp.minimum(idx, n_edges - 1)
+        out = spans(safe // 3, safe % 3, ok)
+        base = jnp.broadcast_to(jnp.asarray(_NO_SPAN, tri.dtype), (n_edges + 1, 2))
+        return base.at[idx].set(out)[:n_edges].reshape(n_faces, 3, 2)
+
+    def every():
+        e = jnp.arange(n_edges)
+        return spans(e // 3, e % 3, flat).reshape(n_faces, 3, 2)
+
+    if cap >= n_edges:
+        return every()
+    return jax.lax.cond(jnp.sum(flat) <= cap, compact, every)
 
 
 _NO_SPAN = (1.0, 0.0)
