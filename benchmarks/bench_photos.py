@@ -30,7 +30,8 @@ ROOT = Path(__file__).resolve().parents[1]
 from data_synthetic.board_photos import EXPERIMENT_CLIMATE, drying_experiment  # noqa: E402
 
 
-def run_one(folder: Path, days, views: int, seed: int, fit_px: int, edge: float, fit_names: str, rest_surface: str = "refined") -> dict:
+def run_one(folder: Path, days, views: int, seed: int, fit_px: str, edge: float, fit_names: str, rest_surface: str = "refined",
+            mass: bool = True) -> dict:
     import wither_cli
 
     t0 = time.perf_counter()
@@ -38,7 +39,7 @@ def run_one(folder: Path, days, views: int, seed: int, fit_px: int, edge: float,
     render_s = time.perf_counter() - t0
     out = folder / "fit"
     argv = ["photos", "--photos", str(folder / "photos.csv"), "--board", str(folder / "board" / "board.json"),
-            "--mass", str(folder / "mass.csv"), "--out", str(out), "--fit", fit_names, "--fruit", "apple", "--dt", "86400",
+            *(["--mass", str(folder / "mass.csv")] if mass else []), "--out", str(out), "--fit", fit_names, "--fruit", "apple", "--dt", "86400",
             "--float64", "--edge-length", str(edge), "--fit-px", str(fit_px), "--rest-surface", rest_surface, "--quiet",
             "--temperature", str(EXPERIMENT_CLIMATE["temperature"]), "--rh", str(EXPERIMENT_CLIMATE["rh"])]
     status = wither_cli.main(argv)
@@ -58,12 +59,14 @@ def run_one(folder: Path, days, views: int, seed: int, fit_px: int, edge: float,
                       "move_err_mm": float(np.abs(np.array([p["x_mm"], p["y_mm"], p["z_mm"]]) - moved).max())})
     lo, hi = fit["params"]["ks"]["ci95"]
     mass = fit["stats"]["mass"]
+    if "masks_alone_values" not in mass:
+        mass = {"masks_alone_values": None}
     return {"seed": seed, "photos": len(cams["photos"]), "masks_alone": mass.get("masks_alone_values"), "render_s": render_s, "timing_s": fit["timing_s"],
             "intrinsics_rel_err": intr_err, "camera_centre_err_mm_max": float(1e3 * np.linalg.norm(centres - true_centres, axis=1).max()),
             "hull_volume_rel_err": fit["rest_mesh"]["hull_volume_m3"] / truth["volume_m3"] - 1, "tets": fit["rest_mesh"]["tets"],
             "rest_volume_rel_err": fit["rest_mesh"]["volume_m3"] / truth["volume_m3"] - 1, "refinement": fit["rest_mesh"]["refinement"],
             "poses": poses, "ks": fit["params"]["ks"]["value"], "ks_ci95": [lo, hi], "ks_rel_err": fit["params"]["ks"]["value"] / truth["ks"] - 1,
-            "covered": bool(lo < truth["ks"] < hi), "params": {k: v["value"] for k, v in fit["params"].items()}, "converged": fit["converged"], "mean_iou": fit["stats"]["mean_iou"]}
+            "covered": bool(lo < truth["ks"] < hi), "fit_px": fit["photos"]["fit_px"], "n_rows": fit["photos"].get("n_rows"), "params": {k: v["value"] for k, v in fit["params"].items()}, "converged": fit["converged"], "mean_iou": fit["stats"]["mean_iou"]}
 
 
 def main(argv=None):
@@ -71,7 +74,8 @@ def main(argv=None):
     ap.add_argument("--views", type=int, default=8)
     ap.add_argument("--days", default="0,2,4,6,8,10")
     ap.add_argument("--seeds", default="3")
-    ap.add_argument("--fit-px", type=int, default=128)
+    ap.add_argument("--fit-px", default="auto", help="as wither photos (default auto: the photos' own resolution)")
+    ap.add_argument("--no-mass", action="store_true", help="photos alone: no scale readings")
     ap.add_argument("--edge", type=float, default=0.025, help="rest mesh tet edge length, m")
     ap.add_argument("--fit", default="ks", help="parameters fitted (default ks, as wither photos)")
     ap.add_argument("--rest-surface", default="refined", choices=("refined", "hull"), help="as wither photos (default refined)")
@@ -86,13 +90,13 @@ def main(argv=None):
         if args.keep:
             folder = Path(args.keep) / f"seed_{seed}"
             folder.mkdir(parents=True, exist_ok=False)
-            r = run_one(folder, days, views, seed, args.fit_px, args.edge, args.fit, args.rest_surface)
+            r = run_one(folder, days, views, seed, args.fit_px, args.edge, args.fit, args.rest_surface, not args.no_mass)
         else:
             with tempfile.TemporaryDirectory() as tmp:
-                r = run_one(Path(tmp), days, views, seed, args.fit_px, args.edge, args.fit, args.rest_surface)
+                r = run_one(Path(tmp), days, views, seed, args.fit_px, args.edge, args.fit, args.rest_surface, not args.no_mass)
         rows.append(r)
         ts = r["timing_s"]
-        print(f"seed {seed}: {r['photos']} photos; calibration {ts['calibration_per_photo']:.2f} s/photo, segmentation "
+        print(f"seed {seed}: {r['photos']} photos at {r['fit_px']} px ({r['n_rows']} rows); calibration {ts['calibration_per_photo']:.2f} s/photo, segmentation "
               f"{ts['segmentation_per_photo']:.2f} s/photo, rest mesh {ts['rest_mesh']:.0f} s ({r['tets']} tets), refined surface "
               f"{ts.get('refine_surface', 0.0):.0f} s, fit {ts['fit']:.0f} s, "
               f"total {ts['total']:.0f} s (+ {r['render_s']:.0f} s rendering)")

@@ -36,7 +36,11 @@ def register(sub) -> None:
     p.add_argument("--fit", default="ks", metavar="NAMES", help="comma-separated: ks, diffusivity, shrinkage, loss_multiplier, ... (default ks)")
     p.add_argument("--fruit-size-mm", default=None, metavar="W[,H]",
                    help="the fruit's rough width (and height), mm, to find it in the photos (default: the --fruit preset's)")
-    p.add_argument("--fit-px", type=int, default=128, help="each photo's fruit is fitted at this many pixels square (default 128)")
+    p.add_argument("--fit-px", default="auto", metavar="PX|auto",
+                   help="each photo's fruit is fitted at this many pixels square; auto (default): the fruit's crop at the "
+                        "photos' own resolution, at most 512 (fitting.photos.fit_px), on the pixels within --band-px of each outline")
+    p.add_argument("--band-px", type=float, default=8.0,
+                   help="fit only the pixels within this many pixels of each mask's outline (default 8; 0: every pixel)")
     p.add_argument("--solver", default="auto", choices=("auto", "lm", "gauss-newton", "bfgs"), help="optimiser (default auto)")
     p.add_argument("--max-steps", type=int, default=100, help="solver step limit (default 100)")
     p.add_argument("--intervals", default="cluster", choices=("cluster", "gauss-newton"), help="95 %% intervals (default cluster-robust)")
@@ -72,8 +76,15 @@ def run(args) -> int:
     names = fitting.parse_parameter_names(args.fit)
     if args.max_steps < 1:
         raise WitherInputError("--max-steps must be at least 1")
-    if args.fit_px < 32:
-        raise WitherInputError(f"--fit-px must be at least 32, got {args.fit_px}")
+    if args.fit_px != "auto":
+        try:
+            args.fit_px = int(args.fit_px)
+        except ValueError:
+            raise WitherInputError(f"--fit-px must be a number of pixels or auto, got {args.fit_px!r}") from None
+        if args.fit_px < 32:
+            raise WitherInputError(f"--fit-px must be at least 32, got {args.fit_px}")
+    if not (math.isfinite(args.band_px) and (args.band_px == 0 or args.band_px >= math.sqrt(20.0))):
+        raise WitherInputError(f"--band-px must be 0 (every pixel) or at least the rasteriser's cutoff sqrt(20) = 4.47 px, got {args.band_px:g}")
     if not (math.isfinite(args.mass_sigma_g) and args.mass_sigma_g > 0):
         raise WitherInputError(f"--mass-sigma-g must be a positive number of grams, got {args.mass_sigma_g:g}")
     table = fitting.read_photo_table(args.photos)
@@ -122,7 +133,12 @@ def run(args) -> int:
     if mass is not None:  # before the meshing: wrong units are refused at once
         fitting.photos.check_mass_units(float(mass.values[0]), float(hull.volume), float(preset.density), str(args.mass))
 
-    cameras, observations = fitting.photos.photo_observations(table, i, cal.photos, masks, size=args.fit_px)
+    if args.fit_px == "auto":
+        fit_px, fit_px_from = fitting.photos.fit_px(masks, i)
+        fit_px_from = {"chosen": "auto: the largest fruit crop at the photos' own resolution", **fit_px_from}
+    else:
+        fit_px, fit_px_from = args.fit_px, {"chosen": "--fit-px"}
+    cameras, observations = fitting.photos.photo_observations(table, i, cal.photos, masks, size=fit_px)
     refined, registration = None, None
     if args.rest_surface == "refined":
         say(f"refining the rest surface against all {len(observations)} photos (a smooth surface, a size and pose a day) ...")
@@ -145,11 +161,12 @@ def run(args) -> int:
             registration = fitting.initial_registration(cameras, observations)
         if free_size:
             registration = registration.with_scale()
-        say(f"fitting {', '.join(names)} to {len(observations)} silhouettes ({args.fit_px} px), "
+        band = None if args.band_px == 0 else float(args.band_px)
+        say(f"fitting {', '.join(names)} to {len(observations)} silhouettes ({fit_px} px" + (f", {band:g} px band" if band else "") + "), "
             f"{len(registration.times_s)} day poses" + (f" and {mass.n} scale readings" if mass is not None else "") + " ...")
         t_fit = time.perf_counter()
         fit = fitting.fit_silhouettes(model, params, cameras, observations, names, mass=mass,
-                                      loss=fitting.LossOptions(mass_sigma_kg=args.mass_sigma_g / 1e3),
+                                      loss=fitting.LossOptions(mass_sigma_kg=args.mass_sigma_g / 1e3, band=band),
                                       nuisances=fitting.NuisanceOptions(image_offset="shared", registration=registration),
                                       solver=fitting.SolverOptions(method=args.solver, max_steps=args.max_steps),
                                       intervals=fitting.IntervalOptions(kind=args.intervals))
@@ -157,7 +174,9 @@ def run(args) -> int:
         report = fit.report
         extra = {
             "photos": {"table": str(args.photos), "n_photos": n, "days": sorted({t / 86400 for t in table.times_s}),
-                       "fit_px": args.fit_px, "iou": dict(zip(cameras, fit.iou))},
+                       "fit_px": fit_px, "fit_px_from": fit_px_from,
+                       "band_px": report.stats["band_px"], "band_fell_back": report.stats["band_fell_back"],
+                       "n_rows": report.stats["n_rows"], "iou": dict(zip(cameras, fit.iou))},
             "rest_mesh": {"views": len(rest), "hull_volume_m3": float(hull.volume), "tets": model.n_tets,
                           "surface": args.rest_surface, "volume_m3": float(hull.volume if refined is None else refined.volume_m3),
                           "refinement": None if refined is None else {

@@ -8,8 +8,9 @@ The steps, each usable alone:
   `fitting.segment_photo` -> a mask per photo.
 * `fitting.visual_hull` of the earliest photos' masks: the rest surface.
 * `fit_view`: a photo's mask and camera cropped to the fruit and resampled to a square of
-  ``size`` pixels with square pixels (the silhouette fit works at that size; a phone's
-  4000-pixel photo would cost 1000x more and say little more about a 7 cm fruit).
+  ``size`` pixels with square pixels (the silhouette fit works at that size); `fit_px`
+  chooses it from the fruit's size in the photos (their own resolution, at most 512 px: a
+  phone's 4000-pixel photo would cost 60x more and say little more about a 7 cm fruit).
 * `photo_observations`: every photo's `fit_view` as the cameras and observations of
   `fitting.fit_silhouettes`; `write_fit_overlays` and `plot_mass_fit` show the fit.
 * `check_mass_units`: scale readings against the fruit the photos show (wrong units refused).
@@ -138,6 +139,50 @@ def on_photo_clock(curve: CurveTarget, table: PhotoTable) -> CurveTarget:
                         value_column=curve.value_column)
 
 
+FIT_PX_LIMIT = 512  # the largest fit view `fit_px` chooses: a (512 px)^2 view is ~16x a 128 px one's pixels
+FIT_PX_MULTIPLE = 16
+
+
+def _crop_box(m, intrinsics: Intrinsics, margin: float):
+    """The crop of `fit_view`: its centre ``(uc, vc)`` and size ``(bw, bh)`` in source pixels."""
+    v, u = np.nonzero(m)
+    fx, fy = intrinsics.fx, intrinsics.fy
+    # Box centre and half-size in the ``pixels`` convention (corner origin): the mask's pixels
+    # span [u, u + 1) x [v, v + 1).
+    uc, vc = 0.5 * (u.min() + u.max() + 1), 0.5 * (v.min() + v.max() + 1)
+    half = 0.5 * max((u.max() + 1 - u.min()) / fx, (v.max() + 1 - v.min()) / fy) * (1 + 2 * margin)  # in x/z units
+    return uc, vc, 2 * half * fx, 2 * half * fy
+
+
+def fit_px(masks, intrinsics: Intrinsics, *, margin: float = 0.25, limit: int = FIT_PX_LIMIT) -> tuple[int, dict]:
+    """The fit views' size from the fruit's size in the photos: the largest `fit_view` crop's
+    side in the photos' own pixels (so that no photo is compared below its resolution),
+    rounded up to a multiple of 16, at most ``limit`` (and at least 64).
+
+    Arguments:
+        masks: the photos' (H, W) bool masks (undistorted).
+        intrinsics: the calibrated camera.
+        margin: the crop's margin (as `fit_view`).
+        limit: the largest size chosen, px.
+
+    Returns:
+        ``(size, why)``: the size and what it was chosen from (for fit.json): the crops' sides
+        in source pixels (smallest, median, largest) and whether ``limit`` capped it.
+    """
+    sides = []
+    for m in masks:
+        m = np.asarray(m, bool)
+        if m.any():
+            _, _, bw, bh = _crop_box(m, intrinsics, margin)
+            sides.append(max(bw, bh))
+    if not sides:
+        raise WitherInputError("every mask is empty: no fruit to size the fit views by")
+    want = int(-(-math.ceil(max(sides)) // FIT_PX_MULTIPLE) * FIT_PX_MULTIPLE)
+    size = int(min(max(want, 64), int(limit)))
+    return size, {"crop_side_src_px": {"min": float(min(sides)), "median": float(np.median(sides)), "max": float(max(sides))},
+                  "wanted_px": want, "limit_px": int(limit), "capped": want > limit}
+
+
 def fit_view(mask, intrinsics: Intrinsics, pose: PhotoPose, *, size: int = 128, margin: float = 0.25,
              name: str = "photo", supersample: int = 4) -> tuple[Camera, np.ndarray]:
     """A photo's mask and camera, cropped to the fruit and resampled to ``size`` x ``size`` square pixels.
@@ -164,15 +209,10 @@ def fit_view(mask, intrinsics: Intrinsics, pose: PhotoPose, *, size: int = 128, 
     m = np.asarray(mask, bool)
     if m.shape != (intrinsics.height, intrinsics.width):
         raise WitherInputError(f"{name}: mask is {m.shape[1]}x{m.shape[0]} but the camera is {intrinsics.width}x{intrinsics.height}")
-    v, u = np.nonzero(m)
-    if len(u) == 0:
+    if not m.any():
         raise WitherInputError(f"{name}: the mask is empty")
-    fx, fy = intrinsics.fx, intrinsics.fy
-    # Box centre and half-size in the ``pixels`` convention (corner origin): the mask's pixels
-    # span [u, u + 1) x [v, v + 1).
-    uc, vc = 0.5 * (u.min() + u.max() + 1), 0.5 * (v.min() + v.max() + 1)
-    half = 0.5 * max((u.max() + 1 - u.min()) / fx, (v.max() + 1 - v.min()) / fy) * (1 + 2 * margin)  # in x/z units
-    bw, bh = 2 * half * fx, 2 * half * fy  # the box in source pixels along x and y
+    fx = intrinsics.fx
+    uc, vc, bw, bh = _crop_box(m, intrinsics, margin)  # the box in source pixels along x and y
     x0, y0 = uc - bw / 2, vc - bh / 2
     k = int(supersample)
     g = (np.arange(size * k) + 0.5) / k  # output pixel coordinates of the samples
@@ -218,7 +258,7 @@ def photo_names(table: PhotoTable) -> list[str]:
     return [s if stems.count(s) == 1 else f"{s}_{k:03d}" for k, s in enumerate(stems)]
 
 
-def photo_observations(table: PhotoTable, intrinsics: Intrinsics, poses, masks, *, size: int = 128,
+def photo_observations(table: PhotoTable, intrinsics: Intrinsics, poses, masks, *, size: int | str = 128,
                        margin: float = 0.25) -> tuple[dict, list]:
     """The cameras and observations of a silhouette fit: every photo's `fit_view`.
 
@@ -227,12 +267,14 @@ def photo_observations(table: PhotoTable, intrinsics: Intrinsics, poses, masks, 
         intrinsics: the calibrated camera.
         poses: one `PhotoPose` per photo (`fitting.calibrate`'s ``photos``).
         masks: one (H, W) bool mask of the undistorted photo per photo.
-        size, margin: as in `fit_view`.
+        size, margin: as in `fit_view`; ``size="auto"``: `fit_px` of the masks.
 
     Returns:
         ``(cameras, observations)``: `Camera`s by photo name (`photo_names`) and one
         `fitting.Observation` per photo (``mask_path`` the photo's path).
     """
+    if size == "auto":
+        size = fit_px(masks, intrinsics, margin=margin)[0]
     cameras, observations = {}, []
     for name, path, t, pose, mask in zip(photo_names(table), table.paths, table.times_s, poses, masks):
         cam, small = fit_view(mask, intrinsics, pose, size=size, margin=margin, name=name)

@@ -185,7 +185,6 @@ def fit_silhouettes(
     method = pick_method(method, space)
     autodiff = "reverse" if method == "bfgs" else "forward"
     dtype = base_params.dt.dtype
-    data = silhouette_data(cameras, observations, dtype, sigma=sigma if target == "soft" else None)
     objective = SilhouetteObjective.create(model, base_params, space, cameras, observations, sigma=sigma,
                                            contour_weight=contour_weight, smoothness=smoothness,
                                            cull_backfaces=loss.cull_backfaces, autodiff=autodiff, image_offset=image_offset,
@@ -194,31 +193,38 @@ def fit_silhouettes(
     t0 = time.perf_counter()
     # The physics from its given values (0 in the solver's units), the offsets and poses from their start.
     x_start = np.concatenate([np.zeros(space.size), fspace.nuisance_start()])
-    result = solve(objective, data, method=method, x0=x_start, max_steps=max_steps, multistart=multistart, seed=seed,
-                   rtol=rtol, atol=atol, scale_columns=method != "bfgs")
-    mass_stats = {"fitted": False}
-    if mass is not None:
-        # The silhouettes' noise from the masks-alone fit, then the joint fit from there.
-        r1, sil1 = _residuals_and_silhouettes(dataclasses.replace(objective, autodiff="forward"), jnp.asarray(result.x, dtype), data)
-        r1 = np.asarray(r1, np.float64)[: r1.shape[0] - objective.n_extra]
-        n_inf = _informative_pixels([np.asarray(s) for s in sil1], data)
-        sigma_s = math.sqrt(float(r1 @ r1) / max(n_inf - fspace.size, 1))
-        sigma_m = (np.asarray(mass.sigma, np.float64) if mass.sigma is not None
-                   else np.full(mass.n, 5e-4 if loss.mass_sigma_kg is None else float(loss.mass_sigma_kg)))
-        data = dataclasses.replace(data, mass_times_s=jnp.asarray(mass.times_s, dtype), mass_kg=jnp.asarray(mass.values, dtype),
-                                   mass_weights=jnp.asarray(sigma_s / sigma_m, dtype))
-        first = result
-        x0 = np.array(first.x)
-        if registration is not None and registration.scale:
-            x0[: space.size] = 0.0  # the masks alone hardly measure the physics here: restart it from the given values
-        result = solve(objective, data, method=method, x0=x0, max_steps=max_steps, seed=seed,
+    # With a band: its pixels first; if at that solution a pixel outside it is not fitted
+    # exactly (the outline moved out of it), on with every pixel from there.
+    for fitted_band in (loss.band, None) if loss.band is not None else (None,):
+        data = silhouette_data(cameras, observations, dtype, sigma=sigma if target == "soft" else None, band=fitted_band)
+        result = solve(objective, data, method=method, x0=x_start, max_steps=max_steps, multistart=multistart, seed=seed,
                        rtol=rtol, atol=atol, scale_columns=method != "bfgs")
-        mass_stats = {"fitted": True, "n_readings": mass.n, "source": mass.source, "sigma_kg": sigma_m.tolist(),
-                      "sigma_from": "the curve's uncertainty column" if mass.sigma is not None else "mass_sigma_kg",
-                      "silhouette_noise": sigma_s, "masks_alone_steps": first.num_steps,
-                      "masks_alone_values": dict(zip(space.labels(), np.asarray(space.values(jnp.asarray(first.x[: space.size], dtype)), np.float64).tolist())),
-                      **({"masks_alone_note": "each later day's size was free: the masks alone hardly measure the physics, "
-                          "the joint fit started the physics from the given values"} if registration is not None and registration.scale else {})}
+        mass_stats = {"fitted": False}
+        if mass is not None:
+            # The silhouettes' noise from the masks-alone fit, then the joint fit from there.
+            r1, sil1 = _residuals_and_silhouettes(dataclasses.replace(objective, autodiff="forward"), jnp.asarray(result.x, dtype), data)
+            r1 = np.asarray(r1, np.float64)[: r1.shape[0] - objective.n_extra]
+            n_inf = _informative_pixels([np.asarray(s) for s in sil1], data)
+            sigma_s = math.sqrt(float(r1 @ r1) / max(n_inf - fspace.size, 1))
+            sigma_m = (np.asarray(mass.sigma, np.float64) if mass.sigma is not None
+                       else np.full(mass.n, 5e-4 if loss.mass_sigma_kg is None else float(loss.mass_sigma_kg)))
+            data = dataclasses.replace(data, mass_times_s=jnp.asarray(mass.times_s, dtype), mass_kg=jnp.asarray(mass.values, dtype),
+                                       mass_weights=jnp.asarray(sigma_s / sigma_m, dtype))
+            first = result
+            x0 = np.array(first.x)
+            if registration is not None and registration.scale:
+                x0[: space.size] = 0.0  # the masks alone hardly measure the physics here: restart it from the given values
+            result = solve(objective, data, method=method, x0=x0, max_steps=max_steps, seed=seed,
+                           rtol=rtol, atol=atol, scale_columns=method != "bfgs")
+            mass_stats = {"fitted": True, "n_readings": mass.n, "source": mass.source, "sigma_kg": sigma_m.tolist(),
+                          "sigma_from": "the curve's uncertainty column" if mass.sigma is not None else "mass_sigma_kg",
+                          "silhouette_noise": sigma_s, "masks_alone_steps": first.num_steps,
+                          "masks_alone_values": dict(zip(space.labels(), np.asarray(space.values(jnp.asarray(first.x[: space.size], dtype)), np.float64).tolist())),
+                          **({"masks_alone_note": "each later day's size was free: the masks alone hardly measure the physics, "
+                              "the joint fit started the physics from the given values"} if registration is not None and registration.scale else {})}
+        if fitted_band is None or _fitted_outside(objective, data, result.x):
+            break
+        x_start = np.asarray(result.x)
     x = jnp.asarray(result.x, dtype)
     fwd = dataclasses.replace(objective, autodiff="forward")
     sil = [np.asarray(s, np.float64) for s in _soft_all(fwd, x)]
@@ -273,6 +279,10 @@ def fit_silhouettes(
         "wall_s_total": time.perf_counter() - t0,
         "n_observations": n_obs,
         "n_pixels": int(sum(int(np.asarray(m).size) for m in data.masks)),
+        "band_px": None if data.rows is None else float(loss.band),
+        "band_fell_back": loss.band is not None and data.rows is None,
+        "n_rows": int(sum(int(np.asarray(m).size) for m in data.masks) if data.rows is None
+                      else sum(int(r.shape[0]) for r in data.rows)),
         "n_informative_pixels": n_eff,
         "target": target,
         "intervals": "cluster" if robust else "gauss-newton",
@@ -303,6 +313,23 @@ def fit_silhouettes(
     return SilhouetteFit(report=report, objective=objective, data=data, silhouettes=sil, iou=iou,
                          curve={"time_s": t_rows, "volume_m3": v_rows, "mass_kg": m_rows}, observations=observations,
                          image_offset=offsets, poses=poses)
+
+
+def _fitted_outside(objective, data: SilhouetteData, x) -> bool:
+    """Whether at ``x`` every pixel outside ``data.rows`` has exactly zero residual (the soft
+    silhouette saturated and equal to its target there): then ``x`` is a solution of the
+    fit on every pixel too."""
+    fwd = dataclasses.replace(objective, autodiff="forward")
+    sil = _soft_all(fwd, jnp.asarray(x, data.weights.dtype))
+    for i, (s, m) in enumerate(zip(sil, data.masks)):
+        outside = np.ones(np.asarray(m).size, bool)
+        outside[np.asarray(data.rows[i])] = False
+        diff = (np.asarray(s) - np.asarray(m)).reshape(-1)[outside]
+        if objective.contour_weight > 0:
+            diff = np.concatenate([diff, (np.asarray(s) * np.asarray(data.dist[i])).reshape(-1)[outside]])
+        if np.any(diff != 0):
+            return False
+    return True
 
 
 def _informative_pixels(silhouettes, data: SilhouetteData) -> int:

@@ -195,8 +195,8 @@ class SilhouetteObjective(eqx.Module):
 
     def _rows(self, i: int, s, data: SilhouetteData):
         """Observation ``i``'s data rows and (contour_weight > 0) contour rows of silhouette ``s``."""
-        data_rows = data.weights[i] * (s - data.masks[i]).reshape(-1)
-        contour_rows = math.sqrt(self.contour_weight) * (s * data.dist[i]).reshape(-1) if self.contour_weight > 0 else None
+        data_rows = data.weights[i] * data.pick(i, s - data.masks[i])
+        contour_rows = math.sqrt(self.contour_weight) * data.pick(i, s * data.dist[i]) if self.contour_weight > 0 else None
         return data_rows, contour_rows
 
     def mass_predicted(self, curve, data: SilhouetteData):
@@ -262,11 +262,12 @@ class SilhouetteObjective(eqx.Module):
         per_obs = []
         for i in range(len(self.cam_index)):
             idx = self.local_index(i)
-            js = jacs[i].reshape(-1, self.n_local)  # (pixels, n_local)
+            js = data.pick_rows(i, jacs[i].reshape(-1, self.n_local))  # (rows, n_local)
             keep = np.flatnonzero(idx >= 0)
             full = jnp.zeros((js.shape[0], n), js.dtype).at[:, idx[keep] - p].set(js[:, keep])
             d = data.weights[i] * full
-            cr = math.sqrt(self.contour_weight) * data.dist[i].reshape(-1, 1) * full if self.contour_weight > 0 else None
+            cr = (math.sqrt(self.contour_weight) * data.pick(i, data.dist[i])[:, None] * full
+                  if self.contour_weight > 0 else None)
             per_obs.append((d, cr))
         mass = None if not data.n_mass else jnp.zeros((data.n_mass, n), x.dtype)
         prior = None if not self.n_extra else jnp.zeros((self.n_extra, n), x.dtype)
@@ -283,6 +284,8 @@ class SilhouetteObjective(eqx.Module):
             h, w = self.cameras[c].height, self.cameras[c].width
             ty, tx = np.arange(h)[:, None] // tile, np.arange(w)[None, :] // tile
             per_obs.append((first[c] + ty * -(-w // tile) + tx).reshape(-1))
+        if data.rows is not None:
+            per_obs = [ids[np.asarray(r)] for ids, r in zip(per_obs, data.rows)]
         parts = per_obs * (2 if self.contour_weight > 0 else 1)
         mass = [first[-1] + np.arange(data.n_mass)]
         return np.concatenate(parts + mass + [np.full(self.n_extra, -1)])
@@ -411,11 +414,11 @@ def _structured_residuals_jvp(primals, tangents, *, objective, data):
     per_obs = []
     for i in range(len(objective.cam_index)):
         s, ds = sils[i]
-        ds = ds.reshape(p + nl, -1)
-        ts = ds.T @ jnp.concatenate([tx[:p], objective.local_values(tx, i)])  # d S / d x . tx
+        ds = data.pick_rows(i, ds.reshape(p + nl, -1).T)  # (rows, p + nl)
+        ts = ds @ jnp.concatenate([tx[:p], objective.local_values(tx, i)])  # d S / d x . tx
         d, cr = objective._rows(i, s, data)
         td = data.weights[i] * ts
-        tc = None if cr is None else math.sqrt(objective.contour_weight) * data.dist[i].reshape(-1) * ts
+        tc = None if cr is None else math.sqrt(objective.contour_weight) * data.pick(i, data.dist[i]) * ts
         per_obs.append(((d, td), None if cr is None else (cr, tc)))
     mass = None
     if data.n_mass:

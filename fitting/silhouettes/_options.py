@@ -42,6 +42,14 @@ class LossOptions:
         cull_backfaces: rasterise only front faces (exact for a closed, outward-wound skin; half the work).
         mass_sigma_kg: the scale readings' one-sigma noise where their curve has no
             uncertainty column (None: 0.5 g, a kitchen scale that reads whole grams).
+        band: fit only the pixels within this many px of each mask's outline (None: every
+            pixel). The others are saturated (0 or 1 beyond the rasteriser's cutoff,
+            ``sqrt(20 sigma)`` px) wherever the fitted outline stays within ``band`` less the
+            cutoff of the mask's, and then add nothing to the loss or its Jacobian. That is
+            checked at the solution; if any of them is not fitted exactly, the fit goes on
+            from there with every pixel (``stats["band_fell_back"]``). What makes fitting
+            at a photo's own resolution affordable: the rows, and so the Jacobian, grow with
+            the outline's length, not the image's area.
     """
 
     sigma: float = 1.0
@@ -50,10 +58,15 @@ class LossOptions:
     smoothness: float | None = None
     cull_backfaces: bool = True
     mass_sigma_kg: float | None = None
+    band: float | None = None
 
     def __post_init__(self):
         if not (math.isfinite(self.sigma) and self.sigma > 0):
             raise WitherInputError(f"sigma must be a positive number of px^2, got {self.sigma!r}")
+        if self.band is not None and (isinstance(self.band, bool) or not isinstance(self.band, (int, float))
+                                      or not math.isfinite(self.band) or self.band < math.sqrt(20 * self.sigma)):
+            raise WitherInputError(f"band must be None or a number of px at least the rasteriser's cutoff "
+                                   f"sqrt(20 sigma) = {math.sqrt(20 * self.sigma):.3g}, got {self.band!r}")
         if not (math.isfinite(self.contour_weight) and self.contour_weight >= 0):
             raise WitherInputError(f"contour_weight must be a number >= 0, got {self.contour_weight!r}")
         if self.target not in ("soft", "binary"):

@@ -14,7 +14,7 @@ from wither_jax import WitherInputError
 from ._manifest import check_mask
 from ..parameters._parameters import ParameterSpace
 from ._registration import Registration
-from ._loss import boundary_distance_map, soft_target
+from ._loss import boundary_distance_map, outline_distance, soft_target
 
 
 
@@ -31,6 +31,8 @@ class SilhouetteData(eqx.Module):
         mass_times_s: (k,) times of the scale readings, or None (no mass rows).
         mass_kg: (k,) the readings, kg.
         mass_weights: (k,) each reading's row weight (its noise relative to the silhouettes').
+        rows: per observation, the flat indices of the pixels whose residuals are rows of
+            the fit (the band about the mask's outline, `band_rows`), or None: every pixel.
     """
 
     masks: tuple
@@ -40,6 +42,15 @@ class SilhouetteData(eqx.Module):
     mass_times_s: Float[Array, " k"] | None = None
     mass_kg: Float[Array, " k"] | None = None
     mass_weights: Float[Array, " k"] | None = None
+    rows: tuple | None = None
+
+    def pick(self, i: int, image):
+        """Observation ``i``'s rows of an (H, W) ``image``: (rows,)."""
+        return self.pick_rows(i, image.reshape(-1))
+
+    def pick_rows(self, i: int, a):
+        """Observation ``i``'s rows of ``a``, whose first axis runs over the image's pixels (H*W, ...)."""
+        return a if self.rows is None else a[self.rows[i]]
 
     @property
     def n_mass(self) -> int:
@@ -132,7 +143,17 @@ class FitSpace(eqx.Module):
 
 
 
-def silhouette_data(cameras: dict, observations, dtype, *, sigma: float | None = None) -> SilhouetteData:
+def band_rows(mask, band: float | None) -> np.ndarray:
+    """Flat indices of the pixels of ``mask`` within ``band`` px of its outline
+    (`outline_distance`), every pixel if ``band`` is None or the mask is empty or full."""
+    m = np.asarray(mask, bool)
+    if band is None or not m.any() or m.all():
+        return np.arange(m.size, dtype=np.int32)
+    return np.flatnonzero(outline_distance(m) <= band).astype(np.int32)
+
+
+def silhouette_data(cameras: dict, observations, dtype, *, sigma: float | None = None,
+                    band: float | None = None) -> SilhouetteData:
     """The `SilhouetteData` of observations (checks each mask's size against its camera).
 
     Arguments:
@@ -141,6 +162,8 @@ def silhouette_data(cameras: dict, observations, dtype, *, sigma: float | None =
         dtype: floating dtype of the arrays.
         sigma: if given, the targets are the masks drawn with the contour
             rasteriser's profile at this sigma (`soft_target`); else the binary masks.
+        band: if given, only the pixels within this many px of each mask's outline are rows
+            of the fit (`band_rows`); else every pixel.
 
     Returns:
         The `SilhouetteData`.
@@ -156,5 +179,6 @@ def silhouette_data(cameras: dict, observations, dtype, *, sigma: float | None =
         masks.append(jnp.asarray(m if sigma is None else soft_target(m, sigma), dtype))
         dist.append(jnp.asarray(boundary_distance_map(m), dtype))
         w.append(1.0 / math.sqrt(m.sum()))
+    rows = None if band is None else tuple(jnp.asarray(band_rows(o.mask, band)) for o in observations)
     return SilhouetteData(masks=tuple(masks), dist=tuple(dist), weights=jnp.asarray(w, dtype),
-                          times_s=jnp.asarray([o.time_s for o in observations], dtype))
+                          times_s=jnp.asarray([o.time_s for o in observations], dtype), rows=rows)

@@ -1,0 +1,62 @@
+"""The fit views' size from the fruit's size in the photos (`fitting.photos.fit_px`, issue 29)."""
+
+import numpy as np
+import pytest
+
+import fitting
+from fitting.photos import FIT_PX_LIMIT, Intrinsics, PhotoPose, fit_px, fit_view
+from wither_jax import WitherInputError
+
+
+def _disc(width, height, cx, cy, r):
+    yy, xx = np.mgrid[0:height, 0:width] + 0.5
+    return (xx - cx) ** 2 + (yy - cy) ** 2 <= r * r
+
+
+INTR = Intrinsics(1024, 768, 1200.0, 1200.0, 511.5, 383.5)
+
+
+def test_size_is_the_largest_crop_at_the_photos_resolution():
+    """Discs of radius 60 and 90 px: crops of (2 r) (1 + 2 x 0.25) source px (180 and 270 px
+    with the default margin); the size is the largest, rounded up to a multiple of 16, and a
+    fit view of that size samples the photo at (about) one fit pixel per photo pixel."""
+    masks = [_disc(1024, 768, 400.0, 300.0, 60.0), _disc(1024, 768, 600.0, 400.0, 90.0)]
+    size, why = fit_px(masks, INTR)
+    assert why["crop_side_src_px"]["max"] == pytest.approx(270.0, abs=1.0)
+    assert why["crop_side_src_px"]["min"] == pytest.approx(180.0, abs=1.0)
+    assert size == 272 and not why["capped"] and why["wanted_px"] == 272
+    pose = PhotoPose("p.png", np.eye(3), np.array([0.0, 0.0, 0.5]), 0.1, 40)
+    cam, small = fit_view(masks[1], INTR, pose, size=size)
+    # One fit pixel is (crop side / size) photo pixels: the disc's area in fit pixels is its
+    # area in photo pixels over that squared.
+    scale = why["crop_side_src_px"]["max"] / size
+    assert small.sum() == pytest.approx(masks[1].sum() / scale**2, rel=0.01)
+    assert 0.98 < scale <= 1.0
+
+
+def test_size_is_capped():
+    masks = [_disc(2048, 1536, 1000.0, 700.0, 400.0)]
+    intr = Intrinsics(2048, 1536, 2400.0, 2400.0, 1023.5, 767.5)
+    size, why = fit_px(masks, intr)
+    assert size == FIT_PX_LIMIT and why["capped"] and why["wanted_px"] > FIT_PX_LIMIT
+    assert fit_px(masks, intr, limit=320)[0] == 320
+
+
+def test_empty_masks_are_refused():
+    with pytest.raises(WitherInputError, match="every mask is empty"):
+        fit_px([np.zeros((768, 1024), bool)], INTR)
+
+
+def test_photo_observations_take_auto(monkeypatch):
+    """``size="auto"`` is `fit_px` of the masks (every view at one size)."""
+    seen = {}
+
+    def fake_fit_view(mask, intrinsics, pose, *, size, margin, name):
+        seen[name] = size
+        return fitting.silhouettes.camera_from_description(1.0, 0.0, 0.0, 0.5, size, size, name=name), np.zeros((size, size), bool)
+
+    monkeypatch.setattr(fitting.photos._photos, "fit_view", fake_fit_view)
+    masks = [_disc(1024, 768, 400.0, 300.0, 60.0), _disc(1024, 768, 600.0, 400.0, 90.0)]
+    table = fitting.photos.PhotoTable(paths=("a.png", "b.png"), times_s=(0.0, 0.0), source="t.csv")
+    fitting.photos.photo_observations(table, INTR, [None, None], masks, size="auto")
+    assert set(seen.values()) == {272}
