@@ -74,6 +74,11 @@ def main(argv=None):
     print(f"{st['num_steps']} steps, {st['result']}, {time.perf_counter() - t0:.0f} s; mean IoU {np.mean(fit.iou):.4f}")
     print(f"rate {v:.5g} (truth {RATE:g}): error {100 * (v / RATE - 1):+.2f} %, 95 % CI ({st['intervals']}) "
           f"[{ci[0]:.5g}, {ci[1]:.5g}] {'covers' if ci[0] <= RATE <= ci[1] else 'MISSES'}; offsets px {offsets}")
+    oe = st.get("outline_error")
+    if oe:
+        print(f"outline error {oe['rms_px']:.4f} px RMS (by time {oe['by_time_px']}); stderr of log rate: cluster "
+              f"{st['stderr_cluster_robust'][0]:.4f}, outline {st['stderr_outline_error'][0]:.4f}, Gauss-Newton "
+              f"{st['stderr_gauss_newton'][0]:.4f}")
 
 
 if __name__ == "__main__":

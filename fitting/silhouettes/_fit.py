@@ -156,6 +156,7 @@ def fit_silhouettes(
     method, max_steps, multistart, seed, rtol, atol = (solver.method, solver.max_steps, solver.multistart, solver.seed,
                                                        solver.rtol, solver.atol)
     cluster_px = intervals.cluster_px
+    outline_error = intervals.outline_error
     intervals = intervals.kind
     from ..solvers._solve import pick_method, residuals_and_jacobian, solve
 
@@ -257,14 +258,31 @@ def fit_silhouettes(
         warnings.append(f"only {n_clusters} informative {cluster_px}-px tiles for {n_total} parameters: Gauss-Newton intervals "
                         "(outline pixels counted as independent; likely too narrow)")
     jtj = jac.T @ jac
-    cond, identifiable, se, corr = gauss_newton_uncertainty(jac, sigma2, labels, "the silhouettes", warnings,
-                                                            meat=meat if robust else None, jtj=jtj)
+    stat_meat = meat if robust else sigma2 * jtj
+    outline = _outline_error(data, sil, r, jac) if outline_error else None
+    cond, identifiable, se, corr = gauss_newton_uncertainty(
+        jac, sigma2, labels, "the silhouettes", warnings,
+        meat=(stat_meat + outline["meat"]) if outline is not None else (meat if robust else None), jtj=jtj)
     se_gn, se_cluster = (standard_errors(covariance(jtj, sigma2, m)) for m in (None, meat))
+    se_outline = standard_errors(covariance(jtj, sigma2, outline["meat"])) if outline is not None else np.zeros_like(se)
+    turns = _turn_misfit(fspace, jac, outline) if outline is not None else {}
+    if turns:
+        se = se.copy()
+        for j, (dtheta, _) in turns.items():
+            se[j] = math.hypot(se[j], dtheta)
+        loose = [f"day {fspace.registration.times_s[n] / 86400:g}" for n, j in enumerate(sorted(turns))
+                 if not _turn_identified(turns[j], se[j], outline["delta"])]
+        if loose:
+            warnings.append(f"turns not identified ({', '.join(loose)}): turned by {TURN_IDENTIFIED_DEG:g} deg the fruit's outline "
+                            f"moves on average by less than the outline's model error ({outline['delta']:.3g} px), or the turn's "
+                            f"interval is wider than +-{TURN_IDENTIFIED_DEG:g} deg (stats.poses): a near-symmetric fruit's turn is "
+                            "not measured by its silhouettes; their ci95 is every turn")
     # The physics' intervals from the full covariance (offsets marginalised).
     phys_result = dataclasses.replace(result, x=np.asarray(result.x)[:p])
     values, ci = parameter_intervals(space, x[:p], phys_result, se[:p], identifiable, warnings)
     offsets, offset_stats = _offset_report(fspace, np.asarray(result.x, np.float64), se, corr)
-    poses, pose_stats = _pose_report(fspace, np.asarray(result.x, np.float64), se)
+    poses, pose_stats = _pose_report(fspace, np.asarray(result.x, np.float64), se, turns,
+                                     outline["delta"] if outline is not None else 0.0)
     if "loss_multiplier" in space.names:
         warnings.append("loss_multiplier intervals leave out the fit mesh's own error: they do not cover the mesh-to-mesh "
                         "spread (benchmarks/RESULTS.md, 'Planted cut')")
@@ -290,6 +308,13 @@ def fit_silhouettes(
         "n_clusters": n_clusters,
         "stderr_gauss_newton": se_gn[:p].tolist(),
         "stderr_cluster_robust": se_cluster[:p].tolist(),
+        "stderr_outline_error": se_outline[:p].tolist(),
+        "outline_error": None if outline is None else {
+            "rms_px": outline["rms_px"], "by_time_px": outline["by_time_px"],
+            "note": "each time's silhouettes as dilated (+) or eroded (-) against their masks, px: the residuals' "
+                    "projection on a uniform move of the whole outline; their RMS, as an error of every time's outline, "
+                    "is in the intervals (stderr_outline_error; the reported stderr and ci95 combine it with the "
+                    "intervals' kind)"},
         "n_params": p,
         "n_nuisance": fspace.n_nuisance,
         "image_offset": offset_stats,
@@ -313,6 +338,66 @@ def fit_silhouettes(
     return SilhouetteFit(report=report, objective=objective, data=data, silhouettes=sil, iou=iou,
                          curve={"time_s": t_rows, "volume_m3": v_rows, "mass_kg": m_rows}, observations=observations,
                          image_offset=offsets, poses=poses)
+
+
+TURN_IDENTIFIED_DEG = 5.0  # the turn whose effect on the silhouettes says whether a day's turn is seen at all
+
+
+def _outline_error(data: SilhouetteData, silhouettes, r, jac) -> dict:
+    """The outline's model error as a term of the intervals.
+
+    Per time t, ``U_t`` is the residual rows' change when every outline of that time moves
+    outward by 1 px (``w_i |grad S_i|`` on observation i's rows, 0 elsewhere), and ``c_t =
+    U_t . r / U_t . U_t`` the px by which the fitted silhouettes of that time stand dilated
+    (+) against their masks: what the fit could not take up of a size error of that time (a
+    segmentation's rim, a rendering's bias, a model's mesh). ``delta^2`` is the mean of the
+    ``c_t^2``; taken as an error of each time's outline, independent between times, it moves
+    the fitted vector by ``(J^T J)^-1 J^T U_t delta`` per time, whose covariance
+    ``(J^T J)^-1 [delta^2 sum_t (J^T U_t)(J^T U_t)^T] (J^T J)^-1`` is returned as a meat to
+    add to the statistical one. Returns ``{"meat", "rms_px", "by_time_px", "U", "delta"}``."""
+    n_rows = [int(np.asarray(m).size) if data.rows is None else int(data.rows[i].shape[0]) for i, m in enumerate(data.masks)]
+    start = np.concatenate([[0], np.cumsum(n_rows)])
+    times = sorted({float(t) for t in np.asarray(data.times_s)})
+    U = np.zeros((len(times), r.shape[0]))
+    weights = np.asarray(data.weights, np.float64)
+    for i, (t, s) in enumerate(zip(np.asarray(data.times_s), silhouettes)):
+        gy, gx = np.gradient(np.asarray(s, np.float64))
+        u = np.hypot(gx, gy).reshape(-1)
+        if data.rows is not None:
+            u = u[np.asarray(data.rows[i])]
+        U[times.index(float(t)), start[i]:start[i + 1]] = weights[i] * u
+    den = np.einsum("tm,tm->t", U, U)
+    c = np.where(den > 0, U @ r / np.where(den > 0, den, 1.0), 0.0)
+    delta = float(np.sqrt(np.mean(c * c)))
+    ju = jac.T @ U.T  # (p, T)
+    return {"meat": delta**2 * ju @ ju.T, "rms_px": delta, "by_time_px": {f"{t / 86400:g}": float(v) for t, v in zip(times, c)},
+            "U": U, "times": times, "delta": delta}
+
+
+def _turn_misfit(space: FitSpace, jac, outline) -> dict:
+    """{column of a time's yaw: (model error, deg; mean outline move of a TURN_IDENTIFIED_DEG
+    turn, px)}.
+
+    The model error is the turn whose change of that time's silhouettes is as large (in the
+    residuals' norm) as its whole outline moved by the outline error delta, ``delta |U_t| /
+    |J_yaw,t|``. The mean move is ``TURN_IDENTIFIED_DEG sum |J_yaw,t| / sum U_t`` (the
+    outline's mean normal speed under the turn, ``U_t`` summing to its length): a
+    near-symmetric fruit hardly changes as it turns, so for it both say the turn is not seen,
+    however small the turn's statistical error."""
+    reg = space.registration
+    if reg is None or "yaw_deg" not in reg.components:
+        return {}
+    k = len(reg.components)
+    j0 = space.n_physics + space.n_offset + list(reg.components).index("yaw_deg")
+    out = {}
+    for n, t in enumerate(reg.times_s):
+        j = j0 + k * n
+        u = outline["U"][outline["times"].index(float(t))] if float(t) in outline["times"] else np.zeros(jac.shape[0])
+        norm_j = float(np.linalg.norm(jac[:, j]))
+        err = outline["delta"] * float(np.linalg.norm(u)) / norm_j if norm_j > 0 else float("inf")
+        move = TURN_IDENTIFIED_DEG * float(np.abs(jac[:, j]).sum()) / float(u.sum()) if u.sum() > 0 else 0.0
+        out[j] = (err, move)
+    return out
 
 
 def _fitted_outside(objective, data: SilhouetteData, x) -> bool:
@@ -341,7 +426,25 @@ def _informative_pixels(silhouettes, data: SilhouetteData) -> int:
     return n
 
 
-def _pose_report(space: FitSpace, x, se):
+def _turn_identified(turn, se_yaw: float, delta: float) -> bool:
+    """A turn is identified when a TURN_IDENTIFIED_DEG turn moves the outline on average by at
+    least the outline's model error ``delta`` and its 95 % interval is within +-TURN_IDENTIFIED_DEG."""
+    return bool(turn[1] >= delta and Z95 * se_yaw <= TURN_IDENTIFIED_DEG)
+
+
+def _turn_entry(v, s_, comps, turn, delta: float) -> dict:
+    """A time's turn in fit.json: its model error, what a TURN_IDENTIFIED_DEG turn moves, whether it is identified; an
+    unidentified turn's ci95 is every turn (its statistical one kept as ``ci95_statistical_yaw_deg``)."""
+    y = list(comps).index("yaw_deg")
+    err, move = turn
+    identified = _turn_identified(turn, s_[y], delta)
+    out = {"turn_model_error_deg": float(err), "turn_outline_move_px": float(move), "turn_identified": identified}
+    if not identified:
+        out["ci95_statistical_yaw_deg"] = [float(v[y] - Z95 * s_[y]), float(v[y] + Z95 * s_[y])]
+    return out
+
+
+def _pose_report(space: FitSpace, x, se, turns=None, delta: float = 0.0):
     """The fitted poses by time and their fit.json entry (values, 95 % intervals, standard errors)."""
     reg = space.registration
     if reg is None:
@@ -354,10 +457,14 @@ def _pose_report(space: FitSpace, x, se):
         j = slice(j0 + k * n, j0 + k * (n + 1))
         v, s_ = x[j], se[j]
         poses[t] = v[-len(POSE_COMPONENTS):].copy()  # the rigid pose; a fitted size is in the entries
+        entry_turn = {} if not turns or "yaw_deg" not in comps else _turn_entry(v, s_, comps, turns[j.start + list(comps).index("yaw_deg")],
+                                                                                  delta)
+        ci = {c: [float(a - Z95 * b), float(a + Z95 * b)] for c, a, b in zip(comps, v, s_)}
+        if entry_turn and not entry_turn["turn_identified"]:
+            ci["yaw_deg"] = [float(v[list(comps).index("yaw_deg")]) - 180.0, float(v[list(comps).index("yaw_deg")]) + 180.0]
         entries.append({"time_s": t, "time_days": t / 86400, **{c: float(a) for c, a in zip(comps, v)},
                         **({"scale": float(np.exp(v[0]))} if reg.scale else {}),
-                        "ci95": {c: [float(a - Z95 * b), float(a + Z95 * b)] for c, a, b in zip(comps, v, s_)},
-                        "stderr": {c: float(b) for c, b in zip(comps, s_)}})
+                        "ci95": ci, "stderr": {c: float(b) for c, b in zip(comps, s_)}, **entry_turn})
     size = (" The silhouettes' size at each time was fitted too (log_scale, scale: a factor about the pivot, before "
             "the turn): it is not used to measure the physics." if reg.scale else "")
     return poses, {"fitted": True, "convention": "the fruit at each time moved from the reference frame: a turn of "

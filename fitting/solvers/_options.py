@@ -54,10 +54,17 @@ class IntervalOptions:
             ``"gauss-newton"``: every informative pixel independent (narrower). Both standard
             errors are reported either way.
         cluster_px: the clusters' tile size, pixels.
+        outline_error: silhouette fits: add the outline's model error to the intervals (default):
+            each time's outline taken as wrong by the RMS of the px by which the fitted
+            silhouettes stand dilated or eroded against that time's masks, independently between
+            times (`fitting.silhouettes._fit._outline_error`); a turn's interval also by the turn
+            that changes its silhouettes as much as that error (near-symmetric fruit: wide, and
+            reported as not identified). False: the statistical intervals alone.
     """
 
     kind: str = "cluster"
     cluster_px: int = 16
+    outline_error: bool = True
 
     def __post_init__(self):
         if self.kind not in ("cluster", "gauss-newton"):
