@@ -52,6 +52,8 @@ def errors_by_covariance(fit, tiles):
     for t in tiles:
         meat, g = cluster_meat(jac, r, obj.row_clusters(fit.data, t))
         out[f"tile {t}"] = standard_errors(covariance(jtj, 1.0, meat)) if g >= 2 * p else np.full(p, np.nan)
+    # What the fit reports: its intervals' kind (16-px tiles) with the outline's model error (issue 29).
+    out["reported (16 px + outline)"] = np.asarray(fit.report.stderr_x, np.float64)
     return {k: v[: len(NAMES)] for k, v in out.items()}
 
 

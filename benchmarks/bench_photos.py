@@ -74,7 +74,7 @@ def main(argv=None):
     ap.add_argument("--views", type=int, default=8)
     ap.add_argument("--days", default="0,2,4,6,8,10")
     ap.add_argument("--seeds", default="3")
-    ap.add_argument("--fit-px", default="auto", help="as wither photos (default auto: the photos' own resolution)")
+    ap.add_argument("--fit-px", default="128", help="as wither photos (default 128; auto: the photos' own resolution)")
     ap.add_argument("--no-mass", action="store_true", help="photos alone: no scale readings")
     ap.add_argument("--edge", type=float, default=0.025, help="rest mesh tet edge length, m")
     ap.add_argument("--fit", default="ks", help="parameters fitted (default ks, as wither photos)")

@@ -36,9 +36,10 @@ def register(sub) -> None:
     p.add_argument("--fit", default="ks", metavar="NAMES", help="comma-separated: ks, diffusivity, shrinkage, loss_multiplier, ... (default ks)")
     p.add_argument("--fruit-size-mm", default=None, metavar="W[,H]",
                    help="the fruit's rough width (and height), mm, to find it in the photos (default: the --fruit preset's)")
-    p.add_argument("--fit-px", default="auto", metavar="PX|auto",
-                   help="each photo's fruit is fitted at this many pixels square; auto (default): the fruit's crop at the "
-                        "photos' own resolution, at most 512 (fitting.photos.fit_px), on the pixels within --band-px of each outline")
+    p.add_argument("--fit-px", default="128", metavar="PX|auto",
+                   help="each photo's fruit is fitted at this many pixels square (default 128); auto: the fruit's crop at the "
+                        "photos' own resolution, at most 512 (fitting.photos.fit_px; on the 6 x 3 benchmark slower and no "
+                        "more accurate, benchmarks/RESULTS.md)")
     p.add_argument("--band-px", type=float, default=8.0,
                    help="fit only the pixels within this many pixels of each mask's outline (default 8; 0: every pixel)")
     p.add_argument("--solver", default="auto", choices=("auto", "lm", "gauss-newton", "bfgs"), help="optimiser (default auto)")
