@@ -148,3 +148,33 @@ def test_gradient_on_the_folded_pear_matches_finite_differences(thesis_pear):
         assert abs(fd) > 100, fd
         assert abs(rev - fd) <= 1e-7 * abs(fd), (cam.name, rev, fd)
         assert abs(fwd - rev) <= 1e-9 * abs(rev), (cam.name, fwd, rev)
+
+
+def test_outline_paths_agree(monkeypatch):
+    """The outline's three ways give one image: its contour edges compacted (the usual way),
+    every edge probed (more contour edges than the compact pass holds), and every face against
+    every probe (the pair list's overflow), on the 1 %-noise sphere (folds) at 96^2."""
+    import jax
+
+    import fitting.silhouettes._raster as raster
+
+    mesh = trimesh.creation.icosphere(subdivisions=4, radius=0.5)
+    v = mesh.vertices * (1 + 0.01 * np.random.default_rng(3).standard_normal(len(mesh.vertices)))[:, None]
+    cam = camera_from_description(2.0, 20.0, 30.0, 0.6, 96, 96)
+    faces = jnp.asarray(mesh.faces)
+    _, orient, valid = raster._face_data(*project(cam, jnp.asarray(v)), faces, cam.znear, cam.zfar, False)
+    n_contour = int(raster._contour_edges(faces, jnp.asarray(edge_adjacency(mesh.faces)), orient, valid).sum())
+    assert n_contour <= raster._contour_capacity(3 * len(mesh.faces)), n_contour  # the usual way is the compact one
+
+    def image(**kw):
+        jax.clear_caches()  # the compiled program holds the capacity it was traced with
+        return np.asarray(soft_silhouette(v, mesh.faces, cam, sigma=SIGMA, **kw))
+
+    compact = image()
+    overflow = image(max_pairs=64)
+    monkeypatch.setattr(raster, "_contour_capacity", lambda n: n_contour // 2)
+    every = image()
+    monkeypatch.undo()
+    jax.clear_caches()
+    np.testing.assert_array_equal(every, compact)
+    np.testing.assert_array_equal(overflow, compact)
