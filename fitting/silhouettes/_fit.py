@@ -22,6 +22,13 @@ pixels far inside or outside carry no information and would shrink the
 interval. Neighbouring boundary pixels are correlated, so the interval is an
 approximation; treat it as indicative. No interval is given for the
 regularised loss-multiplier field (the prior dominates the poorly seen patches).
+By default the intervals also carry the outline's model error (`_outline_error`: each time's
+silhouettes' leftover dilation against their masks, as an error of every time's outline) and a
+turn's the turn that changes its silhouettes as much (`_turn_misfit`); a turn that the
+silhouettes do not see is reported as not identified (`IntervalOptions.outline_error`).
+
+Rows (``LossOptions.band``): every pixel, or those within ``band`` px of each mask's outline,
+checked at the solution (the fit goes on with every pixel if one outside is not fitted exactly).
 """
 
 from __future__ import annotations
