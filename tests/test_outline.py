@@ -157,6 +157,7 @@ def test_outline_paths_agree(monkeypatch):
     import jax
 
     import fitting.silhouettes._raster as raster
+    import fitting.silhouettes._raster_outline as outline
 
     mesh = trimesh.creation.icosphere(subdivisions=4, radius=0.5)
     v = mesh.vertices * (1 + 0.01 * np.random.default_rng(3).standard_normal(len(mesh.vertices)))[:, None]
@@ -164,7 +165,7 @@ def test_outline_paths_agree(monkeypatch):
     faces = jnp.asarray(mesh.faces)
     _, orient, valid = raster._face_data(*project(cam, jnp.asarray(v)), faces, cam.znear, cam.zfar, False)
     n_contour = int(raster._contour_edges(faces, jnp.asarray(edge_adjacency(mesh.faces)), orient, valid).sum())
-    assert n_contour <= raster._contour_capacity(3 * len(mesh.faces)), n_contour  # the usual way is the compact one
+    assert n_contour <= outline._contour_capacity(3 * len(mesh.faces)), n_contour  # the usual way is the compact one
 
     def image(**kw):
         jax.clear_caches()  # the compiled program holds the capacity it was traced with
@@ -172,7 +173,7 @@ def test_outline_paths_agree(monkeypatch):
 
     compact = image()
     overflow = image(max_pairs=64)
-    monkeypatch.setattr(raster, "_contour_capacity", lambda n: n_contour // 2)
+    monkeypatch.setattr(outline, "_contour_capacity", lambda n: n_contour // 2)
     every = image()
     monkeypatch.undo()
     jax.clear_caches()

@@ -52,6 +52,7 @@ from ..solvers._uncertainty import Z95, cluster_meat, covariance, gauss_newton_u
 from ._loss import mask_outline
 from ._options import LossOptions, NuisanceOptions
 from ._space import FitSpace, SilhouetteData, silhouette_data
+from ._intervals import TURN_IDENTIFIED_DEG, _outline_error, _turn_entry, _turn_identified, _turn_misfit
 from ._objective import SilhouetteObjective, _residuals_and_silhouettes, _rows_at, _soft_all, jacobian_by_columns
 
 
@@ -347,66 +348,6 @@ def fit_silhouettes(
                          image_offset=offsets, poses=poses)
 
 
-TURN_IDENTIFIED_DEG = 5.0  # the turn whose effect on the silhouettes says whether a day's turn is seen at all
-
-
-def _outline_error(data: SilhouetteData, silhouettes, r, jac) -> dict:
-    """The outline's model error as a term of the intervals.
-
-    Per time t, ``U_t`` is the residual rows' change when every outline of that time moves
-    outward by 1 px (``w_i |grad S_i|`` on observation i's rows, 0 elsewhere), and ``c_t =
-    U_t . r / U_t . U_t`` the px by which the fitted silhouettes of that time stand dilated
-    (+) against their masks: what the fit could not take up of a size error of that time (a
-    segmentation's rim, a rendering's bias, a model's mesh). ``delta^2`` is the mean of the
-    ``c_t^2``; taken as an error of each time's outline, independent between times, it moves
-    the fitted vector by ``(J^T J)^-1 J^T U_t delta`` per time, whose covariance
-    ``(J^T J)^-1 [delta^2 sum_t (J^T U_t)(J^T U_t)^T] (J^T J)^-1`` is returned as a meat to
-    add to the statistical one. Returns ``{"meat", "rms_px", "by_time_px", "U", "delta"}``."""
-    n_rows = [int(np.asarray(m).size) if data.rows is None else int(data.rows[i].shape[0]) for i, m in enumerate(data.masks)]
-    start = np.concatenate([[0], np.cumsum(n_rows)])
-    times = sorted({float(t) for t in np.asarray(data.times_s)})
-    U = np.zeros((len(times), r.shape[0]))
-    weights = np.asarray(data.weights, np.float64)
-    for i, (t, s) in enumerate(zip(np.asarray(data.times_s), silhouettes)):
-        gy, gx = np.gradient(np.asarray(s, np.float64))
-        u = np.hypot(gx, gy).reshape(-1)
-        if data.rows is not None:
-            u = u[np.asarray(data.rows[i])]
-        U[times.index(float(t)), start[i]:start[i + 1]] = weights[i] * u
-    den = np.einsum("tm,tm->t", U, U)
-    c = np.where(den > 0, U @ r / np.where(den > 0, den, 1.0), 0.0)
-    delta = float(np.sqrt(np.mean(c * c)))
-    ju = jac.T @ U.T  # (p, T)
-    return {"meat": delta**2 * ju @ ju.T, "rms_px": delta, "by_time_px": {f"{t / 86400:g}": float(v) for t, v in zip(times, c)},
-            "U": U, "times": times, "delta": delta}
-
-
-def _turn_misfit(space: FitSpace, jac, outline) -> dict:
-    """{column of a time's yaw: (model error, deg; mean outline move of a TURN_IDENTIFIED_DEG
-    turn, px)}.
-
-    The model error is the turn whose change of that time's silhouettes is as large (in the
-    residuals' norm) as its whole outline moved by the outline error delta, ``delta |U_t| /
-    |J_yaw,t|``. The mean move is ``TURN_IDENTIFIED_DEG sum |J_yaw,t| / sum U_t`` (the
-    outline's mean normal speed under the turn, ``U_t`` summing to its length): a
-    near-symmetric fruit hardly changes as it turns, so for it both say the turn is not seen,
-    however small the turn's statistical error."""
-    reg = space.registration
-    if reg is None or "yaw_deg" not in reg.components:
-        return {}
-    k = len(reg.components)
-    j0 = space.n_physics + space.n_offset + list(reg.components).index("yaw_deg")
-    out = {}
-    for n, t in enumerate(reg.times_s):
-        j = j0 + k * n
-        u = outline["U"][outline["times"].index(float(t))] if float(t) in outline["times"] else np.zeros(jac.shape[0])
-        norm_j = float(np.linalg.norm(jac[:, j]))
-        err = outline["delta"] * float(np.linalg.norm(u)) / norm_j if norm_j > 0 else float("inf")
-        move = TURN_IDENTIFIED_DEG * float(np.abs(jac[:, j]).sum()) / float(u.sum()) if u.sum() > 0 else 0.0
-        out[j] = (err, move)
-    return out
-
-
 def _fitted_outside(objective, data: SilhouetteData, x) -> bool:
     """Whether at ``x`` every pixel outside ``data.rows`` has exactly zero residual (the soft
     silhouette saturated and equal to its target there): then ``x`` is a solution of the
@@ -431,24 +372,6 @@ def _informative_pixels(silhouettes, data: SilhouetteData) -> int:
         s = np.asarray(s)
         n += int((((s > 0.01) & (s < 0.99)) | mask_outline(np.asarray(m) > 0.5)).sum())
     return n
-
-
-def _turn_identified(turn, se_yaw: float, delta: float) -> bool:
-    """A turn is identified when a TURN_IDENTIFIED_DEG turn moves the outline on average by at
-    least the outline's model error ``delta`` and its 95 % interval is within +-TURN_IDENTIFIED_DEG."""
-    return bool(turn[1] >= delta and Z95 * se_yaw <= TURN_IDENTIFIED_DEG)
-
-
-def _turn_entry(v, s_, comps, turn, delta: float) -> dict:
-    """A time's turn in fit.json: its model error, what a TURN_IDENTIFIED_DEG turn moves, whether it is identified; an
-    unidentified turn's ci95 is every turn (its statistical one kept as ``ci95_statistical_yaw_deg``)."""
-    y = list(comps).index("yaw_deg")
-    err, move = turn
-    identified = _turn_identified(turn, s_[y], delta)
-    out = {"turn_model_error_deg": float(err), "turn_outline_move_px": float(move), "turn_identified": identified}
-    if not identified:
-        out["ci95_statistical_yaw_deg"] = [float(v[y] - Z95 * s_[y]), float(v[y] + Z95 * s_[y])]
-    return out
 
 
 def _pose_report(space: FitSpace, x, se, turns=None, delta: float = 0.0):
