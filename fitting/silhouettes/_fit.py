@@ -22,6 +22,13 @@ pixels far inside or outside carry no information and would shrink the
 interval. Neighbouring boundary pixels are correlated, so the interval is an
 approximation; treat it as indicative. No interval is given for the
 regularised loss-multiplier field (the prior dominates the poorly seen patches).
+By default the intervals also carry the outline's model error (`_outline_error`: each time's
+silhouettes' leftover dilation against their masks, as an error of every time's outline) and a
+turn's the turn that changes its silhouettes as much (`_turn_misfit`); a turn that the
+silhouettes do not see is reported as not identified (`IntervalOptions.outline_error`).
+
+Rows (``LossOptions.band``): every pixel, or those within ``band`` px of each mask's outline,
+checked at the solution (the fit goes on with every pixel if one outside is not fitted exactly).
 """
 
 from __future__ import annotations
@@ -45,6 +52,7 @@ from ..solvers._uncertainty import Z95, cluster_meat, covariance, gauss_newton_u
 from ._loss import mask_outline
 from ._options import LossOptions, NuisanceOptions
 from ._space import FitSpace, SilhouetteData, silhouette_data
+from ._intervals import TURN_IDENTIFIED_DEG, _outline_error, _turn_entry, _turn_identified, _turn_misfit
 from ._objective import SilhouetteObjective, _residuals_and_silhouettes, _rows_at, _soft_all, jacobian_by_columns
 
 
@@ -156,6 +164,7 @@ def fit_silhouettes(
     method, max_steps, multistart, seed, rtol, atol = (solver.method, solver.max_steps, solver.multistart, solver.seed,
                                                        solver.rtol, solver.atol)
     cluster_px = intervals.cluster_px
+    outline_error = intervals.outline_error
     intervals = intervals.kind
     from ..solvers._solve import pick_method, residuals_and_jacobian, solve
 
@@ -185,7 +194,6 @@ def fit_silhouettes(
     method = pick_method(method, space)
     autodiff = "reverse" if method == "bfgs" else "forward"
     dtype = base_params.dt.dtype
-    data = silhouette_data(cameras, observations, dtype, sigma=sigma if target == "soft" else None)
     objective = SilhouetteObjective.create(model, base_params, space, cameras, observations, sigma=sigma,
                                            contour_weight=contour_weight, smoothness=smoothness,
                                            cull_backfaces=loss.cull_backfaces, autodiff=autodiff, image_offset=image_offset,
@@ -194,31 +202,38 @@ def fit_silhouettes(
     t0 = time.perf_counter()
     # The physics from its given values (0 in the solver's units), the offsets and poses from their start.
     x_start = np.concatenate([np.zeros(space.size), fspace.nuisance_start()])
-    result = solve(objective, data, method=method, x0=x_start, max_steps=max_steps, multistart=multistart, seed=seed,
-                   rtol=rtol, atol=atol, scale_columns=method != "bfgs")
-    mass_stats = {"fitted": False}
-    if mass is not None:
-        # The silhouettes' noise from the masks-alone fit, then the joint fit from there.
-        r1, sil1 = _residuals_and_silhouettes(dataclasses.replace(objective, autodiff="forward"), jnp.asarray(result.x, dtype), data)
-        r1 = np.asarray(r1, np.float64)[: r1.shape[0] - objective.n_extra]
-        n_inf = _informative_pixels([np.asarray(s) for s in sil1], data)
-        sigma_s = math.sqrt(float(r1 @ r1) / max(n_inf - fspace.size, 1))
-        sigma_m = (np.asarray(mass.sigma, np.float64) if mass.sigma is not None
-                   else np.full(mass.n, 5e-4 if loss.mass_sigma_kg is None else float(loss.mass_sigma_kg)))
-        data = dataclasses.replace(data, mass_times_s=jnp.asarray(mass.times_s, dtype), mass_kg=jnp.asarray(mass.values, dtype),
-                                   mass_weights=jnp.asarray(sigma_s / sigma_m, dtype))
-        first = result
-        x0 = np.array(first.x)
-        if registration is not None and registration.scale:
-            x0[: space.size] = 0.0  # the masks alone hardly measure the physics here: restart it from the given values
-        result = solve(objective, data, method=method, x0=x0, max_steps=max_steps, seed=seed,
+    # With a band: its pixels first; if at that solution a pixel outside it is not fitted
+    # exactly (the outline moved out of it), on with every pixel from there.
+    for fitted_band in (loss.band, None) if loss.band is not None else (None,):
+        data = silhouette_data(cameras, observations, dtype, sigma=sigma if target == "soft" else None, band=fitted_band)
+        result = solve(objective, data, method=method, x0=x_start, max_steps=max_steps, multistart=multistart, seed=seed,
                        rtol=rtol, atol=atol, scale_columns=method != "bfgs")
-        mass_stats = {"fitted": True, "n_readings": mass.n, "source": mass.source, "sigma_kg": sigma_m.tolist(),
-                      "sigma_from": "the curve's uncertainty column" if mass.sigma is not None else "mass_sigma_kg",
-                      "silhouette_noise": sigma_s, "masks_alone_steps": first.num_steps,
-                      "masks_alone_values": dict(zip(space.labels(), np.asarray(space.values(jnp.asarray(first.x[: space.size], dtype)), np.float64).tolist())),
-                      **({"masks_alone_note": "each later day's size was free: the masks alone hardly measure the physics, "
-                          "the joint fit started the physics from the given values"} if registration is not None and registration.scale else {})}
+        mass_stats = {"fitted": False}
+        if mass is not None:
+            # The silhouettes' noise from the masks-alone fit, then the joint fit from there.
+            r1, sil1 = _residuals_and_silhouettes(dataclasses.replace(objective, autodiff="forward"), jnp.asarray(result.x, dtype), data)
+            r1 = np.asarray(r1, np.float64)[: r1.shape[0] - objective.n_extra]
+            n_inf = _informative_pixels([np.asarray(s) for s in sil1], data)
+            sigma_s = math.sqrt(float(r1 @ r1) / max(n_inf - fspace.size, 1))
+            sigma_m = (np.asarray(mass.sigma, np.float64) if mass.sigma is not None
+                       else np.full(mass.n, 5e-4 if loss.mass_sigma_kg is None else float(loss.mass_sigma_kg)))
+            data = dataclasses.replace(data, mass_times_s=jnp.asarray(mass.times_s, dtype), mass_kg=jnp.asarray(mass.values, dtype),
+                                       mass_weights=jnp.asarray(sigma_s / sigma_m, dtype))
+            first = result
+            x0 = np.array(first.x)
+            if registration is not None and registration.scale:
+                x0[: space.size] = 0.0  # the masks alone hardly measure the physics here: restart it from the given values
+            result = solve(objective, data, method=method, x0=x0, max_steps=max_steps, seed=seed,
+                           rtol=rtol, atol=atol, scale_columns=method != "bfgs")
+            mass_stats = {"fitted": True, "n_readings": mass.n, "source": mass.source, "sigma_kg": sigma_m.tolist(),
+                          "sigma_from": "the curve's uncertainty column" if mass.sigma is not None else "mass_sigma_kg",
+                          "silhouette_noise": sigma_s, "masks_alone_steps": first.num_steps,
+                          "masks_alone_values": dict(zip(space.labels(), np.asarray(space.values(jnp.asarray(first.x[: space.size], dtype)), np.float64).tolist())),
+                          **({"masks_alone_note": "each later day's size was free: the masks alone hardly measure the physics, "
+                              "the joint fit started the physics from the given values"} if registration is not None and registration.scale else {})}
+        if fitted_band is None or _fitted_outside(objective, data, result.x):
+            break
+        x_start = np.asarray(result.x)
     x = jnp.asarray(result.x, dtype)
     fwd = dataclasses.replace(objective, autodiff="forward")
     sil = [np.asarray(s, np.float64) for s in _soft_all(fwd, x)]
@@ -251,14 +266,31 @@ def fit_silhouettes(
         warnings.append(f"only {n_clusters} informative {cluster_px}-px tiles for {n_total} parameters: Gauss-Newton intervals "
                         "(outline pixels counted as independent; likely too narrow)")
     jtj = jac.T @ jac
-    cond, identifiable, se, corr = gauss_newton_uncertainty(jac, sigma2, labels, "the silhouettes", warnings,
-                                                            meat=meat if robust else None, jtj=jtj)
+    stat_meat = meat if robust else sigma2 * jtj
+    outline = _outline_error(data, sil, r, jac) if outline_error else None
+    cond, identifiable, se, corr = gauss_newton_uncertainty(
+        jac, sigma2, labels, "the silhouettes", warnings,
+        meat=(stat_meat + outline["meat"]) if outline is not None else (meat if robust else None), jtj=jtj)
     se_gn, se_cluster = (standard_errors(covariance(jtj, sigma2, m)) for m in (None, meat))
+    se_outline = standard_errors(covariance(jtj, sigma2, outline["meat"])) if outline is not None else np.zeros_like(se)
+    turns = _turn_misfit(fspace, jac, outline) if outline is not None else {}
+    if turns:
+        se = se.copy()
+        for j, (dtheta, _) in turns.items():
+            se[j] = math.hypot(se[j], dtheta)
+        loose = [f"day {fspace.registration.times_s[n] / 86400:g}" for n, j in enumerate(sorted(turns))
+                 if not _turn_identified(turns[j], se[j], outline["delta"])]
+        if loose:
+            warnings.append(f"turns not identified ({', '.join(loose)}): turned by {TURN_IDENTIFIED_DEG:g} deg the fruit's outline "
+                            f"moves on average by less than the outline's model error ({outline['delta']:.3g} px), or the turn's "
+                            f"interval is wider than +-{TURN_IDENTIFIED_DEG:g} deg (stats.poses): a near-symmetric fruit's turn is "
+                            "not measured by its silhouettes; their ci95 is every turn")
     # The physics' intervals from the full covariance (offsets marginalised).
     phys_result = dataclasses.replace(result, x=np.asarray(result.x)[:p])
     values, ci = parameter_intervals(space, x[:p], phys_result, se[:p], identifiable, warnings)
     offsets, offset_stats = _offset_report(fspace, np.asarray(result.x, np.float64), se, corr)
-    poses, pose_stats = _pose_report(fspace, np.asarray(result.x, np.float64), se)
+    poses, pose_stats = _pose_report(fspace, np.asarray(result.x, np.float64), se, turns,
+                                     outline["delta"] if outline is not None else 0.0)
     if "loss_multiplier" in space.names:
         warnings.append("loss_multiplier intervals leave out the fit mesh's own error: they do not cover the mesh-to-mesh "
                         "spread (benchmarks/RESULTS.md, 'Planted cut')")
@@ -273,6 +305,10 @@ def fit_silhouettes(
         "wall_s_total": time.perf_counter() - t0,
         "n_observations": n_obs,
         "n_pixels": int(sum(int(np.asarray(m).size) for m in data.masks)),
+        "band_px": None if data.rows is None else float(loss.band),
+        "band_fell_back": loss.band is not None and data.rows is None,
+        "n_rows": int(sum(int(np.asarray(m).size) for m in data.masks) if data.rows is None
+                      else sum(int(r.shape[0]) for r in data.rows)),
         "n_informative_pixels": n_eff,
         "target": target,
         "intervals": "cluster" if robust else "gauss-newton",
@@ -280,6 +316,13 @@ def fit_silhouettes(
         "n_clusters": n_clusters,
         "stderr_gauss_newton": se_gn[:p].tolist(),
         "stderr_cluster_robust": se_cluster[:p].tolist(),
+        "stderr_outline_error": se_outline[:p].tolist(),
+        "outline_error": None if outline is None else {
+            "rms_px": outline["rms_px"], "by_time_px": outline["by_time_px"],
+            "note": "each time's silhouettes as dilated (+) or eroded (-) against their masks, px: the residuals' "
+                    "projection on a uniform move of the whole outline; their RMS, as an error of every time's outline, "
+                    "is in the intervals (stderr_outline_error; the reported stderr and ci95 combine it with the "
+                    "intervals' kind)"},
         "n_params": p,
         "n_nuisance": fspace.n_nuisance,
         "image_offset": offset_stats,
@@ -305,6 +348,23 @@ def fit_silhouettes(
                          image_offset=offsets, poses=poses)
 
 
+def _fitted_outside(objective, data: SilhouetteData, x) -> bool:
+    """Whether at ``x`` every pixel outside ``data.rows`` has exactly zero residual (the soft
+    silhouette saturated and equal to its target there): then ``x`` is a solution of the
+    fit on every pixel too."""
+    fwd = dataclasses.replace(objective, autodiff="forward")
+    sil = _soft_all(fwd, jnp.asarray(x, data.weights.dtype))
+    for i, (s, m) in enumerate(zip(sil, data.masks)):
+        outside = np.ones(np.asarray(m).size, bool)
+        outside[np.asarray(data.rows[i])] = False
+        diff = (np.asarray(s) - np.asarray(m)).reshape(-1)[outside]
+        if objective.contour_weight > 0:
+            diff = np.concatenate([diff, (np.asarray(s) * np.asarray(data.dist[i])).reshape(-1)[outside]])
+        if np.any(diff != 0):
+            return False
+    return True
+
+
 def _informative_pixels(silhouettes, data: SilhouetteData) -> int:
     """Pixels that carry information: the soft prediction or the mask's outline within the boundary band."""
     n = 0
@@ -314,7 +374,7 @@ def _informative_pixels(silhouettes, data: SilhouetteData) -> int:
     return n
 
 
-def _pose_report(space: FitSpace, x, se):
+def _pose_report(space: FitSpace, x, se, turns=None, delta: float = 0.0):
     """The fitted poses by time and their fit.json entry (values, 95 % intervals, standard errors)."""
     reg = space.registration
     if reg is None:
@@ -327,10 +387,14 @@ def _pose_report(space: FitSpace, x, se):
         j = slice(j0 + k * n, j0 + k * (n + 1))
         v, s_ = x[j], se[j]
         poses[t] = v[-len(POSE_COMPONENTS):].copy()  # the rigid pose; a fitted size is in the entries
+        entry_turn = {} if not turns or "yaw_deg" not in comps else _turn_entry(v, s_, comps, turns[j.start + list(comps).index("yaw_deg")],
+                                                                                  delta)
+        ci = {c: [float(a - Z95 * b), float(a + Z95 * b)] for c, a, b in zip(comps, v, s_)}
+        if entry_turn and not entry_turn["turn_identified"]:
+            ci["yaw_deg"] = [float(v[list(comps).index("yaw_deg")]) - 180.0, float(v[list(comps).index("yaw_deg")]) + 180.0]
         entries.append({"time_s": t, "time_days": t / 86400, **{c: float(a) for c, a in zip(comps, v)},
                         **({"scale": float(np.exp(v[0]))} if reg.scale else {}),
-                        "ci95": {c: [float(a - Z95 * b), float(a + Z95 * b)] for c, a, b in zip(comps, v, s_)},
-                        "stderr": {c: float(b) for c, b in zip(comps, s_)}})
+                        "ci95": ci, "stderr": {c: float(b) for c, b in zip(comps, s_)}, **entry_turn})
     size = (" The silhouettes' size at each time was fitted too (log_scale, scale: a factor about the pivot, before "
             "the turn): it is not used to measure the physics." if reg.scale else "")
     return poses, {"fitted": True, "convention": "the fruit at each time moved from the reference frame: a turn of "

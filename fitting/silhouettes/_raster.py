@@ -3,18 +3,30 @@
 Two aggregations of the faces into a pixel value S(p), p a pixel centre:
 
 * ``contour`` (default). With c(p) the distance (pixels) from p to the nearest
-  *contour edge* -- an edge of a kept face whose neighbour across it is not
-  kept or faces the other way, i.e. the projected outline -- and sign +1 where
-  p is inside any kept face, -1 elsewhere:
+  point of the *outline* and sign +1 where p is inside any kept face, -1 elsewhere:
 
       S(p) = sigmoid(sign(p) * c(p)**2 / sigma)
+
+  The outline is the seen part of the contour edges (an edge of a kept face whose
+  neighbour across it is not kept or faces the other way): the part on the boundary
+  of the projected union. A contour edge that other triangles hide -- a fold of a
+  roughened skin seen edge-on -- lies inside the silhouette, and taken as outline it
+  dims the inside along it (S = 1/2 on it: -0.7 % of a thesis-contracted pear's
+  area at 160^2, -19 % of a sphere with 4 % radial noise). Each contour edge is
+  probed at the centres of `OUTLINE_PROBES` equal cells, a hair off its outer
+  side, against every kept face (through the same tile-face pairs); its outline is
+  the span of the cells whose probe no face covers. With it, sum S is the exact
+  projected area to <= 0.1 % on such surfaces (tests/test_outline.py), and S the
+  formula with the exact distance to the union's boundary to 0.013.
 
   Its 0.5 level set *is* the hard silhouette, for every sigma, so a fit is not
   biased by the blur. (SoftRas's product below is not: near the outline
   several thin, nearly edge-on faces each add a little coverage, and at
   sigma = 0.5 px^2 its 0.5 level lies ~0.8 px outside the outline -- a 7 %
   larger area on a 50-px pear, which a silhouette fit turned into a 28 % error
-  in Ks.) Interior edges do not enter, so S is not dimmed along them.
+  in Ks.) Interior edges and hidden contour edges do not enter, so S is not dimmed
+  along them. The outline test is discrete, on stop_gradient'ed positions (as the
+  binning): S is differentiable wherever the outline's cells do not change.
 * ``softras``. Per face j, d_j(p) the distance from p to the projected
   triangle's boundary and sign_j +1 inside, -1 outside:
 
@@ -72,6 +84,7 @@ from jaxtyping import Array, ArrayLike, Bool, Float, Int
 from wither_jax import WitherInputError
 
 from ._camera import Camera, project
+from ._raster_outline import _NO_SPAN, _covered_dense, _covered_tiled, _visible_outline
 from ._raster_pairs import _COORD_CLAMP, AGGREGATES, CUTOFF, _dense_tile, _face_data, _pad_dummy, _pair_function
 
 # -------------------------------------------------------------- the tiling
@@ -146,13 +159,20 @@ def _bin_pairs(tri, valid, radius, nty: int, ntx: int, tile: int, max_pairs: int
 
 
 def _contour_edges(faces, adjacency, orient, valid):
-    """(F, 3) whether edge k (v_k -> v_k+1) of a valid face bounds the silhouette:
-    no valid neighbour across it, or one facing the other way."""
+    """(F, 3) whether edge k (v_k -> v_k+1) of a valid face is a *contour edge* of the mesh:
+    no valid neighbour across it, or one facing the other way. (Whether it is seen, i.e.
+    lies on the outline of the projected union, is `_visible_outline`'s question.)"""
     if adjacency is None:
         return jnp.zeros(faces.shape, bool)
     nb = jnp.maximum(adjacency, 0)
     across = (adjacency >= 0) & valid[nb] & (orient[nb] == orient[:, None])
     return valid[:, None] & ~across
+
+
+def _bin_radius(sigma):
+    """How far outside a face its (tile, face) pairs reach: the cutoff's distance, and at least
+    1/2 px, so that a face holding a point also reaches the point's tile (`_covered_tiled`)."""
+    return jnp.maximum(jnp.sqrt(CUTOFF * sigma), 0.5)
 
 
 def _raster_impl(vertices, faces, adjacency, camera: Camera, sigma, *, capacity: int, tile: int,
@@ -164,9 +184,21 @@ def _raster_impl(vertices, faces, adjacency, camera: Camera, sigma, *, capacity:
     sil = _contour_edges(faces, adjacency, orient, valid)
     fn = _pair_function(hard, forward, aggregate)
     sigma = jnp.asarray(sigma, tri.dtype)
-    radius = 0.0 if hard else jnp.sqrt(CUTOFF * sigma)
+    radius = 0.0 if hard else _bin_radius(sigma)
     nty, ntx, px, py = _tile_grid(width, height, tile, tri.dtype)
     n_tiles = nty * ntx
+    outline = aggregate == "contour" and not hard and adjacency is not None
+    if not dense:
+        tile_id, face_id, total = _bin_pairs(tri, valid, radius, nty, ntx, tile, capacity)
+    if outline:  # the contour edges' seen spans (F, 3, 2)
+        if dense:
+            sil = _visible_outline(tri, orient, valid, sil, _covered_dense)
+        else:
+            tiled = functools.partial(_covered_tiled, tile_id=tile_id, face_id=face_id, nty=nty, ntx=ntx, tile=tile)
+            sil = jax.lax.cond(total <= capacity, lambda: _visible_outline(tri, orient, valid, sil, tiled),
+                               lambda: _visible_outline(tri, orient, valid, sil, _covered_dense))
+    else:  # unused by the other aggregations
+        sil = jnp.broadcast_to(jnp.asarray(_NO_SPAN, tri.dtype), (*sil.shape, 2))
 
     @jax.checkpoint
     def slow_impl(tri, orient, valid, sigma):
@@ -182,11 +214,10 @@ def _raster_impl(vertices, faces, adjacency, camera: Camera, sigma, *, capacity:
     if dense:
         out = slow(None)
     else:
-        tile_id, face_id, total = _bin_pairs(tri, valid, radius, nty, ntx, tile, capacity)
 
         def fast(_):
             t, o, v = (a[face_id] for a in _pad_dummy(tri, orient, valid))
-            e = jnp.concatenate([sil, jnp.zeros((1, 3), bool)])[face_id]
+            e = jnp.concatenate([sil, jnp.broadcast_to(jnp.asarray(_NO_SPAN, sil.dtype), (1, 3, 2))])[face_id]
             return fn(t, o, v, e, px[tile_id], py[tile_id], tile_id, n_tiles, sigma)
 
         out = jax.lax.cond(total <= capacity, fast, slow, None)
@@ -361,7 +392,7 @@ def _occupancy_impl(vertices, faces, camera, sigma, tile, cull_backfaces):
     pix = jnp.clip(pix, -_COORD_CLAMP, _COORD_CLAMP)
     tri, _, valid = _face_data(pix, depth, faces, camera.znear, camera.zfar, cull_backfaces)
     nty, ntx, _, _ = _tile_grid(camera.width, camera.height, tile, tri.dtype)
-    counts = jnp.sum(_overlap(tri, valid, jnp.sqrt(CUTOFF * sigma), nty, ntx, tile), axis=1, dtype=jnp.int32)
+    counts = jnp.sum(_overlap(tri, valid, _bin_radius(sigma), nty, ntx, tile), axis=1, dtype=jnp.int32)
     return jnp.max(counts), jnp.sum(counts)
 
 
