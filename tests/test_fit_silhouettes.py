@@ -96,10 +96,12 @@ def test_ks_and_d_from_two_view_pear_silhouettes(models):
     assert abs(v["ks"] / mst.TRUTH["ks"] - 1) < 0.05, v
     assert abs(v["diffusivity"] / mst.TRUTH["diffusivity"] - 1) < 0.4, (v, ci)
     assert min(fit.iou) > 0.9
-    # The intervals are the cluster-robust ones (16-px tiles per camera), reported beside Gauss-Newton's.
+    # The intervals are the cluster-robust ones (16-px tiles per camera), reported beside Gauss-Newton's,
+    # with the outline-error term added (the sandwich is linear in its meat: the variances add).
     st = fit.report.stats
     assert st["intervals"] == "cluster" and st["n_clusters"] >= 4, st["n_clusters"]
-    se = np.asarray(st["stderr_cluster_robust"])
+    assert np.all(np.asarray(st["stderr_outline_error"]) > 0)
+    se = np.hypot(st["stderr_cluster_robust"], st["stderr_outline_error"])
     np.testing.assert_allclose(ci["diffusivity"], v["diffusivity"] * np.exp([-Z95 * se[1], Z95 * se[1]]), rtol=1e-9)
     assert np.all(np.isfinite(st["stderr_gauss_newton"])) and np.all(se > 0)
     # ... and the report says what they leave out.
