@@ -30,6 +30,7 @@ from pathlib import Path
 
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 
+import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 import trimesh  # noqa: E402
 from scipy import ndimage  # noqa: E402
@@ -166,6 +167,12 @@ def jitter_boundary(mask, rng, p: float = 0.3):
     if n > 1:  # keep the fruit one piece, as a photo mask would be
         out = lab == (1 + np.argmax(ndimage.sum(out, lab, range(1, n + 1))))
     return ndimage.binary_fill_holes(out)
+
+
+def constant_rate_params(model, rate: float, dt: float):
+    """The pear in the constant-rate mode (``rate`` 1/s, D 1e-10, step ``dt`` s), float64: the small
+    silhouette-fit cases of the tests."""
+    return wj.make_params(model, PEAR, mode="constant", rate=rate, diffusivity=1e-10, dt=dt, dtype=jnp.float64)
 
 
 def run_params(model, *, dt: float = 2 * DAY, loss_multiplier=None, **overrides):

@@ -7,7 +7,6 @@ stays within the band less the cutoff: the band's fit is then the fit on every p
 fraction of the rows.
 """
 
-import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -27,7 +26,7 @@ SIZE = 96
 
 
 def _params(model, rate=RATE):
-    return wj.make_params(model, mst.PEAR, mode="constant", rate=rate, diffusivity=1e-10, dt=DT, dtype=jnp.float64)
+    return mst.constant_rate_params(model, rate, DT)
 
 
 @pytest.fixture(scope="module")

@@ -38,7 +38,7 @@ PLANTED = {"view0": (0.4, -0.4), "view1": (-0.4, 0.4)}
 
 
 def _params(model, rate=RATE):
-    return wj.make_params(model, mst.PEAR, mode="constant", rate=rate, diffusivity=1e-10, dt=DT, dtype=jnp.float64)
+    return mst.constant_rate_params(model, rate, DT)
 
 
 @pytest.fixture(scope="module")

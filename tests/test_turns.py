@@ -37,7 +37,7 @@ PLANTED = {10 * DAY: (8.0, 3.0, -2.0, -1.0), 20 * DAY: (-5.0, -2.0, 4.0, -1.5)}
 
 
 def _params(model, rate=RATE):
-    return wj.make_params(model, mst.PEAR, mode="constant", rate=rate, diffusivity=1e-10, dt=DT, dtype=jnp.float64)
+    return mst.constant_rate_params(model, rate, DT)
 
 
 def _stretched(model, stretch):

@@ -34,7 +34,7 @@ import scipy.sparse as sp
 from scipy.sparse.linalg import ArpackNoConvergence
 
 from .._errors import WitherInputError
-from ._energy import (Foundation, ShellMaterial, ShellRest, dihedral_angle, face_corners, hinge_corners, hinge_element,
+from ._energy import (Foundation, ShellMaterial, ShellRest, face_corners, hinge_corners, hinge_element,
                       lame_h, membrane_element, shear_element, shell_energy)
 from ._cholesky import CholeskyFactor, NotPositiveDefinite, RankOneUpdate, eigenvalue_near
 from ._relax import relative_force
@@ -59,9 +59,6 @@ class NewtonSolver:
             (each on the new gradient, kept only while it halves the force residual).
         check_stability: compute the lowest eigenvalue at the solution (False:
             ``stable`` is reported as unknown, None, and the row cannot count as converged).
-        exact_bending: iterate on the exact Hessian (True), or on the hinges' Gauss-Newton
-            part B w ∇θ∇θᵀ (False: cheaper to assemble, but indefinite near wrinkled minima, so
-            every step is shifted and convergence is linear; the stability check is always exact).
     """
 
     force_tol: float = 1e-4
@@ -72,7 +69,6 @@ class NewtonSolver:
     escape_h: float = 0.25
     chord_steps: int = 4
     check_stability: bool = True
-    exact_bending: bool = True
 
     def __post_init__(self):
         if not (self.force_tol > 0 and self.max_iterations >= 1 and self.max_step_h > 0 and self.stability_tol >= 0
@@ -148,14 +144,13 @@ class HessianPattern:
         return sp.csr_matrix((np.asarray(data, np.float64), self.indices, self.indptr), shape=(self.n, self.n))
 
 
-@functools.partial(jax.jit, static_argnames=("nnz", "exact_bending"))
-def _derivatives(rest: ShellRest, foundation: Foundation, material: ShellMaterial, d, rest_scale, slot, *, nnz: int,
-                 exact_bending: bool = True):
-    """Energy, gradient (V, 3) and the Hessian's CSR data (element Hessians summed into the pattern's slots).
+@functools.partial(jax.jit, static_argnames=("nnz",))
+def _derivatives(rest: ShellRest, foundation: Foundation, material: ShellMaterial, d, rest_scale, slot, *, nnz: int):
+    """Energy, gradient (V, 3) and the exact Hessian's CSR data (element Hessians summed into the pattern's slots).
 
-    ``exact_bending=False`` takes the hinges' Gauss-Newton part B w ∇θ ∇θᵀ only (it drops
-    B w (θ - θ̄) ∇²θ, small where the skin's dihedral angles stay near their rest values, and
-    is 12x cheaper: 15 against 184 ms at 30k hinges); the membrane's and the foundation's are exact.
+    The hinges' Gauss-Newton part B w ∇θ∇θᵀ alone would be 12x cheaper to build, but it is indefinite
+    near wrinkled minima: every step then needs a shift and the tail converges linearly (measured:
+    benchmarks/RESULTS.md, "Skin shell: Newton against L-BFGS"), so the Hessian is the exact one.
     """
     energy, grad = jax.value_and_grad(lambda dd: shell_energy(rest, foundation, material, dd, rest_scale))(d)
     lam = lame_h(material)
@@ -169,14 +164,11 @@ def _derivatives(rest: ShellRest, foundation: Foundation, material: ShellMateria
     hf = jax.vmap(face_hessian)(face_corners(rest, foundation, d), d[rest.faces], rest.inv_metric, rest.area, rest_scale,
                                 foundation.inv_metric, foundation.area, foundation.shear)
     corners = hinge_corners(rest, foundation, d)
-    if exact_bending:
-        hh = jax.vmap(lambda c, w, a: jax.hessian(lambda x: hinge_element(x, w, a, bending))(c).reshape(12, 12))(
-            corners, rest.hinge_weight, rest.rest_angle)
-    else:
-        dtheta = jax.vmap(jax.grad(lambda x: dihedral_angle(x)))(corners).reshape(-1, 12)
-        hh = (bending * rest.hinge_weight)[:, None, None] * dtheta[:, :, None] * dtheta[:, None, :]
+    hh = jax.vmap(lambda c, w, a: jax.hessian(lambda x: hinge_element(x, w, a, bending))(c).reshape(12, 12))(
+        corners, rest.hinge_weight, rest.rest_angle)
     springs = jnp.repeat(foundation.winkler * foundation.vertex_area, 3)
-    # The barrier keeps XLA from fusing the element Hessians into the scatter (a serial loop on CPU: 10x slower).
+    # The barrier keeps XLA from fusing the element Hessians into the scatter, a serial loop on CPU (measured at
+    # 20k triangles: the scatter 172 ms fused against 11 ms alone).
     entries = jax.lax.optimization_barrier(jnp.concatenate([hf.reshape(-1), hh.reshape(-1), springs]))
     data = jax.ops.segment_sum(entries, slot, num_segments=nnz)
     return energy, grad, data
@@ -256,9 +248,8 @@ def newton_relax(rest: ShellRest, foundation: Foundation, material: ShellMateria
             e += contact.energy(anchors + dd)
         return e
 
-    def derivs(dd, exact=False):
-        e, g, data = _derivatives(rest, foundation, material, jnp.asarray(dd), rest_scale, pattern.slot, nnz=pattern.nnz,
-                                  exact_bending=exact)
+    def derivs(dd):
+        e, g, data = _derivatives(rest, foundation, material, jnp.asarray(dd), rest_scale, pattern.slot, nnz=pattern.nnz)
         e, g, a = float(e), np.asarray(g, np.float64).reshape(-1), pattern.matrix(data)
         if contact is not None:
             x = anchors + dd
@@ -314,16 +305,14 @@ def newton_relax(rest: ShellRest, foundation: Foundation, material: ShellMateria
     mu = 0.0
     lowest, stable, finite = float("nan"), None, True
     while True:
-        e, g, a = derivs(d, exact=solver.exact_bending)
+        e, g, a = derivs(d)
         res = residual(g)
         if not (math.isfinite(e) and math.isfinite(res)):
             finite = False
             break
-        if res < solver.force_tol:  # a force balance: is it stable? (the exact Hessian, bending included)
+        if res < solver.force_tol:  # a force balance: is it stable?
             if not solver.check_stability:
                 break
-            if not solver.exact_bending:
-                e, g, a = derivs(d, exact=True)
             try:
                 mu = factor_shifted(a, 0.0)
                 inverse = RankOneUpdate(factor, u, c_volume)
