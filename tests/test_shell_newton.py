@@ -10,11 +10,12 @@ import scipy.sparse as sp
 
 from wither_jax.shell import _measure as ms
 from wither_jax.shell._contact import SkinContact
-from wither_jax.shell._energy import ShellMaterial, ShellRest, make_foundation, shell_energy
+from wither_jax.shell._energy import (ShellMaterial, ShellRest, dihedral_angle, dihedral_angle_gradient, hinge_element,
+                                      make_foundation, shell_energy)
 from wither_jax.shell._flat import flat_strip
 from wither_jax.shell._mesh import ShellMesh, geodesic_sphere
 from wither_jax.shell._cholesky import CholeskyFactor, NotPositiveDefinite, nested_dissection
-from wither_jax.shell._newton import HessianPattern, NewtonSolver, _derivatives, newton_relax
+from wither_jax.shell._newton import HessianPattern, NewtonSolver, _derivatives, hinge_hessians, newton_relax
 from wither_jax.shell._relax import relax
 
 FILM = ShellMaterial(1e-4, 10e6, 0.3, 10e3, 0.45)
@@ -34,6 +35,22 @@ def test_assembled_hessian_is_the_energys_own():
     g_ref = np.asarray(jax.grad(lambda x: shell_energy(rest, fo, mat, x, scale))(d)).reshape(-1)
     assert np.allclose(np.asarray(g).reshape(-1), g_ref, rtol=1e-12, atol=1e-12 * np.abs(g_ref).max())
     assert np.abs(pattern.matrix(data).toarray() - dense).max() <= 1e-10 * np.abs(dense).max()
+
+
+def test_closed_form_hinge_derivatives_are_autodiffs():
+    """The dihedral angle's closed-form gradient and the hinge Hessians built from it equal `jax.grad` and
+    `jax.hessian` of the hinge energy, on random hinges folded anywhere in (-π, π) and of any shape."""
+    rng = np.random.default_rng(3)
+    c = jnp.asarray(rng.normal(size=(400, 4, 3)))
+    weight, rest_angle = jnp.asarray(rng.uniform(0.5, 2.0, 400)), jnp.asarray(rng.uniform(-0.5, 0.5, 400))
+    angles = np.asarray(jax.vmap(dihedral_angle)(c))
+    assert angles.min() < -2.5 and angles.max() > 2.5  # strongly folded hinges are among them
+    g_ref = np.asarray(jax.vmap(jax.grad(dihedral_angle))(c)).reshape(-1, 12)
+    g = np.asarray(dihedral_angle_gradient(c.reshape(-1, 12).T)).T
+    assert np.abs(g - g_ref).max() <= 1e-12 * np.abs(g_ref).max()
+    h_ref = np.asarray(jax.vmap(jax.hessian(hinge_element), (0, 0, 0, None))(c, weight, rest_angle, 3.0)).reshape(-1, 12, 12)
+    h = np.asarray(hinge_hessians(c, weight, rest_angle, 3.0)).transpose(2, 0, 1)
+    assert np.abs(h - h_ref).max() <= 1e-11 * np.abs(h_ref).max()
 
 
 def test_the_nested_dissection_factor_solves_as_the_dense_matrix_does():

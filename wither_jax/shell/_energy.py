@@ -226,10 +226,42 @@ def dihedral_angle(c) -> Float[Array, ""]:
     return _dihedral(c[None], jnp)[0]
 
 
+def dihedral_angle_gradient(x) -> Float[Array, "12 H"]:
+    """∇θ of the signed dihedral angle (`dihedral_angle`) of H hinges at once, in closed form.
+
+    ``x`` (12, H): row 3 v + c holds component c of hinge corner v (of [i, j, k, l]).
+    Each wing vertex moves θ along its face's normal over its height above the edge,
+    ∇_k θ = -|e| n₁/|n₁|², ∇_l θ = -|e| n₂/|n₂|² (n₁ = e × (x_k - x_i), n₂ = (x_l - x_i) × e,
+    e = x_j - x_i); the edge's ends take the rest so that θ is invariant to translation
+    and rotation: with a = (x - x_i)·e/|e|² of each wing, ∇_j θ = -(a_k ∇_k θ + a_l ∇_l θ)
+    and ∇_i θ = -((1 - a_k) ∇_k θ + (1 - a_l) ∇_l θ). Laid out structure-of-arrays, so that its
+    Jacobian (the Newton solver's ∇²θ, by forward mode) is a few element-wise passes over the hinges.
+    Tested equal to `jax.grad` of `dihedral_angle`.
+    """
+    xi, xj, xk, xl = (x[3 * v:3 * v + 3] for v in range(4))
+
+    def cross(p, q):
+        return jnp.stack([p[1] * q[2] - p[2] * q[1], p[2] * q[0] - p[0] * q[2], p[0] * q[1] - p[1] * q[0]])
+
+    e, wk, wl = xj - xi, xk - xi, xl - xi
+    n1, n2 = cross(e, wk), cross(wl, e)
+    ee = jnp.sum(e * e, 0)
+    length = jnp.sqrt(ee)
+    gk = -(length / jnp.sum(n1 * n1, 0)) * n1
+    gl = -(length / jnp.sum(n2 * n2, 0)) * n2
+    ak, al = jnp.sum(wk * e, 0) / ee, jnp.sum(wl * e, 0) / ee
+    return jnp.concatenate([-((1.0 - ak) * gk + (1.0 - al) * gl), -(ak * gk + al * gl), gk, gl])
+
+
+def hinge_angle_energy(theta, weight, rest_angle, bending) -> Float[Array, ""]:
+    """Bending energy of a hinge at dihedral angle ``theta``, J: ½ B ``weight`` (θ - θ̄)²."""
+    dtheta = theta - rest_angle
+    return 0.5 * bending * weight * dtheta * dtheta
+
+
 def hinge_element(c, weight, rest_angle, bending) -> Float[Array, ""]:
     """Bending energy of one hinge [i, j, k, l], J: corners ``c`` (4, 3), ``weight`` |ē|²/Ā_e, rest angle θ̄, B."""
-    dtheta = dihedral_angle(c) - rest_angle
-    return 0.5 * bending * weight * dtheta * dtheta
+    return hinge_angle_energy(dihedral_angle(c), weight, rest_angle, bending)
 
 
 def shear_element(dd, inv_metric, area, shear) -> Float[Array, ""]:

@@ -34,8 +34,8 @@ import scipy.sparse as sp
 from scipy.sparse.linalg import ArpackNoConvergence
 
 from .._errors import WitherInputError
-from ._energy import (Foundation, ShellMaterial, ShellRest, face_corners, hinge_corners, hinge_element,
-                      lame_h, membrane_element, shear_element, shell_energy)
+from ._energy import (Foundation, ShellMaterial, ShellRest, dihedral_angle, dihedral_angle_gradient, face_corners, hinge_angle_energy,
+                      hinge_corners, lame_h, membrane_element, shear_element, shell_energy)
 from ._cholesky import CholeskyFactor, NotPositiveDefinite, RankOneUpdate, eigenvalue_near
 from ._relax import relative_force
 
@@ -118,8 +118,8 @@ class HessianPattern:
     """The fixed sparsity of the shell's Hessian on one mesh, and where each element entry goes.
 
     Built once per mesh (NumPy): DOF 3 v + c for vertex v, component c (ipctk's
-    order). ``slot`` maps the flattened per-face (F, 9, 9), per-hinge (H, 12, 12)
-    and per-vertex-diagonal (3 V) entries to the CSR data array.
+    order). ``slot`` maps the flattened per-face (F, 9, 9), per-hinge (12, 12, H)
+    (hinges last: `hinge_hessians`' layout) and per-vertex-diagonal (3 V) entries to the CSR data array.
     """
 
     def __init__(self, rest: ShellRest, n_vertices: int):
@@ -137,7 +137,10 @@ class HessianPattern:
         self.nnz = len(keys)
         self.indices = (keys % n).astype(np.int32)
         self.indptr = np.searchsorted(keys // n, np.arange(n + 1)).astype(np.int32)
-        self.slot = jnp.asarray(slot.reshape(-1).astype(np.int32))
+        slot = slot.reshape(-1)
+        n_face, n_hinge = 81 * len(faces), 144 * len(hinges)
+        slot[n_face:n_face + n_hinge] = slot[n_face:n_face + n_hinge].reshape(len(hinges), 12, 12).transpose(1, 2, 0).ravel()
+        self.slot = jnp.asarray(slot.astype(np.int32))
 
     def matrix(self, data) -> sp.csr_matrix:
         """The CSR matrix of ``data`` (nnz,)."""
@@ -163,15 +166,32 @@ def _derivatives(rest: ShellRest, foundation: Foundation, material: ShellMateria
     bending = material.theory.bending_stiffness
     hf = jax.vmap(face_hessian)(face_corners(rest, foundation, d), d[rest.faces], rest.inv_metric, rest.area, rest_scale,
                                 foundation.inv_metric, foundation.area, foundation.shear)
-    corners = hinge_corners(rest, foundation, d)
-    hh = jax.vmap(lambda c, w, a: jax.hessian(lambda x: hinge_element(x, w, a, bending))(c).reshape(12, 12))(
-        corners, rest.hinge_weight, rest.rest_angle)
+    hh = hinge_hessians(hinge_corners(rest, foundation, d), rest.hinge_weight, rest.rest_angle, bending)
     springs = jnp.repeat(foundation.winkler * foundation.vertex_area, 3)
     # The barrier keeps XLA from fusing the element Hessians into the scatter, a serial loop on CPU (measured at
     # 20k triangles: the scatter 172 ms fused against 11 ms alone).
     entries = jax.lax.optimization_barrier(jnp.concatenate([hf.reshape(-1), hh.reshape(-1), springs]))
     data = jax.ops.segment_sum(entries, slot, num_segments=nnz)
     return energy, grad, data
+
+
+def hinge_hessians(corners, weight, rest_angle, bending) -> jax.Array:
+    """(12, 12, H) the Hessians of the hinges' bending energies (`hinge_angle_energy` of `dihedral_angle`)
+    at ``corners`` (H, 4, 3), by the chain rule: e''(θ) ∇θ ∇θᵀ + e'(θ) ∇²θ.
+
+    e' and e'' are `jax.grad` of the energy's own function of θ; ∇θ is `dihedral_angle_gradient` and ∇²θ
+    its forward-mode Jacobian, twelve tangent passes over the hinges laid out structure-of-arrays: 3–4x
+    faster than `jax.hessian` of each hinge's energy vmapped (benchmarks/RESULTS.md), and equal to it
+    (tests/test_shell_newton.py).
+    """
+    x = corners.reshape(-1, 12).T
+    theta = jax.vmap(dihedral_angle)(corners)
+    e1 = jax.vmap(jax.grad(hinge_angle_energy), (0, 0, 0, None))(theta, weight, rest_angle, bending)
+    e2 = jax.vmap(jax.grad(jax.grad(hinge_angle_energy)), (0, 0, 0, None))(theta, weight, rest_angle, bending)
+    g = dihedral_angle_gradient(x)
+    basis = jnp.eye(12, dtype=x.dtype)[:, :, None] * jnp.ones_like(x[:1])
+    curvature = jnp.stack([jax.jvp(dihedral_angle_gradient, (x,), (basis[k],))[1] for k in range(12)], 1)
+    return e2 * (g[:, None] * g[None, :]) + e1 * curvature
 
 
 @jax.jit
