@@ -196,3 +196,14 @@ def test_cli_contraction_choices_are_the_simulators():
     from wither_cli._simulate_cmd import CONTRACTIONS
 
     assert tuple(sorted(CONTRACTIONS)) == tuple(sorted(wj.CONTRACTIONS))
+
+
+def test_crushed_flesh_is_warned_of(tmp_path, capsys):
+    """A plum dried past half its volume on `shape` crushes the flesh round its stone: the run says so on
+    stderr (how many tets, from when) even with --quiet, and summary.json counts them."""
+    out = tmp_path / "plum"
+    assert main(["simulate", "--fruit", "plum", "--days", "40", "--temperature", "25", "--rh", "0.4", "--save-every", "240",
+                 "--out", str(out), "--quiet"]) == 0
+    err = capsys.readouterr().err
+    n = json.loads((out / "summary.json").read_text())["final"]["inverted_tets_max"]
+    assert n > 0 and f"warning: {n} of " in err and "tets inverted" in err and "--contraction solve" in err

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import sys
 import time
 from pathlib import Path
 
@@ -336,6 +337,12 @@ def run(args) -> int:
     }
     with atomic_out(out, args.overwrite) as tmp:
         write_run(tmp, model, curve, summary, shell=shell)
+    if final["inverted_tets_max"]:
+        first = int(np.argmax(np.asarray(o.inverted_tets) > 0))
+        print(f"warning: {final['inverted_tets_max']} of {model.stats()['tets']} tets inverted (the first on day "
+              f"{float(o.time_s[first]) / SECONDS_PER_DAY:.1f}, at {100 * (1 - float(o.volume_m3[first]) / v0):.0f} % volume "
+              f"lost): the flesh is crushed there (around a stone that does not shrink, or by very fast drying); "
+              f"its volumes and the skin over it are not to be trusted (try --contraction solve)", file=sys.stderr)
     if args.quiet:
         return 0
     print(
