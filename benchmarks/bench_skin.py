@@ -30,12 +30,12 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 from wither_jax.shell import _measure as ms  # noqa: E402
-from wither_jax.shell._energy import ShellMaterial, ShellRest, make_foundation  # noqa: E402
+from wither_jax.shell._energy import ShellMaterial, ShellRest, hinge_corners, hinge_element, make_foundation  # noqa: E402
 from wither_jax.shell._mesh import ShellMesh, geodesic_sphere  # noqa: E402
 import scipy.sparse as sp  # noqa: E402
 
 from wither_jax.shell._cholesky import CholeskyFactor  # noqa: E402
-from wither_jax.shell._newton import HessianPattern, _derivatives, newton_relax  # noqa: E402
+from wither_jax.shell._newton import HessianPattern, _derivatives, hinge_hessians, newton_relax  # noqa: E402
 from wither_jax.shell._relax import relax_until_stationary  # noqa: E402
 
 
@@ -113,6 +113,20 @@ def probe_size(frequency: int) -> dict:
     t = time.perf_counter()
     _, g, data = jax.block_until_ready(_derivatives(*args, nnz=pattern.nnz))
     out["derivatives_s"] = time.perf_counter() - t
+    # The hinges' Hessians two ways, same process: `jax.hessian` of each hinge's energy vmapped (until
+    # 2026-12-24) and the closed-form dihedral gradient's forward-mode Jacobian (`hinge_hessians`).
+    bending = material.theory.bending_stiffness
+    corners = hinge_corners(rest, fo, d)
+    by_autodiff = jax.jit(lambda c: jax.vmap(jax.hessian(hinge_element), (0, 0, 0, None))(c, rest.hinge_weight, rest.rest_angle, bending))
+    closed_form = jax.jit(lambda c: hinge_hessians(c, rest.hinge_weight, rest.rest_angle, bending))
+    for key, fn in (("hinge_hessian_autodiff_s", by_autodiff), ("hinge_hessian_closed_form_s", closed_form)):
+        jax.block_until_ready(fn(corners))
+        times = []
+        for _ in range(5):
+            t = time.perf_counter()
+            jax.block_until_ready(fn(corners))
+            times.append(time.perf_counter() - t)
+        out[key] = float(np.median(times))
     a = pattern.matrix(data)
     # Shifted far enough to be positive definite (a Newton step's shift search pays the same per try).
     a = a + (1e3 * float(np.mean(np.asarray(fo.winkler * fo.vertex_area)))) * sp.identity(a.shape[0], format="csr")
@@ -141,7 +155,8 @@ def main():
         p = probe_size(n)
         print(f"# probe {p['faces']} triangles, {p['unknowns']} unknowns: pattern {p['setup_s']:.1f} s, Hessian nnz {p['nnz']}, "
               f"derivatives {p['derivatives_s']:.2f} s, analysis + factorisation {p['analysis_and_factor_s']:.2f} s, "
-              f"factorisation {p['factor_s']:.2f} s, solve {p['solve_s']:.2f} s, factor nnz {p['factor_nnz']} "
+              f"factorisation {p['factor_s']:.2f} s, solve {p['solve_s']:.2f} s, hinge Hessians by jax.hessian "
+              f"{p['hinge_hessian_autodiff_s']:.3f} s / closed form {p['hinge_hessian_closed_form_s']:.3f} s, factor nnz {p['factor_nnz']} "
               f"({12 * p['factor_nnz'] / 2**30:.2f} GiB)", flush=True)
     if args.probe and args.sizes == ap.get_default("sizes"):
         return
