@@ -26,7 +26,9 @@ numbers and the solve keeps its precision in float32 too.
 
 Each term is a sum of an element energy (`membrane_element`, `hinge_element`,
 `shear_element`, and the springs per vertex): the Newton solver's Hessians are
-those functions' own (`jax.hessian`), not a second copy of the physics.
+those functions' own (`jax.hessian`; a hinge's through its energy's own function
+of the dihedral angle, `hinge_angle_energy`, by the chain rule on the angle's
+closed-form gradient `dihedral_angle_gradient`), not a second copy of the physics.
 """
 
 from __future__ import annotations
