@@ -7,10 +7,12 @@ membrane force is Ē_s(1+ν_s)hε). Each frame is relaxed warm-started from the
 previous one, the mismatch ramped geometrically in sub-steps of at most
 ``--substep``; the first starts from a seeded 1e-2 h perturbation (1.4, not
 1.2: the sphere's own onset is ~1.2 ε_eq, tests/test_shell_sphere.py). Each
-relaxation runs ``--max-steps`` L-BFGS steps (relax's own Cauchy test is
-rarely met on a sphere; the force residual is printed). Prints per
-frame the measured wavelength and amplitude of the normal deflection, L-BFGS
-steps, force residual, folded faces and self-intersections, and renders the
+relaxation is Newton's (`newton_relax`, the default: a frame is converged when
+its last sub-step is at force balance and stable, the lowest Hessian eigenvalue
+printed) or, with ``--solver lbfgs``, ``--max-steps`` L-BFGS steps (relax's own
+Cauchy test is rarely met on a sphere; the force residual is printed). Prints per
+frame the measured wavelength and amplitude of the normal deflection, the
+solver's iterations, force residual, folded faces and self-intersections, and renders the
 relaxed skins (pyrender, plain material) into a labelled contact sheet.
 
 Patterns to expect (Li, Jia, Cao, Feng & Gao, PRL 106:234301, 2011; Stoop et
@@ -43,6 +45,8 @@ from bench_skin import geodesic_sphere, material_for  # noqa: E402
 from wither_jax.shell import _measure as ms  # noqa: E402
 from wither_jax.shell._energy import ShellRest, make_foundation  # noqa: E402
 from wither_jax.shell._mesh import ShellMesh  # noqa: E402
+from wither_jax.shell._cholesky import CholeskyFactor  # noqa: E402
+from wither_jax.shell._newton import HessianPattern, NewtonSolver, newton_relax  # noqa: E402
 from wither_jax.shell._relax import relax  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -60,7 +64,7 @@ def measure(x, anchors, faces, material):
                 folded=ms.folded_faces(x, anchors, faces), intersections=ms.self_intersections(x, faces))
 
 
-def compute(frequency, ratios, substep, max_steps, first_steps, seed_h=1e-2, seed=0):
+def compute(frequency, ratios, substep, max_steps, first_steps, seed_h=1e-2, seed=0, solver="newton"):
     v, f = geodesic_sphere(frequency)
     material = material_for(0.2)  # λ = 0.2 R, h = 0.01 R
     th = material.theory
@@ -71,9 +75,13 @@ def compute(frequency, ratios, substep, max_steps, first_steps, seed_h=1e-2, see
     print(f"# sphere R = 1, {len(f)} triangles ({len(v)} vertices), h = {material.thickness:g}, "
           f"Ē_s/Ē_f = {th.skin_bar / th.flesh_bar:.1f}: λ = {th.wavelength_m:.4f} (sphere estimate "
           f"{th.sphere_wavelength_m(1.0):.4f}), ε_c = {th.onset_strain:.4f}, equibiaxial ε_eq = {eps_eq:.4f}", flush=True)
-    print("| ε/ε_eq | ε | λ meas | λ meas/λ | A_rms/h | A_pp/2h | relaxations | L-BFGS steps | last | residual | "
-          "converged | folded | self-int. | s |")
-    print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|:--|---:|---:|---:|")
+    newton = solver == "newton"
+    if newton:
+        pattern, factor = HessianPattern(rest, len(v)), CholeskyFactor()
+        last_solver, path_solver = NewtonSolver(), NewtonSolver(check_stability=False)
+    print(f"| ε/ε_eq | ε | λ meas | λ meas/λ | A_rms/h | A_pp/2h | relaxations | {'Newton it.' if newton else 'L-BFGS steps'} | last | "
+          "residual | λ_min/K̄ | converged | folded | self-int. | s |")
+    print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|:--|---:|---:|---:|")
     states, stats = [], []
     prev = None
     for r in ratios:
@@ -85,24 +93,33 @@ def compute(frequency, ratios, substep, max_steps, first_steps, seed_h=1e-2, see
             sub = list(prev * (target / prev) ** (np.arange(1, n + 1) / n))
         t = time.perf_counter()
         steps, conv = 0, True
-        for eps in sub:
+        lowest = float("nan")
+        for i, eps in enumerate(sub):
             anchors = v * (1.0 - eps)
             fo = make_foundation(rest, anchors, material=material)
-            d, info = relax(rest, fo, material, d, rest_scale, max_steps=first_steps if prev is None else max_steps)
-            steps += int(info.steps)
-            conv &= bool(info.converged)
+            if newton:  # a frame's own state (its last sub-step) is checked for stability, as `relax_run` does
+                last = i == len(sub) - 1
+                d, info = newton_relax(rest, fo, material, np.asarray(d), rest_scale, pattern,
+                                       last_solver if last else path_solver, factor=factor)
+                n_steps, lowest = info.iterations, info.lowest_eigenvalue
+                conv &= info.converged if last else info.force_residual < path_solver.force_tol
+            else:
+                d, info = relax(rest, fo, material, d, rest_scale, max_steps=first_steps if prev is None else max_steps)
+                n_steps = int(info.steps)
+                conv &= bool(info.converged)
+            steps += n_steps
             if not (np.isfinite(np.asarray(d)).all() and float(info.energy) <= float(info.energy_start)):
                 print(f"# WARNING at ε = {eps:.4f}: NaN or the energy rose", flush=True)
         dt = time.perf_counter() - t
         x = np.asarray(anchors + d)
         m = measure(x, np.asarray(anchors), f, material)
-        row = dict(ratio=r, eps=target, cutoff_k=th.wavenumber / 3.0, steps=steps, last=int(info.steps), residual=float(info.force_residual),
-                   converged=conv, relaxations=len(sub), seconds=dt, **m)
+        row = dict(ratio=r, eps=target, cutoff_k=th.wavenumber / 3.0, steps=steps, last=n_steps, residual=float(info.force_residual),
+                   lowest=lowest, converged=bool(conv), relaxations=len(sub), seconds=dt, **m)
         stats.append(row)
         states.append(x)
         print(f"| {r:g} | {target:.4f} | {m['wavelength']:.4f} | {m['wavelength'] / th.wavelength_m:.3f} | "
               f"{m['amp_rms_h']:.2f} | {m['amp_pp_h']:.2f} | {len(sub)} | {steps} | {row['last']} | "
-              f"{row['residual']:.1e} | {'y' if conv else 'n'} | {m['folded']} | {m['intersections']} | {dt:.0f} |",
+              f"{row['residual']:.1e} | {lowest:.2g} | {'y' if conv else 'n'} | {m['folded']} | {m['intersections']} | {dt:.0f} |",
               flush=True)
         prev = target
     return v, f, states, stats
@@ -150,6 +167,7 @@ def main():
     ap.add_argument("--frequency", type=int, default=40, help="geodesic sphere frequency n (20 n² triangles)")
     ap.add_argument("--ratios", default="1.4,2,4,8,16", help="mismatch per frame / equibiaxial onset")
     ap.add_argument("--substep", type=float, default=1.25, help="largest mismatch ratio between relaxations")
+    ap.add_argument("--solver", choices=("newton", "lbfgs"), default="newton", help="as --skin-solver (default newton)")
     ap.add_argument("--max-steps", type=int, default=1000, help="L-BFGS steps per relaxation (sub-step)")
     ap.add_argument("--first-steps", type=int, default=2500, help="L-BFGS steps for the first frame (from the seed)")
     ap.add_argument("--seed-h", type=float, default=1e-2, help="the seed perturbation's RMS, h")
@@ -163,7 +181,7 @@ def main():
     else:
         ratios = [float(s) for s in args.ratios.split(",")]
         vertices, faces, states, stats = compute(args.frequency, ratios, args.substep, args.max_steps, args.first_steps,
-                                          args.seed_h)
+                                                 args.seed_h, solver=args.solver)
         if args.save:
             np.savez(args.save, vertices=vertices, faces=faces, states=np.stack(states), stats=np.array(stats, dtype=object))
     render(vertices, faces, states, stats, args.out)
