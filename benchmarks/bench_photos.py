@@ -3,13 +3,17 @@
     python benchmarks/bench_photos.py                      # 8 views x 6 days at 1024 x 768, seed 3
     python benchmarks/bench_photos.py --views 6 --days 0,4,8 --seeds 3,4,5
     python benchmarks/bench_photos.py --quick              # 6 views x 3 days
+    python benchmarks/bench_photos.py --fruit pear --no-mass --seeds 3,4,5   # the pear, photos alone
 
-The experiment is `data_synthetic.board_photos.drying_experiment` (the oval apple withering under a
-known Ks, photographed on the ChArUco board each day, moved and turned between days, weighed
-to the gram); the pipeline is the command a person runs, on the files alone. Printed per seed:
+The experiment is `data_synthetic.board_photos.drying_experiment` (``--fruit``: the oval apple or
+the pear of `EXPERIMENT_FRUITS`, withering under a known Ks, photographed on the ChArUco board
+each day, moved and turned between days, weighed to the gram); the pipeline is the command a
+person runs, on the files alone. Printed per seed:
 the time of calibration and segmentation per photo, of the rest mesh (visual hull and fTetWild)
 and of the fit (from fit.json's ``timing_s``), the intrinsics' and camera centres' errors, the
-hull's volume against the truth's, each day's pose error, and Ks with its interval. Goals
+hull's volume against the truth's, each day's pose error, each later day's linear size against
+the truth's (relative to day 0; the rest-surface refinement's free per-day scale, and the fitted
+physics' (V(t) / V(0))^(1/3) from fitted_curve.csv), and Ks with its interval. Goals
 (issue 14): masks and calibration <= 1 s a photo, rest mesh <= 60 s, fit <= 10 min (2 cores).
 """
 
@@ -27,19 +31,19 @@ import numpy as np
 jax.config.update("jax_enable_x64", True)  # the truth runs in float64, as `wither photos --float64` fits
 ROOT = Path(__file__).resolve().parents[1]
 
-from data_synthetic.board_photos import EXPERIMENT_CLIMATE, drying_experiment  # noqa: E402
+from data_synthetic.board_photos import EXPERIMENT_CLIMATE, EXPERIMENT_FRUITS, drying_experiment  # noqa: E402
 
 
 def run_one(folder: Path, days, views: int, seed: int, fit_px: str, edge: float, fit_names: str, rest_surface: str = "refined",
-            mass: bool = True) -> dict:
+            mass: bool = True, fruit: str = "apple") -> dict:
     import wither_cli
 
     t0 = time.perf_counter()
-    truth = drying_experiment(folder, days, views=views, seed=seed)
+    truth = drying_experiment(folder, days, views=views, seed=seed, fruit=fruit)
     render_s = time.perf_counter() - t0
     out = folder / "fit"
     argv = ["photos", "--photos", str(folder / "photos.csv"), "--board", str(folder / "board" / "board.json"),
-            *(["--mass", str(folder / "mass.csv")] if mass else []), "--out", str(out), "--fit", fit_names, "--fruit", "apple", "--dt", "86400",
+            *(["--mass", str(folder / "mass.csv")] if mass else []), "--out", str(out), "--fit", fit_names, "--fruit", truth["fruit"], "--dt", "86400",
             "--float64", "--edge-length", str(edge), "--fit-px", str(fit_px), "--rest-surface", rest_surface, "--quiet",
             "--temperature", str(EXPERIMENT_CLIMATE["temperature"]), "--rh", str(EXPERIMENT_CLIMATE["rh"])]
     status = wither_cli.main(argv)
@@ -57,6 +61,7 @@ def run_one(folder: Path, days, views: int, seed: int, fit_px: str, edge: float,
         moved = 1e3 * (mesh.center_mass - placed[0].center_mass)
         poses.append({"day": p["time_days"], "turn_err_deg": p["yaw_deg"] - (turn - truth["placements"][0][0]),
                       "move_err_mm": float(np.abs(np.array([p["x_mm"], p["y_mm"], p["z_mm"]]) - moved).max())})
+    sizes = _size_errors(fit, out / "fitted_curve.csv", truth["linear_size"])
     lo, hi = fit["params"]["ks"]["ci95"]
     mass = fit["stats"]["mass"]
     if "masks_alone_values" not in mass:
@@ -66,11 +71,30 @@ def run_one(folder: Path, days, views: int, seed: int, fit_px: str, edge: float,
             "hull_volume_rel_err": fit["rest_mesh"]["hull_volume_m3"] / truth["volume_m3"] - 1, "tets": fit["rest_mesh"]["tets"],
             "rest_volume_rel_err": fit["rest_mesh"]["volume_m3"] / truth["volume_m3"] - 1, "refinement": fit["rest_mesh"]["refinement"],
             "poses": poses, "ks": fit["params"]["ks"]["value"], "ks_ci95": [lo, hi], "ks_rel_err": fit["params"]["ks"]["value"] / truth["ks"] - 1,
-            "covered": bool(lo < truth["ks"] < hi), "fit_px": fit["photos"]["fit_px"], "n_rows": fit["photos"].get("n_rows"), "params": {k: v["value"] for k, v in fit["params"].items()}, "converged": fit["converged"], "mean_iou": fit["stats"]["mean_iou"]}
+            "covered": bool(lo < truth["ks"] < hi), "fruit": fruit, "true_ks": truth["ks"], "sizes": sizes, "fit_px": fit["photos"]["fit_px"], "n_rows": fit["photos"].get("n_rows"), "params": {k: v["value"] for k, v in fit["params"].items()}, "converged": fit["converged"], "mean_iou": fit["stats"]["mean_iou"]}
+
+
+def _size_errors(fit: dict, curve_csv: Path, truth: dict) -> dict:
+    """Per later day, the linear size relative to day 0 against the truth's (``truth``: day ->
+    size): ``refined`` from the rest-surface refinement's free scale (fit.json), ``fitted`` from the
+    fitted physics' volume, (V(t) / V(0))^(1/3) (the fitted curve at the photo days)."""
+    curve = np.loadtxt(curve_csv, delimiter=",", skiprows=1, ndmin=2)
+    t, vol = curve[:, 0], curve[:, 1]
+    scales = (fit["rest_mesh"]["refinement"] or {}).get("scales", {})
+    out = {}
+    for day, size in truth.items():
+        if day == min(truth):
+            continue
+        fitted = (np.interp(day, t, vol) / np.interp(min(truth), t, vol)) ** (1 / 3)
+        refined = scales.get(f"{day:g}")
+        out[f"{day:g}"] = {"truth": size, "fitted_rel_err": float(fitted / size - 1),
+                           "refined_rel_err": None if refined is None else float(refined / size - 1)}
+    return out
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--fruit", default="apple", choices=tuple(EXPERIMENT_FRUITS), help="the experiment's fruit (default apple)")
     ap.add_argument("--views", type=int, default=8)
     ap.add_argument("--days", default="0,2,4,6,8,10")
     ap.add_argument("--seeds", default="3")
@@ -90,10 +114,10 @@ def main(argv=None):
         if args.keep:
             folder = Path(args.keep) / f"seed_{seed}"
             folder.mkdir(parents=True, exist_ok=False)
-            r = run_one(folder, days, views, seed, args.fit_px, args.edge, args.fit, args.rest_surface, not args.no_mass)
+            r = run_one(folder, days, views, seed, args.fit_px, args.edge, args.fit, args.rest_surface, not args.no_mass, args.fruit)
         else:
             with tempfile.TemporaryDirectory() as tmp:
-                r = run_one(Path(tmp), days, views, seed, args.fit_px, args.edge, args.fit, args.rest_surface, not args.no_mass)
+                r = run_one(Path(tmp), days, views, seed, args.fit_px, args.edge, args.fit, args.rest_surface, not args.no_mass, args.fruit)
         rows.append(r)
         ts = r["timing_s"]
         print(f"seed {seed}: {r['photos']} photos at {r['fit_px']} px ({r['n_rows']} rows); calibration {ts['calibration_per_photo']:.2f} s/photo, segmentation "
@@ -105,6 +129,9 @@ def main(argv=None):
               f"{r['rest_volume_rel_err']:+.1%}" + (f" (refinement: {r['refinement']['result']} in {r['refinement']['num_steps']} steps, "
                                                     f"mean IoU {r['refinement']['mean_iou']:.3f})" if r["refinement"] else ""))
         print("  poses: " + "; ".join(f"day {p['day']:g} turn {p['turn_err_deg']:+.2f} deg, move <= {p['move_err_mm']:.2f} mm" for p in r["poses"]))
+        print("  linear size vs truth: " + "; ".join(
+            f"day {d} fitted {e['fitted_rel_err']:+.3%}" + ("" if e["refined_rel_err"] is None else f", refined {e['refined_rel_err']:+.3%}")
+            for d, e in r["sizes"].items()))
         print(f"  Ks {r['ks']:.2f} ({r['ks_rel_err']:+.2%}), 95 % CI {r['ks_ci95'][0]:.2f} .. {r['ks_ci95'][1]:.2f} "
               f"({'covers' if r['covered'] else 'MISSES'} the truth); mean IoU {r['mean_iou']:.4f}; fitted {r['params']}; masks alone {r['masks_alone']}")
     if args.json:

@@ -283,20 +283,45 @@ EXPERIMENT_LENS = dict(width=1024, height=768, fx=975.0, fy=970.0, cx=514.2, cy=
 EXPERIMENT_BOARD = dict(squares_x=9, squares_y=6)
 
 
-def drying_experiment(folder, days=(0, 4, 8), views: int = 6, seed: int = 3, placements=None, distance=(0.38, 0.50)):
+@dataclasses.dataclass(frozen=True)
+class ExperimentFruit:
+    """One fruit of `drying_experiment`: its packaged tet mesh (`wither_jax.fruit_files`, axis
+    along z, lowest point down), stretched by ``stretch`` along (x, y, z); withering under ``ks``;
+    put down each later day turned by up to ``turn_deg`` about the vertical and moved by up to
+    ``move_m`` along x and y (uniform, seeded)."""
+
+    name: str
+    ks: float
+    stretch: tuple = (1.0, 1.0, 1.0)
+    turn_deg: float = 12.0
+    move_m: float = 0.008
+
+
+#: The experiment's fruits. The apple: the embedded apple mesh (TetGen, ~5k tets) made oval.
+#: The pear: the packaged pear (7.3k tets, 90 mm tall) standing on its wide end, the issue-29 shoot's
+#: Ks 40, turned +-25 degrees and moved +-6 mm.
+EXPERIMENT_FRUITS = {"apple": ExperimentFruit("apple", EXPERIMENT_KS, stretch=(1.15, 1.0, 1.0)),
+                     "pear": ExperimentFruit("pear", 40.0, turn_deg=25.0, move_m=0.006)}
+
+
+def drying_experiment(folder, days=(0, 4, 8), views: int = 6, seed: int = 3, placements=None, distance=(0.38, 0.50),
+                      fruit: str = "apple"):
     """Photos, tables and board of a synthetic drying experiment, as a person would bring them.
 
-    The truth: the embedded apple mesh (TetGen, ~5k tets) made oval (x 1.15), in ``physical``
-    mode with the ``solve`` contraction under `EXPERIMENT_KS` and `EXPERIMENT_CLIMATE`, 6-hour
-    steps; its skin on each of ``days`` photographed ``views`` times (`withering_fruit_photos`,
-    `EXPERIMENT_LENS`), put down each day at ``placements`` (default: a turn of up to 12 degrees
-    and up to 1 cm away); the scale readings are its mass each day, rounded to whole grams.
+    The truth: the `EXPERIMENT_FRUITS` entry ``fruit`` in ``physical`` mode with the ``solve``
+    contraction under its Ks and `EXPERIMENT_CLIMATE`, 6-hour steps; its skin on each of ``days``
+    photographed ``views`` times (`withering_fruit_photos`, `EXPERIMENT_LENS`), put down each day
+    at ``placements`` (default: day 0 at (4, -3) mm unturned, each later day turned and moved at
+    random within the fruit's limits); the scale readings are its mass each day, rounded to
+    whole grams.
 
     Writes ``folder/photos.csv``, ``folder/mass.csv``, ``folder/board/board.json`` and the photos.
 
     Returns:
         dict ``truths`` (per day, the `TrueCamera`s), ``placed`` (per day, the skin in the board
-        frame), ``placements``, ``volume_m3`` (the truth's rest volume), ``ks``.
+        frame), ``placements``, ``volume_m3`` (the truth's rest volume), ``ks``, ``fruit`` (the
+        preset's name, for ``--fruit``), ``linear_size`` (per day, the skin's volume over day
+        0's to the 1/3: its linear size relative to the first photos).
     """
     import csv
 
@@ -306,13 +331,17 @@ def drying_experiment(folder, days=(0, 4, 8), views: int = 6, seed: int = 3, pla
     import fitting
     import wither_jax as wj
 
+    if fruit not in EXPERIMENT_FRUITS:
+        raise ValueError(f"fruit must be one of {', '.join(EXPERIMENT_FRUITS)}, got {fruit!r}")
+    spec_fruit = EXPERIMENT_FRUITS[fruit]
     folder = Path(folder)
     rng = np.random.default_rng(seed)
     if placements is None:
-        placements = [(0.0, 0.004, -0.003)] + [(float(rng.uniform(-12, 12)), *rng.uniform(-0.008, 0.008, 2)) for _ in days[1:]]
-    base = wj.load_model(wj.default_apple_path())
-    model = wj.Model.from_arrays(np.asarray(base.rest_nodes) * [1.15, 1.0, 1.0], np.asarray(base.tets))
-    params = wj.make_params(model, wj.load_fruit("apple"), ks=EXPERIMENT_KS, dt=6 * 3600.0, contraction="solve",
+        lim, turn = spec_fruit.move_m, spec_fruit.turn_deg
+        placements = [(0.0, 0.004, -0.003)] + [(float(rng.uniform(-turn, turn)), *rng.uniform(-lim, lim, 2)) for _ in days[1:]]
+    base = wj.load_model(wj.fruit_files(fruit).mesh)
+    model = wj.Model.from_arrays(np.asarray(base.rest_nodes) * np.asarray(spec_fruit.stretch), np.asarray(base.tets))
+    params = wj.make_params(model, wj.load_fruit(fruit), ks=spec_fruit.ks, dt=6 * 3600.0, contraction="solve",
                             dtype=jnp.float64, **EXPERIMENT_CLIMATE)
     per_day = 4
     _, curve = wj.rollout(model, params, wj.init_state(model, params), max(days) * per_day, 1, save_fields=True)
@@ -333,4 +362,6 @@ def drying_experiment(folder, days=(0, 4, 8), views: int = 6, seed: int = 3, pla
         f.write("time_days,mass_g\n")
         for d in range(max(days) + 1):
             f.write(f"{d},{np.round(mass_g[d * per_day]):.0f}\n")
-    return dict(truths=truths, placed=placed, placements=placements, volume_m3=float(model.rest_volume.sum()), ks=EXPERIMENT_KS)
+    volumes = [abs(float(s.volume)) for s in surfaces]
+    return dict(truths=truths, placed=placed, placements=placements, volume_m3=float(model.rest_volume.sum()), ks=spec_fruit.ks,
+                fruit=fruit, linear_size={d: (v / volumes[0]) ** (1 / 3) for d, v in zip(days, volumes)})
