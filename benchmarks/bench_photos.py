@@ -35,7 +35,7 @@ from data_synthetic.board_photos import EXPERIMENT_CLIMATE, EXPERIMENT_FRUITS, d
 
 
 def run_one(folder: Path, days, views: int, seed: int, fit_px: str, edge: float, fit_names: str, rest_surface: str = "refined",
-            mass: bool = True, fruit: str = "apple") -> dict:
+            mass: bool = True, fruit: str = "apple", rest_degree: int = 6) -> dict:
     import wither_cli
 
     t0 = time.perf_counter()
@@ -44,7 +44,7 @@ def run_one(folder: Path, days, views: int, seed: int, fit_px: str, edge: float,
     out = folder / "fit"
     argv = ["photos", "--photos", str(folder / "photos.csv"), "--board", str(folder / "board" / "board.json"),
             *(["--mass", str(folder / "mass.csv")] if mass else []), "--out", str(out), "--fit", fit_names, "--fruit", truth["fruit"], "--dt", "86400",
-            "--float64", "--edge-length", str(edge), "--fit-px", str(fit_px), "--rest-surface", rest_surface, "--quiet",
+            "--float64", "--edge-length", str(edge), "--fit-px", str(fit_px), "--rest-surface", rest_surface, "--rest-degree", str(rest_degree), "--quiet",
             "--temperature", str(EXPERIMENT_CLIMATE["temperature"]), "--rh", str(EXPERIMENT_CLIMATE["rh"])]
     status = wither_cli.main(argv)
     if status != 0:
@@ -61,7 +61,10 @@ def run_one(folder: Path, days, views: int, seed: int, fit_px: str, edge: float,
         moved = 1e3 * (mesh.center_mass - placed[0].center_mass)
         poses.append({"day": p["time_days"], "turn_err_deg": p["yaw_deg"] - (turn - truth["placements"][0][0]),
                       "move_err_mm": float(np.abs(np.array([p["x_mm"], p["y_mm"], p["z_mm"]]) - moved).max())})
+    radius = _radius_photo_px(out / "masks")
     sizes = _size_errors(fit, out / "fitted_curve.csv", truth["linear_size"])
+    for e in sizes.values():
+        e["refined_err_photo_px"] = None if e["refined_rel_err"] is None else e["refined_rel_err"] * radius
     lo, hi = fit["params"]["ks"]["ci95"]
     mass = fit["stats"]["mass"]
     if "masks_alone_values" not in mass:
@@ -71,7 +74,21 @@ def run_one(folder: Path, days, views: int, seed: int, fit_px: str, edge: float,
             "hull_volume_rel_err": fit["rest_mesh"]["hull_volume_m3"] / truth["volume_m3"] - 1, "tets": fit["rest_mesh"]["tets"],
             "rest_volume_rel_err": fit["rest_mesh"]["volume_m3"] / truth["volume_m3"] - 1, "refinement": fit["rest_mesh"]["refinement"],
             "poses": poses, "ks": fit["params"]["ks"]["value"], "ks_ci95": [lo, hi], "ks_rel_err": fit["params"]["ks"]["value"] / truth["ks"] - 1,
-            "covered": bool(lo < truth["ks"] < hi), "fruit": fruit, "true_ks": truth["ks"], "sizes": sizes, "fit_px": fit["photos"]["fit_px"], "n_rows": fit["photos"].get("n_rows"), "params": {k: v["value"] for k, v in fit["params"].items()}, "converged": fit["converged"], "mean_iou": fit["stats"]["mean_iou"]}
+            "covered": bool(lo < truth["ks"] < hi), "fruit": fruit, "true_ks": truth["ks"], "sizes": sizes, "radius_photo_px": radius, "fit_px": fit["photos"]["fit_px"], "n_rows": fit["photos"].get("n_rows"), "params": {k: v["value"] for k, v in fit["params"].items()}, "converged": fit["converged"], "mean_iou": fit["stats"]["mean_iou"],
+            "outline_error": fit["stats"]["outline_error"], "stderr": {k: fit["stats"][f"stderr_{k}"] for k in ("gauss_newton", "cluster_robust", "outline_error")}}
+
+
+def _radius_photo_px(mask_dir: Path) -> float:
+    """The photos' masks' median 2 area / outline length, px: a size error e moves the outline by e times it."""
+    import cv2
+    from PIL import Image
+
+    out = []
+    for path in sorted(mask_dir.glob("*_mask.png")):
+        m = (np.asarray(Image.open(path).convert("L")) > 127).astype(np.uint8)
+        contours, _ = cv2.findContours(m, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+        out.append(2 * m.sum() / sum(cv2.arcLength(c, True) for c in contours))
+    return float(np.median(out))
 
 
 def _size_errors(fit: dict, curve_csv: Path, truth: dict) -> dict:
@@ -103,6 +120,7 @@ def main(argv=None):
     ap.add_argument("--edge", type=float, default=0.025, help="rest mesh tet edge length, m")
     ap.add_argument("--fit", default="ks", help="parameters fitted (default ks, as wither photos)")
     ap.add_argument("--rest-surface", default="refined", choices=("refined", "hull"), help="as wither photos (default refined)")
+    ap.add_argument("--rest-degree", type=int, default=6, help="as wither photos (default 6)")
     ap.add_argument("--quick", action="store_true", help="6 views x 3 days (0, 4, 8)")
     ap.add_argument("--json", default=None, help="also write the results here")
     ap.add_argument("--keep", default=None, metavar="DIR", help="keep each seed's experiment and outputs in DIR/seed_<n>")
@@ -114,10 +132,10 @@ def main(argv=None):
         if args.keep:
             folder = Path(args.keep) / f"seed_{seed}"
             folder.mkdir(parents=True, exist_ok=False)
-            r = run_one(folder, days, views, seed, args.fit_px, args.edge, args.fit, args.rest_surface, not args.no_mass, args.fruit)
+            r = run_one(folder, days, views, seed, args.fit_px, args.edge, args.fit, args.rest_surface, not args.no_mass, args.fruit, args.rest_degree)
         else:
             with tempfile.TemporaryDirectory() as tmp:
-                r = run_one(Path(tmp), days, views, seed, args.fit_px, args.edge, args.fit, args.rest_surface, not args.no_mass, args.fruit)
+                r = run_one(Path(tmp), days, views, seed, args.fit_px, args.edge, args.fit, args.rest_surface, not args.no_mass, args.fruit, args.rest_degree)
         rows.append(r)
         ts = r["timing_s"]
         print(f"seed {seed}: {r['photos']} photos at {r['fit_px']} px ({r['n_rows']} rows); calibration {ts['calibration_per_photo']:.2f} s/photo, segmentation "

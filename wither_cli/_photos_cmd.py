@@ -45,8 +45,14 @@ def register(sub) -> None:
     p.add_argument("--solver", default="auto", choices=("auto", "lm", "gauss-newton", "bfgs"), help="optimiser (default auto)")
     p.add_argument("--max-steps", type=int, default=100, help="solver step limit (default 100)")
     p.add_argument("--intervals", default="cluster", choices=("cluster", "gauss-newton"), help="95 %% intervals (default cluster-robust)")
+    p.add_argument("--outline-error-px", type=float, default=None, metavar="PX",
+                   help="the least error each day's mask outlines are taken to have in the intervals, photo pixels "
+                        "(default: fitting.photos.PHOTO_OUTLINE_ERROR_PX, measured on synthetic shoots; 0: the residuals' alone)")
     p.add_argument("--rest-surface", default="refined", choices=("refined", "hull"),
                    help="rest mesh: the visual hull refined against every photo (default) or the hull as carved")
+    p.add_argument("--rest-degree", type=int, default=6, metavar="L",
+                   help="the refined rest surface's largest spherical-harmonic degree (default 6; a pear's neck needs more, "
+                        "benchmarks/RESULTS.md)")
     p.add_argument("--day-size", default="auto", choices=("auto", "free", "physics"),
                    help="each later day's silhouette size: free (a nuisance; the physics from the scale readings) or "
                         "from the physics; auto (default): free with --mass (see docs/photos.md)")
@@ -86,6 +92,10 @@ def run(args) -> int:
             raise WitherInputError(f"--fit-px must be at least 32, got {args.fit_px}")
     if not (math.isfinite(args.band_px) and (args.band_px == 0 or args.band_px >= math.sqrt(20.0))):
         raise WitherInputError(f"--band-px must be 0 (every pixel) or at least the rasteriser's cutoff sqrt(20) = 4.47 px, got {args.band_px:g}")
+    if args.outline_error_px is not None and not (math.isfinite(args.outline_error_px) and args.outline_error_px >= 0):
+        raise WitherInputError(f"--outline-error-px must be a number of pixels >= 0, got {args.outline_error_px:g}")
+    if not 2 <= args.rest_degree <= 16:
+        raise WitherInputError(f"--rest-degree must be 2 to 16, got {args.rest_degree}")
     if not (math.isfinite(args.mass_sigma_g) and args.mass_sigma_g > 0):
         raise WitherInputError(f"--mass-sigma-g must be a positive number of grams, got {args.mass_sigma_g:g}")
     table = fitting.read_photo_table(args.photos)
@@ -143,7 +153,7 @@ def run(args) -> int:
     refined, registration = None, None
     if args.rest_surface == "refined":
         say(f"refining the rest surface against all {len(observations)} photos (a smooth surface, a size and pose a day) ...")
-        refined = fitting.refine_surface(hull, cameras, observations, floor_z=0.0)  # the fruit stands on the board
+        refined = fitting.refine_surface(hull, cameras, observations, degree=args.rest_degree, floor_z=0.0)  # the fruit stands on the board
         registration = refined.registration
         say(f"  {refined.volume_m3 * 1e6:.1f} ml ({refined.volume_m3 / hull.volume - 1:+.1%} on the hull), "
             f"mean IoU {sum(refined.iou_after) / len(refined.iou_after):.3f}; {refined.result} in {refined.num_steps} steps")
@@ -165,19 +175,24 @@ def run(args) -> int:
         band = None if args.band_px == 0 else float(args.band_px)
         say(f"fitting {', '.join(names)} to {len(observations)} silhouettes ({fit_px} px" + (f", {band:g} px band" if band else "") + "), "
             f"{len(registration.times_s)} day poses" + (f" and {mass.n} scale readings" if mass is not None else "") + " ...")
+        photo_px = fitting.photos.PHOTO_OUTLINE_ERROR_PX if args.outline_error_px is None else args.outline_error_px
+        floor = fitting.photos.outline_floor_px(masks, i, fit_px, photo_px=photo_px)
         t_fit = time.perf_counter()
         fit = fitting.fit_silhouettes(model, params, cameras, observations, names, mass=mass,
                                       loss=fitting.LossOptions(mass_sigma_kg=args.mass_sigma_g / 1e3, band=band),
                                       nuisances=fitting.NuisanceOptions(image_offset="shared", registration=registration),
                                       solver=fitting.SolverOptions(method=args.solver, max_steps=args.max_steps),
-                                      intervals=fitting.IntervalOptions(kind=args.intervals))
+                                      intervals=fitting.IntervalOptions(kind=args.intervals, outline_floor_px=floor, rest_from_first=True))
         fit_s = time.perf_counter() - t_fit
         report = fit.report
         extra = {
             "photos": {"table": str(args.photos), "n_photos": n, "days": sorted({t / 86400 for t in table.times_s}),
                        "fit_px": fit_px, "fit_px_from": fit_px_from,
                        "band_px": report.stats["band_px"], "band_fell_back": report.stats["band_fell_back"],
-                       "n_rows": report.stats["n_rows"], "iou": dict(zip(cameras, fit.iou))},
+                       "n_rows": report.stats["n_rows"], "iou": dict(zip(cameras, fit.iou)),
+                       "outline_error_floor": {"photo_px": photo_px, "fit_px": floor,
+                                               "from": "--outline-error-px" if args.outline_error_px is not None
+                                               else "fitting.photos.PHOTO_OUTLINE_ERROR_PX"}},
             "rest_mesh": {"views": len(rest), "hull_volume_m3": float(hull.volume), "tets": model.n_tets,
                           "surface": args.rest_surface, "volume_m3": float(hull.volume if refined is None else refined.volume_m3),
                           "refinement": None if refined is None else {

@@ -154,6 +154,34 @@ def _crop_box(m, intrinsics: Intrinsics, margin: float):
     return uc, vc, 2 * half * fx, 2 * half * fy
 
 
+def _crop_sides(masks, intrinsics: Intrinsics, margin: float) -> list[float]:
+    """Each non-empty mask's `fit_view` crop side (the larger of its width and height), source pixels."""
+    sides = []
+    for m in masks:
+        m = np.asarray(m, bool)
+        if m.any():
+            _, _, bw, bh = _crop_box(m, intrinsics, margin)
+            sides.append(max(bw, bh))
+    if not sides:
+        raise WitherInputError("every mask is empty: no fruit to size the fit views by")
+    return sides
+
+
+#: The outline error of a photo's mask that a fit cannot see in its residuals, photo pixels: each
+#: day's outlines taken as wrong together by this much, independently between days. Measured on
+#: the synthetic drying experiments (`benchmarks/accuracy_photo_masks.py`, calibration seeds
+#: apart from those the coverage was checked on; benchmarks/RESULTS.md, docs/fitting.md).
+PHOTO_OUTLINE_ERROR_PX = 0.0  # not yet calibrated
+
+
+def outline_floor_px(masks, intrinsics: Intrinsics, size: int, *, photo_px: float | None = None, margin: float = 0.25) -> float:
+    """``photo_px`` (default `PHOTO_OUTLINE_ERROR_PX`) in the pixels of ``size``-pixel fit views
+    (`fit_view`): scaled by ``size`` over the crops' median side in the photos' pixels; for
+    `fitting.IntervalOptions`'s ``outline_floor_px``."""
+    photo_px = PHOTO_OUTLINE_ERROR_PX if photo_px is None else float(photo_px)
+    return float(photo_px * size / np.median(_crop_sides(masks, intrinsics, margin)))
+
+
 def fit_px(masks, intrinsics: Intrinsics, *, margin: float = 0.25, limit: int = FIT_PX_LIMIT) -> tuple[int, dict]:
     """The fit views' size from the fruit's size in the photos: the largest `fit_view` crop's
     side in the photos' own pixels (so that no photo is compared below its resolution),
@@ -169,14 +197,7 @@ def fit_px(masks, intrinsics: Intrinsics, *, margin: float = 0.25, limit: int = 
         ``(size, why)``: the size and what it was chosen from (for fit.json): the crops' sides
         in source pixels (smallest, median, largest) and whether ``limit`` capped it.
     """
-    sides = []
-    for m in masks:
-        m = np.asarray(m, bool)
-        if m.any():
-            _, _, bw, bh = _crop_box(m, intrinsics, margin)
-            sides.append(max(bw, bh))
-    if not sides:
-        raise WitherInputError("every mask is empty: no fruit to size the fit views by")
+    sides = _crop_sides(masks, intrinsics, margin)
     want = int(-(-math.ceil(max(sides)) // FIT_PX_MULTIPLE) * FIT_PX_MULTIPLE)
     size = int(min(max(want, 64), int(limit)))
     return size, {"crop_side_src_px": {"min": float(min(sides)), "median": float(np.median(sides)), "max": float(max(sides))},

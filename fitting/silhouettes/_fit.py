@@ -164,7 +164,7 @@ def fit_silhouettes(
     method, max_steps, multistart, seed, rtol, atol = (solver.method, solver.max_steps, solver.multistart, solver.seed,
                                                        solver.rtol, solver.atol)
     cluster_px = intervals.cluster_px
-    outline_error = intervals.outline_error
+    outline_error, outline_floor, rest_from_first = intervals.outline_error, intervals.outline_floor_px, intervals.rest_from_first
     intervals = intervals.kind
     from ..solvers._solve import pick_method, residuals_and_jacobian, solve
 
@@ -267,12 +267,13 @@ def fit_silhouettes(
                         "(outline pixels counted as independent; likely too narrow)")
     jtj = jac.T @ jac
     stat_meat = meat if robust else sigma2 * jtj
-    outline = _outline_error(data, sil, r, jac) if outline_error else None
+    outline = _outline_error(data, sil, r, jac, floor_px=outline_floor, rest_from_first=rest_from_first) if outline_error else None
     cond, identifiable, se, corr = gauss_newton_uncertainty(
         jac, sigma2, labels, "the silhouettes", warnings,
         meat=(stat_meat + outline["meat"]) if outline is not None else (meat if robust else None), jtj=jtj)
     se_gn, se_cluster = (standard_errors(covariance(jtj, sigma2, m)) for m in (None, meat))
     se_outline = standard_errors(covariance(jtj, sigma2, outline["meat"])) if outline is not None else np.zeros_like(se)
+    se_outline_res = standard_errors(covariance(jtj, sigma2, outline["meat_residuals"])) if outline is not None else np.zeros_like(se)
     turns = _turn_misfit(fspace, jac, outline) if outline is not None else {}
     if turns:
         se = se.copy()
@@ -317,12 +318,15 @@ def fit_silhouettes(
         "stderr_gauss_newton": se_gn[:p].tolist(),
         "stderr_cluster_robust": se_cluster[:p].tolist(),
         "stderr_outline_error": se_outline[:p].tolist(),
+        "stderr_outline_error_residuals": se_outline_res[:p].tolist(),
         "outline_error": None if outline is None else {
-            "rms_px": outline["rms_px"], "by_time_px": outline["by_time_px"],
+            "rms_px": outline["rms_px"], "by_time_px": outline["by_time_px"], "floor_px": outline["floor_px"],
+            "delta_px": outline["delta"], "rest_from_first": outline["rest_from_first"],
             "note": "each time's silhouettes as dilated (+) or eroded (-) against their masks, px: the residuals' "
-                    "projection on a uniform move of the whole outline; their RMS, as an error of every time's outline, "
-                    "is in the intervals (stderr_outline_error; the reported stderr and ci95 combine it with the "
-                    "intervals' kind)"},
+                    "projection on a uniform move of the whole outline; their RMS (rms_px), or floor_px where larger "
+                    "(delta_px), as an error of every time's outline, is in the intervals (stderr_outline_error; the "
+                    "reported stderr and ci95 combine it with the intervals' kind); rest_from_first: the earliest "
+                    "time's error counted as moving every later time's predicted outline (the rest mesh measured from it)"},
         "n_params": p,
         "n_nuisance": fspace.n_nuisance,
         "image_offset": offset_stats,

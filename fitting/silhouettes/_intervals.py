@@ -13,18 +13,23 @@ from ._space import FitSpace, SilhouetteData
 TURN_IDENTIFIED_DEG = 5.0  # the turn whose effect on the silhouettes says whether a day's turn is seen at all
 
 
-def _outline_error(data: SilhouetteData, silhouettes, r, jac) -> dict:
+def _outline_error(data: SilhouetteData, silhouettes, r, jac, *, floor_px: float = 0.0, rest_from_first: bool = False) -> dict:
     """The outline's model error as a term of the intervals.
 
     Per time t, ``U_t`` is the residual rows' change when every outline of that time moves
     outward by 1 px (``w_i |grad S_i|`` on observation i's rows, 0 elsewhere), and ``c_t =
     U_t . r / U_t . U_t`` the px by which the fitted silhouettes of that time stand dilated
     (+) against their masks: what the fit could not take up of a size error of that time (a
-    segmentation's rim, a rendering's bias, a model's mesh). ``delta^2`` is the mean of the
-    ``c_t^2``; taken as an error of each time's outline, independent between times, it moves
-    the fitted vector by ``(J^T J)^-1 J^T U_t delta`` per time, whose covariance
+    segmentation's rim, a rendering's bias, a model's mesh). ``delta`` is the RMS of the
+    ``c_t``, or ``floor_px`` where that is larger (an independent bound: what the fit took up
+    leaves no residual). Taken as an error of each time's outline, independent between times,
+    it moves the fitted vector by ``(J^T J)^-1 J^T U_t delta`` per time, whose covariance
     ``(J^T J)^-1 [delta^2 sum_t (J^T U_t)(J^T U_t)^T] (J^T J)^-1`` is returned as a meat to
-    add to the statistical one. Returns ``{"meat", "rms_px", "by_time_px", "U", "delta"}``."""
+    add to the statistical one. With ``rest_from_first`` (the rest mesh measured from the
+    earliest time's masks) that time's error moves every later time's predicted outline
+    instead of its own: its direction is the sum of the later ``U_t``. Returns ``{"meat",
+    "meat_residuals" (``rms_px`` alone, each time's own direction: the term without the floor
+    and ``rest_from_first``), "rms_px", "by_time_px", "U", "times", "delta", "floor_px", "rest_from_first"}``."""
     n_rows = [int(np.asarray(m).size) if data.rows is None else int(data.rows[i].shape[0]) for i, m in enumerate(data.masks)]
     start = np.concatenate([[0], np.cumsum(n_rows)])
     times = sorted({float(t) for t in np.asarray(data.times_s)})
@@ -38,10 +43,14 @@ def _outline_error(data: SilhouetteData, silhouettes, r, jac) -> dict:
         U[times.index(float(t)), start[i]:start[i + 1]] = weights[i] * u
     den = np.einsum("tm,tm->t", U, U)
     c = np.where(den > 0, U @ r / np.where(den > 0, den, 1.0), 0.0)
-    delta = float(np.sqrt(np.mean(c * c)))
-    ju = jac.T @ U.T  # (p, T)
-    return {"meat": delta**2 * ju @ ju.T, "rms_px": delta, "by_time_px": {f"{t / 86400:g}": float(v) for t, v in zip(times, c)},
-            "U": U, "times": times, "delta": delta}
+    rms = float(np.sqrt(np.mean(c * c)))
+    delta = max(rms, float(floor_px))
+    moves = U.copy()
+    if rest_from_first and len(times) > 1:
+        moves[0] = U[1:].sum(axis=0)
+    ju, ju_own = jac.T @ moves.T, jac.T @ U.T  # (p, T)
+    return {"meat": delta**2 * ju @ ju.T, "meat_residuals": rms**2 * ju_own @ ju_own.T, "rms_px": rms, "by_time_px": {f"{t / 86400:g}": float(v) for t, v in zip(times, c)},
+            "U": U, "times": times, "delta": delta, "floor_px": float(floor_px), "rest_from_first": bool(rest_from_first)}
 
 
 def _turn_misfit(space: FitSpace, jac, outline) -> dict:

@@ -60,14 +60,26 @@ class IntervalOptions:
             times (`fitting.silhouettes._fit._outline_error`); a turn's interval also by the turn
             that changes its silhouettes as much as that error (near-symmetric fruit: wide, and
             reported as not identified). False: the statistical intervals alone.
+        outline_floor_px: silhouette fits with ``outline_error``: the least outline error each
+            time is taken to have, px of the fit views (default 0: the residuals' alone). The
+            residuals show only what the fit could not take up: a size error of one time that
+            the physics follows (a segmentation's rim that differs by day) leaves none. Where an
+            independent measurement bounds it (`fitting.photos.PHOTO_OUTLINE_ERROR_PX`), give it here.
+        rest_from_first: silhouette fits with ``outline_error``: the rest mesh was measured from
+            the earliest time's masks (`wither photos`), so that time's outline error moves every
+            later time's predicted outline too, and is counted so (default False: the mesh is given).
     """
 
     kind: str = "cluster"
     cluster_px: int = 16
     outline_error: bool = True
+    outline_floor_px: float = 0.0
+    rest_from_first: bool = False
 
     def __post_init__(self):
         if self.kind not in ("cluster", "gauss-newton"):
             raise WitherInputError(f"intervals must be 'cluster' or 'gauss-newton', got {self.kind!r}")
         if not (isinstance(self.cluster_px, int) and self.cluster_px >= 1):
             raise WitherInputError(f"cluster_px must be a positive integer, got {self.cluster_px!r}")
+        if not (isinstance(self.outline_floor_px, (int, float)) and math.isfinite(self.outline_floor_px) and self.outline_floor_px >= 0):
+            raise WitherInputError(f"outline_floor_px must be a number of pixels >= 0, got {self.outline_floor_px!r}")
