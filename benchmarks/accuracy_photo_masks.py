@@ -9,7 +9,9 @@ centres) at 4x through the calibrated camera (what the masks alone err by) and t
 true one (the calibration's share too). The dilation is (mask area - true area) / true
 outline length, in fit-view pixels; per day its mean, and the mean's change from day 0 as a
 linear size error, (d_t - d_0) / R with R = 2 area / outline: what a size fitted to that day's
-masks errs by, before any rest surface or physics.
+masks errs by, before any rest surface or physics. Last, the RMS of every photo's dilation about
+the shoot's mean in photo pixels: the per-photo outline error `fitting.photos.PHOTO_OUTLINE_ERROR_PX`
+is calibrated from (docs/fitting.md).
 """
 
 from __future__ import annotations
@@ -55,7 +57,8 @@ def measure(folder: Path, days, views: int, seed: int, fruit: str, fit_px: int) 
         true_p = PhotoPose(str(path), tc.rotation, tc.translation, 0.0, 0)
         row = {"day": t / 86400, "dilation_px": {}}
         for cam_name, (intr, ps) in {"calibrated": (cal.intrinsics, pose), "true": (true_i, true_p)}.items():
-            _, small = fitting.photos.fit_view(mask, cal.intrinsics, pose, size=fit_px)
+            cam, small = fitting.photos.fit_view(mask, cal.intrinsics, pose, size=fit_px)
+            row["photo_px_per_fit_px"] = float(cal.intrinsics.fx / float(cam.focal_px))
             _, big = fitting.photos.fit_view(mask, cal.intrinsics, pose, size=4 * fit_px)
             cam4, _ = fitting.photos.fit_view(mask, intr, ps, size=4 * fit_px)
             exact = np.asarray(hard_silhouette(np.asarray(mesh.vertices), np.asarray(mesh.faces), cam4, cull_backfaces=True))
@@ -86,6 +89,9 @@ def main(argv=None):
             print(f"{cam:10s} {kind:7s}: " + "; ".join(
                 f"day {d} dilation {v.mean():+.3f} px (sd {v.std(ddof=1):.3f}), size {(v.mean() - d0) / radius:+.3%}" for d, v in by_day.items())
                   + f"  (R {radius:.1f} px)")
+    d = np.array([r["dilation_px"]["calibrated"]["mask"] * r["photo_px_per_fit_px"] for r in rows])
+    print(f"per photo, the fit-view mask's dilation in photo px about the shoot's mean: RMS {np.sqrt(np.mean((d - d.mean()) ** 2)):.4f} "
+          f"(n {len(d)}, mean {d.mean():+.4f}; photo px per fit-view px {np.mean([r['photo_px_per_fit_px'] for r in rows]):.3f})")
     return rows
 
 

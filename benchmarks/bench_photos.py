@@ -66,6 +66,13 @@ def run_one(folder: Path, days, views: int, seed: int, fit_px: str, edge: float,
     for e in sizes.values():
         e["refined_err_photo_px"] = None if e["refined_rel_err"] is None else e["refined_rel_err"] * radius
     lo, hi = fit["params"]["ks"]["ci95"]
+    # The interval without the outline floor and the rest mesh's share (the residuals' outline error alone, as before issue
+    # 29's calibration): Ks is fitted in log space, its interval exp(+-1.96 se) about the value.
+    st = fit["stats"]
+    se_before = float(np.hypot(st[f"stderr_{'cluster_robust' if st['intervals'] == 'cluster' else 'gauss_newton'}"][0],
+                               st.get("stderr_outline_error_residuals", st["stderr_outline_error"])[0]))
+    ks = fit["params"]["ks"]["value"]
+    lo0, hi0 = ks * np.exp(-1.959964 * se_before), ks * np.exp(1.959964 * se_before)
     mass = fit["stats"]["mass"]
     if "masks_alone_values" not in mass:
         mass = {"masks_alone_values": None}
@@ -74,7 +81,7 @@ def run_one(folder: Path, days, views: int, seed: int, fit_px: str, edge: float,
             "hull_volume_rel_err": fit["rest_mesh"]["hull_volume_m3"] / truth["volume_m3"] - 1, "tets": fit["rest_mesh"]["tets"],
             "rest_volume_rel_err": fit["rest_mesh"]["volume_m3"] / truth["volume_m3"] - 1, "refinement": fit["rest_mesh"]["refinement"],
             "poses": poses, "ks": fit["params"]["ks"]["value"], "ks_ci95": [lo, hi], "ks_rel_err": fit["params"]["ks"]["value"] / truth["ks"] - 1,
-            "covered": bool(lo < truth["ks"] < hi), "fruit": fruit, "true_ks": truth["ks"], "sizes": sizes, "radius_photo_px": radius, "fit_px": fit["photos"]["fit_px"], "n_rows": fit["photos"].get("n_rows"), "params": {k: v["value"] for k, v in fit["params"].items()}, "converged": fit["converged"], "mean_iou": fit["stats"]["mean_iou"],
+            "covered": bool(lo < truth["ks"] < hi), "ks_ci95_residuals_only": [lo0, hi0], "covered_residuals_only": bool(lo0 < truth["ks"] < hi0), "fruit": fruit, "true_ks": truth["ks"], "sizes": sizes, "radius_photo_px": radius, "fit_px": fit["photos"]["fit_px"], "n_rows": fit["photos"].get("n_rows"), "params": {k: v["value"] for k, v in fit["params"].items()}, "converged": fit["converged"], "mean_iou": fit["stats"]["mean_iou"],
             "outline_error": fit["stats"]["outline_error"], "stderr": {k: fit["stats"][f"stderr_{k}"] for k in ("gauss_newton", "cluster_robust", "outline_error")}}
 
 
@@ -151,7 +158,8 @@ def main(argv=None):
             f"day {d} fitted {e['fitted_rel_err']:+.3%}" + ("" if e["refined_rel_err"] is None else f", refined {e['refined_rel_err']:+.3%}")
             for d, e in r["sizes"].items()))
         print(f"  Ks {r['ks']:.2f} ({r['ks_rel_err']:+.2%}), 95 % CI {r['ks_ci95'][0]:.2f} .. {r['ks_ci95'][1]:.2f} "
-              f"({'covers' if r['covered'] else 'MISSES'} the truth); mean IoU {r['mean_iou']:.4f}; fitted {r['params']}; masks alone {r['masks_alone']}")
+              f"({'covers' if r['covered'] else 'MISSES'} the truth; with the residuals' outline error alone {r['ks_ci95_residuals_only'][0]:.2f} .. "
+              f"{r['ks_ci95_residuals_only'][1]:.2f}: {'covers' if r['covered_residuals_only'] else 'MISSES'}); mean IoU {r['mean_iou']:.4f}; fitted {r['params']}; masks alone {r['masks_alone']}")
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=1))
     return rows

@@ -43,7 +43,7 @@ def test_a_size_error_the_fit_took_up_leaves_no_residual_and_the_floor_puts_it_b
     bare = _outline_error(data, sil, r, jac)
     assert bare["rms_px"] < 1e-12 and bare["delta"] == bare["rms_px"]
     floored = _outline_error(data, sil, r, jac, floor_px=0.03)
-    assert floored["delta"] == 0.03 and floored["rms_px"] == bare["rms_px"]
+    assert floored["delta"] == pytest.approx(0.03, rel=1e-12) and floored["rms_px"] == bare["rms_px"]
     ju = jac.T @ U.T
     np.testing.assert_allclose(floored["meat"], 0.03**2 * ju @ ju.T, rtol=1e-12)
     np.testing.assert_allclose(floored["meat_residuals"], 0.0, atol=1e-20)

@@ -321,10 +321,10 @@ def fit_silhouettes(
         "stderr_outline_error_residuals": se_outline_res[:p].tolist(),
         "outline_error": None if outline is None else {
             "rms_px": outline["rms_px"], "by_time_px": outline["by_time_px"], "floor_px": outline["floor_px"],
-            "delta_px": outline["delta"], "rest_from_first": outline["rest_from_first"],
+            "delta_px": outline["delta"], "delta_by_time_px": outline["delta_by_time_px"], "rest_from_first": outline["rest_from_first"],
             "note": "each time's silhouettes as dilated (+) or eroded (-) against their masks, px: the residuals' "
-                    "projection on a uniform move of the whole outline; their RMS (rms_px), or floor_px where larger "
-                    "(delta_px), as an error of every time's outline, is in the intervals (stderr_outline_error; the "
+                    "projection on a uniform move of the whole outline; their RMS (rms_px), or floor_px over the root of the "
+                    "time's photos where larger (delta_by_time_px; delta_px their RMS), as an error of every time's outline, is in the intervals (stderr_outline_error; the "
                     "reported stderr and ci95 combine it with the intervals' kind); rest_from_first: the earliest "
                     "time's error counted as moving every later time's predicted outline (the rest mesh measured from it)"},
         "n_params": p,

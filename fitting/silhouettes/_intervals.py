@@ -20,16 +20,18 @@ def _outline_error(data: SilhouetteData, silhouettes, r, jac, *, floor_px: float
     outward by 1 px (``w_i |grad S_i|`` on observation i's rows, 0 elsewhere), and ``c_t =
     U_t . r / U_t . U_t`` the px by which the fitted silhouettes of that time stand dilated
     (+) against their masks: what the fit could not take up of a size error of that time (a
-    segmentation's rim, a rendering's bias, a model's mesh). ``delta`` is the RMS of the
-    ``c_t``, or ``floor_px`` where that is larger (an independent bound: what the fit took up
-    leaves no residual). Taken as an error of each time's outline, independent between times,
-    it moves the fitted vector by ``(J^T J)^-1 J^T U_t delta`` per time, whose covariance
-    ``(J^T J)^-1 [delta^2 sum_t (J^T U_t)(J^T U_t)^T] (J^T J)^-1`` is returned as a meat to
-    add to the statistical one. With ``rest_from_first`` (the rest mesh measured from the
+    segmentation's rim, a rendering's bias, a model's mesh). Each time's error ``delta_t`` is
+    the RMS of the ``c_t``, or ``floor_px / sqrt(n_t)`` where that is larger (``floor_px`` an
+    independent bound on each observation's outline error, independent between its time's
+    ``n_t`` observations: what the fit took up leaves no residual). Taken as an error of each
+    time's outline, independent between times, it moves the fitted vector by ``(J^T J)^-1 J^T
+    U_t delta_t`` per time, whose covariance ``(J^T J)^-1 [sum_t delta_t^2 (J^T U_t)(J^T
+    U_t)^T] (J^T J)^-1`` is returned as a meat to add to the statistical one. With ``rest_from_first`` (the rest mesh measured from the
     earliest time's masks) that time's error moves every later time's predicted outline
     instead of its own: its direction is the sum of the later ``U_t``. Returns ``{"meat",
     "meat_residuals" (``rms_px`` alone, each time's own direction: the term without the floor
-    and ``rest_from_first``), "rms_px", "by_time_px", "U", "times", "delta", "floor_px", "rest_from_first"}``."""
+    and ``rest_from_first``), "rms_px", "by_time_px", "U", "times", "delta" (the RMS of the ``delta_t``), "delta_by_time_px",
+    "floor_px", "rest_from_first"}``."""
     n_rows = [int(np.asarray(m).size) if data.rows is None else int(data.rows[i].shape[0]) for i, m in enumerate(data.masks)]
     start = np.concatenate([[0], np.cumsum(n_rows)])
     times = sorted({float(t) for t in np.asarray(data.times_s)})
@@ -44,13 +46,16 @@ def _outline_error(data: SilhouetteData, silhouettes, r, jac, *, floor_px: float
     den = np.einsum("tm,tm->t", U, U)
     c = np.where(den > 0, U @ r / np.where(den > 0, den, 1.0), 0.0)
     rms = float(np.sqrt(np.mean(c * c)))
-    delta = max(rms, float(floor_px))
+    n_obs = np.array([sum(float(t) == u for t in np.asarray(data.times_s)) for u in times])
+    delta_t = np.maximum(rms, float(floor_px) / np.sqrt(n_obs))  # a time's n outlines average n independent errors
     moves = U.copy()
     if rest_from_first and len(times) > 1:
         moves[0] = U[1:].sum(axis=0)
     ju, ju_own = jac.T @ moves.T, jac.T @ U.T  # (p, T)
-    return {"meat": delta**2 * ju @ ju.T, "meat_residuals": rms**2 * ju_own @ ju_own.T, "rms_px": rms, "by_time_px": {f"{t / 86400:g}": float(v) for t, v in zip(times, c)},
-            "U": U, "times": times, "delta": delta, "floor_px": float(floor_px), "rest_from_first": bool(rest_from_first)}
+    return {"meat": (ju * delta_t**2) @ ju.T, "meat_residuals": rms**2 * ju_own @ ju_own.T, "rms_px": rms,
+            "by_time_px": {f"{t / 86400:g}": float(v) for t, v in zip(times, c)}, "U": U, "times": times,
+            "delta": float(np.sqrt(np.mean(delta_t**2))), "delta_by_time_px": {f"{t / 86400:g}": float(v) for t, v in zip(times, delta_t)},
+            "floor_px": float(floor_px), "rest_from_first": bool(rest_from_first)}
 
 
 def _turn_misfit(space: FitSpace, jac, outline) -> dict:

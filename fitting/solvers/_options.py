@@ -60,11 +60,12 @@ class IntervalOptions:
             times (`fitting.silhouettes._fit._outline_error`); a turn's interval also by the turn
             that changes its silhouettes as much as that error (near-symmetric fruit: wide, and
             reported as not identified). False: the statistical intervals alone.
-        outline_floor_px: silhouette fits with ``outline_error``: the least outline error each
-            time is taken to have, px of the fit views (default 0: the residuals' alone). The
+        outline_floor_px: silhouette fits with ``outline_error``: the least outline error of
+            each observation, px of the fit views, independent between observations (a time of
+            n observations gets at least this over sqrt(n); default 0: the residuals' alone). The
             residuals show only what the fit could not take up: a size error of one time that
-            the physics follows (a segmentation's rim that differs by day) leaves none. Where an
-            independent measurement bounds it (`fitting.photos.PHOTO_OUTLINE_ERROR_PX`), give it here.
+            the physics follows (a segmentation's rim that differs by photo) leaves none. Where an
+            independent measurement gives it (`fitting.photos.PHOTO_OUTLINE_ERROR_PX`), give it here.
         rest_from_first: silhouette fits with ``outline_error``: the rest mesh was measured from
             the earliest time's masks (`wither photos`), so that time's outline error moves every
             later time's predicted outline too, and is counted so (default False: the mesh is given).
