@@ -58,7 +58,7 @@ def measure(folder: Path, days, views: int, seed: int, fruit: str, fit_px: int) 
         row = {"day": t / 86400, "dilation_px": {}}
         for cam_name, (intr, ps) in {"calibrated": (cal.intrinsics, pose), "true": (true_i, true_p)}.items():
             cam, small = fitting.photos.fit_view(mask, cal.intrinsics, pose, size=fit_px)
-            row["photo_px_per_fit_px"] = float(cal.intrinsics.fx / float(cam.focal_px))
+            row["photo_px_per_fit_px"] = float(cal.intrinsics.fx / float(cam.focal_px()))
             _, big = fitting.photos.fit_view(mask, cal.intrinsics, pose, size=4 * fit_px)
             cam4, _ = fitting.photos.fit_view(mask, intr, ps, size=4 * fit_px)
             exact = np.asarray(hard_silhouette(np.asarray(mesh.vertices), np.asarray(mesh.faces), cam4, cull_backfaces=True))

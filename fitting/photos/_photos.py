@@ -167,11 +167,15 @@ def _crop_sides(masks, intrinsics: Intrinsics, margin: float) -> list[float]:
     return sides
 
 
-#: The outline error of a photo's mask that a fit cannot see in its residuals, photo pixels: each
-#: day's outlines taken as wrong together by this much, independently between days. Measured on
-#: the synthetic drying experiments (`benchmarks/accuracy_photo_masks.py`, calibration seeds
-#: apart from those the coverage was checked on; benchmarks/RESULTS.md, docs/fitting.md).
-PHOTO_OUTLINE_ERROR_PX = 0.0  # not yet calibrated
+#: The outline error of a photo's mask that a fit cannot see in its residuals, photo pixels, each
+#: photo's independent of the others' (a day of n photos: this over sqrt(n)). Calibrated on the
+#: synthetic drying experiments' masks alone, apart from the shoots the coverage was checked on:
+#: the rest-surface refinement's free per-day sizes against the truth's (what the masks say each
+#: day's size is, before any physics), apple seeds 10 and 11 and pear seed 10, 6 views x days 0,
+#: 4, 8: errors e_t of +0.006, -0.042, -0.003, -0.004, -0.083, -0.209 px (the size error times
+#: the masks' 2 area / outline); a day's error, against day 0's, sqrt(mean e^2 / 2) = 0.066 px,
+#: times sqrt(6) views. benchmarks/RESULTS.md, docs/fitting.md.
+PHOTO_OUTLINE_ERROR_PX = 0.16
 
 
 def outline_floor_px(masks, intrinsics: Intrinsics, size: int, *, photo_px: float | None = None, margin: float = 0.25) -> float:
