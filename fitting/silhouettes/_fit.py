@@ -25,7 +25,10 @@ regularised loss-multiplier field (the prior dominates the poorly seen patches).
 By default the intervals also carry the outline's model error (`_outline_error`: each time's
 silhouettes' leftover dilation against their masks, as an error of every time's outline) and a
 turn's the turn that changes its silhouettes as much (`_turn_misfit`); a turn that the
-silhouettes do not see is reported as not identified (`IntervalOptions.outline_error`).
+silhouettes do not see is reported as not identified (`IntervalOptions.outline_error`). What the
+fit takes up leaves no residual, so an independent floor on each observation's outline error can
+be given (`IntervalOptions.outline_floor_px`), and a rest mesh measured from the earliest time's
+masks carries that time's error into every later prediction (`IntervalOptions.rest_from_first`).
 
 Rows (``LossOptions.band``): every pixel, or those within ``band`` px of each mask's outline,
 checked at the solution (the fit goes on with every pixel if one outside is not fitted exactly).
