@@ -46,7 +46,7 @@ def register(sub) -> None:
     p.add_argument("--max-steps", type=int, default=100, help="solver step limit (default 100)")
     p.add_argument("--intervals", default="cluster", choices=("cluster", "gauss-newton"), help="95 %% intervals (default cluster-robust)")
     p.add_argument("--outline-error-px", type=float, default=None, metavar="PX",
-                   help="the least error each day's mask outlines are taken to have in the intervals, photo pixels "
+                   help="the least outline error of each photo's mask in the intervals, photo pixels, independent between photos "
                         "(default: fitting.photos.PHOTO_OUTLINE_ERROR_PX, measured on synthetic shoots; 0: the residuals' alone)")
     p.add_argument("--rest-surface", default="refined", choices=("refined", "hull"),
                    help="rest mesh: the visual hull refined against every photo (default) or the hull as carved")
