@@ -154,6 +154,38 @@ def _crop_box(m, intrinsics: Intrinsics, margin: float):
     return uc, vc, 2 * half * fx, 2 * half * fy
 
 
+def _crop_sides(masks, intrinsics: Intrinsics, margin: float) -> list[float]:
+    """Each non-empty mask's `fit_view` crop side (the larger of its width and height), source pixels."""
+    sides = []
+    for m in masks:
+        m = np.asarray(m, bool)
+        if m.any():
+            _, _, bw, bh = _crop_box(m, intrinsics, margin)
+            sides.append(max(bw, bh))
+    if not sides:
+        raise WitherInputError("every mask is empty: no fruit to size the fit views by")
+    return sides
+
+
+#: The outline error of a photo's mask that a fit cannot see in its residuals, photo pixels, each
+#: photo's independent of the others' (a day of n photos: this over sqrt(n)). Calibrated on the
+#: synthetic drying experiments' masks alone, apart from the shoots the coverage was checked on:
+#: the rest-surface refinement's free per-day sizes against the truth's (what the masks say each
+#: day's size is, before any physics), apple seeds 10 and 11 and pear seed 10, 6 views x days 0,
+#: 4, 8: errors e_t of +0.006, -0.042, -0.003, -0.004, -0.083, -0.209 px (the size error times
+#: the masks' 2 area / outline); a day's error, against day 0's, sqrt(mean e^2 / 2) = 0.066 px,
+#: times sqrt(6) views. benchmarks/RESULTS.md, docs/fitting.md.
+PHOTO_OUTLINE_ERROR_PX = 0.16
+
+
+def outline_floor_px(masks, intrinsics: Intrinsics, size: int, *, photo_px: float | None = None, margin: float = 0.25) -> float:
+    """``photo_px`` (default `PHOTO_OUTLINE_ERROR_PX`) in the pixels of ``size``-pixel fit views
+    (`fit_view`): scaled by ``size`` over the crops' median side in the photos' pixels; for
+    `fitting.IntervalOptions`'s ``outline_floor_px``."""
+    photo_px = PHOTO_OUTLINE_ERROR_PX if photo_px is None else float(photo_px)
+    return float(photo_px * size / np.median(_crop_sides(masks, intrinsics, margin)))
+
+
 def fit_px(masks, intrinsics: Intrinsics, *, margin: float = 0.25, limit: int = FIT_PX_LIMIT) -> tuple[int, dict]:
     """The fit views' size from the fruit's size in the photos: the largest `fit_view` crop's
     side in the photos' own pixels (so that no photo is compared below its resolution),
@@ -169,14 +201,7 @@ def fit_px(masks, intrinsics: Intrinsics, *, margin: float = 0.25, limit: int = 
         ``(size, why)``: the size and what it was chosen from (for fit.json): the crops' sides
         in source pixels (smallest, median, largest) and whether ``limit`` capped it.
     """
-    sides = []
-    for m in masks:
-        m = np.asarray(m, bool)
-        if m.any():
-            _, _, bw, bh = _crop_box(m, intrinsics, margin)
-            sides.append(max(bw, bh))
-    if not sides:
-        raise WitherInputError("every mask is empty: no fruit to size the fit views by")
+    sides = _crop_sides(masks, intrinsics, margin)
     want = int(-(-math.ceil(max(sides)) // FIT_PX_MULTIPLE) * FIT_PX_MULTIPLE)
     size = int(min(max(want, 64), int(limit)))
     return size, {"crop_side_src_px": {"min": float(min(sides)), "median": float(np.median(sides)), "max": float(max(sides))},
