@@ -5,7 +5,7 @@
 ``RUN`` is a ``wither simulate`` folder, ``RENDER`` what ``wither render RUN`` wrote (its
 ``timelapse/frame_*.png``, one per saved row); each panel is the row nearest the asked mass
 loss, labelled with the row's own mass loss, day and the skin shell's measured amplitude and
-wavelength (or "unconverged").
+wavelength ("smooth" where the RMS deflection is below 2 % of h; "unconverged" where the row is).
 """
 
 from __future__ import annotations
@@ -38,7 +38,10 @@ def main():
         r = rows[i]
         im = Image.open(frames[i]).convert("RGB")
         draw = ImageDraw.Draw(im)
+        # A wavelength is a pattern's: below the issue's "no wrinkles" line (RMS < 2 % of h) there is none to read.
+        smooth = r["converged"] and r["amplitude_m"] / np.sqrt(2.0) < 0.02 * summary["skin"]["thickness_m"]
         pattern = ("unconverged" if not r["converged"] else
+                   f"amplitude {1e3 * r['amplitude_m']:.2f} mm, smooth" if smooth else
                    f"amplitude {1e3 * r['amplitude_m']:.2f} mm, wavelength {1e3 * r['wavelength_m']:.1f} mm")
         day = times[i] / 86400.0 if len(times) == len(rows) else float("nan")
         draw.text((8, 8), f"{r['mass_loss_percent']:.1f} % mass lost, day {day:.0f}", fill=(0, 0, 0))
