@@ -121,6 +121,31 @@ def _hard_iou(per_view_vertices, faces, cameras, masks) -> tuple:
     return tuple(out)
 
 
+#: The turns (degrees) each later day's start is chosen from when the masks set it (`refine_surface`).
+TURN_SEARCH_DEG = tuple(float(t) for t in range(-45, 46, 5))
+
+
+def _start_turns(z0, placed, faces, cameras, masks, slot, yaw_index) -> np.ndarray:
+    """``z0`` with each registered time's turn (entry ``yaw_index[j]`` for time slot j) set to the one of
+    `TURN_SEARCH_DEG` whose posed start surface overlaps that time's masks best (mean hard IoU); on a tie,
+    the turn it had. A fit started at 0 lands in a wrong minimum for turns of ~20 deg on a pear (measured:
+    turns 16-22 deg off, benchmarks/RESULTS.md); a round fruit, whose overlap does not change with the
+    turn, keeps its start."""
+    z0 = np.array(z0, np.float64)
+    for j, index in enumerate(yaw_index):
+        views = [k for k in range(len(masks)) if slot[k] == j]
+
+        def overlap(yaw):
+            z = z0.copy()
+            z[index] = yaw
+            return float(np.mean(_hard_iou([placed(z, k) for k in views], faces, [cameras[k] for k in views], [masks[k] for k in views])))
+
+        start = float(z0[index])
+        scored = [(overlap(y), -abs(y - start), y) for y in (start, *TURN_SEARCH_DEG)]
+        z0[index] = max(scored)[2]
+    return z0
+
+
 def _band_rows(masks, band: float | None) -> tuple[np.ndarray, np.ndarray]:
     """Each mask's pixels within ``band`` pixels of its outline (every pixel if None), as flat
     indices padded to one length: ``(rows, weights)``, (views, L) each, weight 0 on the padding."""
@@ -311,6 +336,7 @@ def refine_surface(surface, cameras: dict, observations: Sequence, *, registrati
         raise WitherInputError(f"the cameras have {len(sizes)} image sizes; refine_surface needs one (crop with fitting.photos.fit_view)")
     dtype = jnp.zeros(()).dtype
     centre = np.asarray(surface.centroid, np.float64)
+    search_turns = registration is None
     if registration is None and len({float(o.time_s) for o in obs}) > 1:
         registration = initial_registration(cameras, obs, pivot=tuple(centre))
     times = registration.times_s if registration is not None else ()
@@ -351,6 +377,10 @@ def refine_surface(surface, cameras: dict, observations: Sequence, *, registrati
                                      jnp.asarray(frame, dtype)))
 
     start_vertices = np.asarray(shape(jnp.asarray(a0, dtype)))
+    masks = [np.asarray(o.mask, bool) for o in obs]
+    if search_turns and times:
+        z0 = _start_turns(z0, lambda z, k: placed(start_vertices, z, k), faces, [cameras[o.camera] for o in obs], masks, slot,
+                          [n_a + n_local * j + 1 for j in range(len(times))])
     v0 = [placed(start_vertices, z0, k) for k in range(len(obs))]
     pairs = max(pair_capacity(tile_pairs(v, faces, cameras[o.camera], sigma=sigma, cull_backfaces=True), 1.5) for v, o in zip(v0, obs))
     plain = [Camera("view", cameras[o.camera].width, cameras[o.camera].height, cameras[o.camera].yfov, cameras[o.camera].pose,
@@ -365,7 +395,6 @@ def refine_surface(surface, cameras: dict, observations: Sequence, *, registrati
     def build(rows, weights):
         return _SurfaceObjective(rows=jnp.asarray(rows), row_weight=jnp.asarray(weights, dtype), **parts)
 
-    masks = [np.asarray(o.mask, bool) for o in obs]
     targets = jnp.asarray(np.stack([soft_target(m, sigma) for m in masks]), dtype)
     z, steps = z0, 0
     for fitted_band in (band, None) if band is not None else (None,):

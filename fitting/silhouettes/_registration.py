@@ -16,7 +16,8 @@ centre sinks by what its lower half lost.
 
 `initial_registration` starts each time's translation from the masks: the least-squares point
 of the rays through the masks' centroids, against the reference time's; the turn starts at 0
-(`best_yaw` searches a grid of turns by silhouette overlap, for fruits that are not round).
+(`fitting.photos.refine_surface` then picks each day's starting turn from a grid by silhouette
+overlap, for fruits that are not round).
 """
 
 from __future__ import annotations
