@@ -1,7 +1,9 @@
 """Newton's method for the skin shell: element Hessians in JAX, one sparse Cholesky per iteration.
 
-Each element's Hessian is `jax.hessian` of the element energies of `_energy`
-(the same functions `shell_energy` sums), summed into a CSR matrix whose
+Each element's Hessian comes from the element energies of `_energy` (the same
+functions `shell_energy` sums): `jax.hessian` of a face's, and for a hinge the
+chain rule through its energy's function of the dihedral angle (`hinge_hessians`),
+summed into a CSR matrix whose
 pattern is built once per mesh (`HessianPattern`); the volume term's dense
 rank-one part is applied by Sherman–Morrison. The direction solves that
 matrix by CHOLMOD's supernodal Cholesky (through CVXOPT, its symbolic analysis
