@@ -16,7 +16,7 @@ import sys
 
 from wither_jax import WitherInputError
 from ._output import atomic_out, check_out
-from ._simulate_cmd import add_simulation_arguments, check_run_flags, check_steps, mesh_source, setup_run
+from ._simulate_cmd import add_simulation_arguments, check_run_flags, check_steps, run_record, setup_run
 
 
 
@@ -117,8 +117,7 @@ def run(args) -> int:
         solver=fitting.SolverOptions(method=args.solver, max_steps=args.max_steps, multistart=args.multistart, seed=args.multistart_seed))
     extra = {
         "target": {"path": str(args.target), "quantity": target.quantity, "n_points": target.n, "has_sigma": target.sigma is not None},
-        "run": {"fruit": fruit.name, "mesh": mesh_source(args, fruit), "tets": model.n_tets,
-                "mode": args.mode, "dt_s": args.dt, "dtype": "float64" if args.float64 else "float32"},
+        "run": run_record(args, fruit, model),
     }
     with atomic_out(out, args.overwrite) as tmp:
         fitting.write_fit_json(tmp / "fit.json", report, extra)
@@ -164,8 +163,7 @@ def run_silhouette_fit(args) -> int:
     extra = {
         "silhouettes": {"manifest": str(args.silhouettes), "cameras": list(cameras), "n_observations": len(observations),
                         "iou": fit.iou},
-        "run": {"fruit": fruit.name, "mesh": mesh_source(args, fruit), "tets": model.n_tets,
-                "mode": args.mode, "dt_s": args.dt, "dtype": "float64" if args.float64 else "float32"},
+        "run": run_record(args, fruit, model),
     }
     with atomic_out(out, args.overwrite) as tmp:
         fitting.write_fit_json(tmp / "fit.json", report, extra)

@@ -107,11 +107,10 @@ def shell_surface(args, model, fruit):
     ``--mesh``) if it matches the mesh, else the tet boundary."""
     import numpy as np
 
-    from wither_jax import fruit_files
     from wither_jax.skin import fit_to_mesh, load_surface_obj
 
     if args.mesh is None:
-        path = (fruit_files(fruit.name) or fruit_files(DEFAULT_FRUIT)).surface
+        path = packaged_files(fruit).surface
     else:
         path = args.mesh if str(args.mesh).lower().endswith(".obj") else None
     if path is not None:
@@ -208,14 +207,22 @@ def flag_error(e: ParameterError) -> WitherInputError:
     subject = flags[0] if len(flags) == 1 else f"{'*'.join(e.subject)} of {' and '.join(flags)}"
     return WitherInputError(f"{subject} {e.detail}")
 
+def packaged_files(fruit):
+    """The packaged `wither_jax.FruitFiles` a run without ``--mesh`` takes: the fruit's own, or the default
+    fruit's (the embedded apple's, rescaled by `wither_jax.fruit_model`) for a fruit without any."""
+    from wither_jax import fruit_files
+
+    return fruit_files(fruit.name) or fruit_files(DEFAULT_FRUIT)
+
 def mesh_source(args, fruit) -> str:
     """The run's mesh as ``summary.json`` names it: the ``--mesh`` path, else `wither_jax.FruitFiles.source`
     (``"embedded grape"``), or ``"embedded apple"`` for a fruit without a packaged mesh."""
-    from wither_jax import fruit_files
+    return str(args.mesh) if args.mesh else packaged_files(fruit).source
 
-    if args.mesh:
-        return str(args.mesh)
-    return (fruit_files(fruit.name) or fruit_files(DEFAULT_FRUIT)).source
+def run_record(args, fruit, model) -> dict:
+    """What a fit's ``fit.json`` says of the run it fitted: fruit, mesh, tets, mode, step and float type."""
+    return {"fruit": fruit.name, "mesh": mesh_source(args, fruit), "tets": model.n_tets,
+            "mode": args.mode, "dt_s": args.dt, "dtype": "float64" if args.float64 else "float32"}
 
 def describe_run(args, fruit) -> str:
     """What a run is of: the mesh and whose properties it takes, the default said as such."""
@@ -339,7 +346,7 @@ def run(args) -> int:
         write_run(tmp, model, curve, summary, shell=shell)
     if final["inverted_tets_max"]:
         first = int(np.argmax(np.asarray(o.inverted_tets) > 0))
-        print(f"warning: {final['inverted_tets_max']} of {model.stats()['tets']} tets inverted (the first on day "
+        print(f"warning: {final['inverted_tets_max']} of {model.n_tets} tets inverted (the first on day "
               f"{float(o.time_s[first]) / SECONDS_PER_DAY:.1f}, at {100 * (1 - float(o.volume_m3[first]) / v0):.0f} % volume "
               f"lost): the flesh is crushed there (around a stone that does not shrink, or by very fast drying); "
               f"its volumes and the skin over it are not to be trusted (try --contraction solve)", file=sys.stderr)

@@ -129,8 +129,9 @@ def _start_turns(z0, placed, faces, cameras, masks, slot, yaw_index) -> np.ndarr
     """``z0`` with each registered time's turn (entry ``yaw_index[j]`` for time slot j) set to the one of
     `TURN_SEARCH_DEG` whose posed start surface overlaps that time's masks best (mean hard IoU); on a tie,
     the turn it had. A fit started at 0 lands in a wrong minimum for turns of ~20 deg on a pear (measured:
-    turns 16-22 deg off, benchmarks/RESULTS.md); a round fruit, whose overlap does not change with the
-    turn, keeps its start."""
+    turns 16-22 deg off, benchmarks/RESULTS.md). Where no turn changes the overlap the start is kept; a
+    near-round fruit may start anywhere its overlap is best, and its fitted turn is then reported as not
+    identified (`fit_silhouettes`)."""
     z0 = np.array(z0, np.float64)
     for j, index in enumerate(yaw_index):
         views = [k for k in range(len(masks)) if slot[k] == j]

@@ -96,8 +96,8 @@ class NewtonInfo:
         seconds: wall time.
         factor_seconds: of which sparse Cholesky (analysis and factorisation).
         factorisations: Cholesky factorisations tried (the shift search's failed ones included).
-        history: per iteration, (force residual, shift μ, step length α, energy, the direction's largest
-            vertex move in h) before its step.
+        history: per step, Newton's and chord steps' alike, (force residual, shift μ, step length α, energy,
+            the direction's largest vertex move in h) before it.
     """
 
     iterations: int
