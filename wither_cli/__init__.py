@@ -13,6 +13,7 @@ import sys
 
 from wither_jax import WitherInputError
 from . import _mesh_cmd, _simulate_cmd
+from ._compile_cache import enable_compile_cache
 
 _COMMANDS = [_mesh_cmd, _simulate_cmd]
 
@@ -61,6 +62,7 @@ def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
     parser = build_parser()
     args = parser.parse_args(argv)
+    enable_compile_cache()
     try:
         return int(args.run(args) or 0)
     except WitherInputError as e:

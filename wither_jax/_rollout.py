@@ -102,17 +102,21 @@ def rollout(
     if n_steps < 0 or save_every < 1:
         raise ValueError("n_steps must be >= 0 and save_every >= 1")
     n_full, tail = divmod(n_steps, save_every)
-    chunks = [_one_row(_record(model, params, state, save_fields))]
+    chunks = [_jit_row_record(model, params, state, save_fields)]
     state, rest = _rows(model, params, state, n_full, save_every, save_fields)
     chunks.append(rest)
     if tail:
         state = _advance(model, params, state, tail)
         chunks.append(_one_row(_record(model, params, state, save_fields)))
-    return state, _curve(chunks, n_steps, save_every)
+    return state, _jit_curve(chunks, n_steps, save_every)
 
 
 _jit_rows = eqx.filter_jit(_rows)
 _jit_advance = eqx.filter_jit(_advance)
+# The start's and the tail's records and the concatenation, each one program (op by op they were ~30
+# small programs, each compiled on its own: ~1.5 s of a run's start on 2 cores).
+_jit_row_record = eqx.filter_jit(lambda model, params, state, save_fields: _one_row(_record(model, params, state, save_fields)))
+_jit_curve = eqx.filter_jit(_curve)
 
 
 def simulate(
@@ -140,7 +144,7 @@ def simulate(
 
     n_full, tail = divmod(n_steps, save_every)
     per_call = max(1, math.ceil(n_full / 50))
-    chunks = [_one_row(_record(model, params, state, save_fields))]
+    chunks = [_jit_row_record(model, params, state, save_fields)]
     timed_s, timed_steps = 0.0, 0
     with tqdm(total=n_steps, desc=description, unit="step", disable=not progress, leave=False) as bar:
         done = 0
@@ -156,8 +160,8 @@ def simulate(
             bar.update(n * save_every)
         if tail:
             state = _jit_advance(model, params, state, tail)
-            chunks.append(_one_row(_record(model, params, state, save_fields)))
+            chunks.append(_jit_row_record(model, params, state, save_fields))
             bar.update(tail)
     if timing is not None:
         timing["ms_per_step"] = 1e3 * timed_s / timed_steps if timed_steps else None
-    return state, _curve(chunks, n_steps, save_every)
+    return state, _jit_curve(chunks, n_steps, save_every)

@@ -145,15 +145,22 @@ def make_foundation(rest: ShellRest, anchors, periods=None, *, material: "ShellM
     the flesh's cells (whose water sets it), which costs ½ K_b ΔV² / V, V the
     volume the anchors enclose (None: no such term, as on an open or periodic patch).
     """
-    anchors = jnp.asarray(anchors, rest.area.dtype)
-    periods = jnp.zeros((2, 3), anchors.dtype) if periods is None else jnp.asarray(periods, anchors.dtype)
+    dtype = rest.area.dtype
+    anchors = jnp.asarray(anchors, dtype)
+    periods = jnp.zeros((2, 3), dtype) if periods is None else jnp.asarray(periods, dtype)
+    return _foundation(rest, anchors, periods, material, None if flesh_modulus is None else jnp.asarray(flesh_modulus, dtype),
+                       None if bulk_modulus is None else jnp.asarray(bulk_modulus, dtype))
+
+
+@eqx.filter_jit  # one program (op by op it was ~45, each compiled on its own: ~1.2 s of a shell run's start)
+def _foundation(rest: ShellRest, anchors, periods, material: "ShellMaterial", flesh_modulus, bulk_modulus) -> Foundation:
     corners = anchors[rest.faces] + rest.face_wrap @ periods
     inv_metric, area = _metric(corners, jnp)
     vertex_area = jnp.zeros(anchors.shape[0], anchors.dtype).at[rest.faces.reshape(-1)].add(jnp.repeat(area / 3.0, 3))
     face_n = jnp.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
     n = jnp.zeros_like(anchors).at[rest.faces.reshape(-1)].add(jnp.repeat(face_n, 3, axis=0))
     n = n / jnp.linalg.norm(n, axis=-1, keepdims=True)
-    k, g = bed_stiffness(material, None if flesh_modulus is None else jnp.asarray(flesh_modulus, anchors.dtype))
+    k, g = bed_stiffness(material, flesh_modulus)
     v = anchors.shape[0]
     winkler = jnp.broadcast_to(jnp.asarray(k, anchors.dtype), (v,))
     shear = jnp.broadcast_to(jnp.asarray(g, anchors.dtype), (v,))[rest.faces].mean(-1)
@@ -161,7 +168,7 @@ def make_foundation(rest: ShellRest, anchors, periods=None, *, material: "ShellM
         volume_stiffness = jnp.zeros((), anchors.dtype)
     else:
         volume = jnp.sum(jnp.einsum("fi,fi->f", corners[:, 0], jnp.cross(corners[:, 1], corners[:, 2]))) / 6.0
-        volume_stiffness = jnp.asarray(bulk_modulus, anchors.dtype) / volume
+        volume_stiffness = bulk_modulus / volume
     return Foundation(anchors, periods, inv_metric, area, vertex_area, n, winkler, shear, volume_stiffness)
 
 
