@@ -55,7 +55,9 @@ def test_an_unwritable_cache_folder_leaves_the_cache_off(tmp_path):
     blocker.write_text("not a folder")
     env = {k: v for k, v in os.environ.items() if not k.startswith("JAX_")}
     env["WITHER_JAX_CACHE"] = str(blocker / "cache")
-    run = _simulate(tmp_path / "a", env)
+    code = ("import jax; from wither_cli._compile_cache import enable_compile_cache; "
+            "print(enable_compile_cache(), repr(jax.config.jax_compilation_cache_dir))")
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, env=env)
     assert run.returncode == 0, run.stderr
-    assert "Traceback" not in run.stderr
+    assert run.stdout.split() == ["None", "None"] or run.stdout.split() == ["None", "''"]
     assert blocker.read_text() == "not a folder"
