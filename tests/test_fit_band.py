@@ -47,11 +47,17 @@ def _fit(model, cams, obs, band):
     return fit
 
 
-def test_band_fit_is_the_every_pixel_fit(case):
+@pytest.fixture(scope="module")
+def full(case):
+    """The every-pixel fit, once for the module's comparisons."""
+    model, cams, obs = case
+    return _fit(model, cams, obs, None)
+
+
+def test_band_fit_is_the_every_pixel_fit(case, full):
     """An 8 px band: the same solution as every pixel's (the same solver path: the pixels left
     out are saturated all the way), on under half the rows; its stats say so."""
     model, cams, obs = case
-    full = _fit(model, cams, obs, None)
     band = _fit(model, cams, obs, 8.0)
     st = band.report.stats
     assert st["band_px"] == 8.0 and not st["band_fell_back"]
@@ -62,11 +68,10 @@ def test_band_fit_is_the_every_pixel_fit(case):
     assert band.report.stats["n_informative_pixels"] == full.report.stats["n_informative_pixels"]
 
 
-def test_band_too_narrow_falls_back_to_every_pixel(case):
+def test_band_too_narrow_falls_back_to_every_pixel(case, full):
     """A band of just the cutoff (sqrt(20 sigma) px): at its solution soft values reach past it,
     so the fit goes on with every pixel and reaches the every-pixel solution."""
     model, cams, obs = case
-    full = _fit(model, cams, obs, None)
     narrow = _fit(model, cams, obs, float(np.sqrt(20.0)))
     assert narrow.report.stats["band_fell_back"] and narrow.report.stats["band_px"] is None
     assert narrow.report.stats["n_rows"] == narrow.report.stats["n_pixels"]
