@@ -14,7 +14,7 @@ from wither_jax.shell._energy import (ShellMaterial, ShellRest, dihedral_angle, 
                                       make_foundation, shell_energy)
 from wither_jax.shell._flat import flat_strip
 from wither_jax.shell._mesh import ShellMesh, geodesic_sphere
-from wither_jax.shell._cholesky import CholeskyFactor, NotPositiveDefinite, nested_dissection
+from wither_jax.shell._cholesky import CholeskyFactor, NotPositiveDefinite, nested_dissection, preconditioned_cg
 from wither_jax.shell._newton import HessianPattern, NewtonSolver, _derivatives, hinge_hessians, newton_relax
 from wither_jax.shell._relax import relax
 
@@ -77,6 +77,54 @@ def test_the_nested_dissection_factor_solves_as_the_dense_matrix_does():
     for block in (3, None):
         x = CholeskyFactor(block=block).factor(shifted).solve(b)
         assert np.abs(x - x_ref).max() <= 1e-10 * np.abs(x_ref).max()
+
+
+def test_conjugate_gradients_on_a_lagged_factor_solve_or_refuse():
+    """CG preconditioned by the factor of a nearby matrix reaches the dense solve's answer to its tolerance;
+    it refuses (None) an indefinite matrix and a budget too small."""
+    v, f = geodesic_sphere(6)
+    mat = ShellMaterial(0.02, 2e3, 0.3, 1.0, 0.45)
+    rest = ShellRest.build(ShellMesh.closed(f, len(v)), v)
+    fo = make_foundation(rest, v * 0.9, material=mat)
+    pattern = HessianPattern(rest, len(v))
+    rng = np.random.default_rng(3)
+
+    def hessian(d):
+        return pattern.matrix(_derivatives(rest, fo, mat, jnp.asarray(d), jnp.ones(len(f)), pattern.slot, nnz=pattern.nnz)[2])
+
+    d = rng.normal(size=v.shape) * 0.01
+    a, a_next = hessian(d), hessian(d + rng.normal(size=v.shape) * 0.002)
+    lowest = min(np.linalg.eigvalsh(a.toarray())[0], np.linalg.eigvalsh(a_next.toarray())[0])
+    eye = sp.identity(a.shape[0], format="csr")
+    shift = (1.0 - lowest) * eye
+    lagged = CholeskyFactor().factor(a + shift)
+    b = rng.normal(size=a.shape[0])
+    op = sp.linalg.aslinearoperator(a_next + shift)
+    x, k = preconditioned_cg(op, b, lagged, 1e-10, 200)
+    x_ref = np.linalg.solve((a_next + shift).toarray(), b)
+    assert x is not None and 1 < k < 200
+    assert np.linalg.norm(x - x_ref) <= 1e-8 * np.linalg.norm(x_ref)
+    assert preconditioned_cg(op, b, lagged, 1e-10, 1) == (None, 1)  # one iteration cannot reach 1e-10
+    x, k = preconditioned_cg(sp.linalg.aslinearoperator(a_next), b, lagged, 1e-10, 200)  # indefinite
+    assert x is None
+
+
+def test_newton_with_and_without_krylov_steps_finds_the_same_minimum():
+    """The inexact (CG on a lagged factor) steps change the path, not the minimum: on a film at 4x its
+    onset strain, from a rough start (0.3 h), the same energy and pattern as factorising every
+    iteration, with some steps taken by CG."""
+    th = FILM.theory
+    strip = flat_strip(th.wavelength_m, 24, 4)
+    d0 = jnp.asarray(np.random.default_rng(0).normal(size=(len(strip.vertices), 3)) * 0.3 * FILM.thickness)
+    fo = strip.foundation(4.0 * th.onset_strain, FILM)
+    ones = jnp.ones(len(strip.mesh.faces))
+    pattern = HessianPattern(strip.rest, len(strip.vertices))
+    d, info = newton_relax(strip.rest, fo, FILM, d0, ones, pattern)
+    d_ref, ref = newton_relax(strip.rest, fo, FILM, d0, ones, pattern, NewtonSolver(krylov_iterations=0))
+    assert info.converged and ref.converged and info.krylov_solves > 0 and ref.krylov_solves == 0
+    assert info.energy == pytest.approx(ref.energy, rel=1e-9)
+    # The same pattern, up to where along the periodic strip it sits: its RMS deflection.
+    assert np.sqrt(np.mean(d[:, 2] ** 2)) == pytest.approx(np.sqrt(np.mean(d_ref[:, 2] ** 2)), rel=1e-4)
 
 
 @pytest.mark.parametrize("ratio", [0.9, 1.25, 1.5, 2.0])

@@ -132,3 +132,33 @@ def eigenvalue_near(a, factor, sigma: float):
     op = LinearOperator((n, n), matvec=lambda x: factor.solve(np.asarray(x).reshape(-1)), dtype=np.float64)
     w, v = eigsh(a, k=1, sigma=sigma, which="LM", OPinv=op, tol=1e-6, maxiter=200)
     return float(w[0]), np.asarray(v[:, 0])
+
+
+def preconditioned_cg(operator, b, preconditioner, tol: float, max_iterations: int):
+    """Solves ``operator x = b`` by conjugate gradients preconditioned by ``preconditioner.solve``,
+    to ``‖b − operator x‖ ≤ tol ‖b‖``; returns ``(x, iterations)``, with x None where it cannot:
+    a direction of non-positive curvature met (the operator is not positive definite there),
+    or ``max_iterations`` spent.
+    """
+    b = np.asarray(b, np.float64).reshape(-1)
+    x = np.zeros_like(b)
+    r = b.copy()
+    z = preconditioner.solve(r)
+    p = z.copy()
+    rz = float(r @ z)
+    target = tol * float(np.linalg.norm(b))
+    for k in range(1, max_iterations + 1):
+        ap = operator.matvec(p)
+        curvature = float(p @ ap)
+        if not curvature > 0.0:
+            return None, k
+        step = rz / curvature
+        x += step * p
+        r -= step * ap
+        if float(np.linalg.norm(r)) <= target:
+            return x, k
+        z = preconditioner.solve(r)
+        rz_next = float(r @ z)
+        p = z + (rz_next / rz) * p
+        rz = rz_next
+    return None, max_iterations

@@ -1,4 +1,4 @@
-"""Newton's method for the skin shell: element Hessians in JAX, one sparse Cholesky per iteration.
+"""Newton's method for the skin shell: element Hessians in JAX, a sparse Cholesky or a Krylov solve per iteration.
 
 Each element's Hessian comes from the element energies of `_energy` (the same
 functions `shell_energy` sums): `jax.hessian` of a face's, and for a hinge the
@@ -8,7 +8,12 @@ pattern is built once per mesh (`HessianPattern`); the volume term's dense
 rank-one part is applied by Sherman–Morrison. The direction solves that
 matrix by CHOLMOD's supernodal Cholesky (through CVXOPT, its symbolic analysis
 reused, `CholeskyFactor`); where the Hessian is indefinite, a Levenberg–Marquardt
-shift H + μ K̄ I with the smallest μ that factorises. A backtracking line search
+shift H + μ K̄ I with the smallest μ that factorises. Where the previous
+iteration's Hessian factorised unshifted, that factor first preconditions
+conjugate gradients on the new system (an inexact Newton step; a factorisation
+only where CG meets negative curvature or runs out of iterations: 1.2–1.3×
+faster on the demo raisin's and the 20k apple's rows, benchmarks/RESULTS.md).
+A backtracking line search
 on the energy (bounded by continuous collision detection when the skin has
 `contact`) takes the step.
 
@@ -38,7 +43,7 @@ from scipy.sparse.linalg import ArpackNoConvergence
 from .._errors import WitherInputError
 from ._energy import (Foundation, ShellMaterial, ShellRest, dihedral_angle, dihedral_angle_gradient, face_corners, hinge_angle_energy,
                       hinge_corners, lame_h, membrane_element, shear_element, shell_energy)
-from ._cholesky import CholeskyFactor, NotPositiveDefinite, RankOneUpdate, eigenvalue_near
+from ._cholesky import CholeskyFactor, NotPositiveDefinite, RankOneUpdate, eigenvalue_near, preconditioned_cg
 from ._relax import relative_force
 
 
@@ -59,6 +64,11 @@ class NewtonSolver:
         escape_h: the push, as the largest vertex move, in skin thicknesses.
         chord_steps: after each Newton step, up to this many more steps with the same factor
             (each on the new gradient, kept only while it halves the force residual).
+        krylov_iterations: where the last iteration's Hessian factorised unshifted, first solve this
+            one's Newton system by conjugate gradients preconditioned by that factor, to a relative
+            residual of min(0.1, force residual) (an inexact Newton step whose forcing term keeps the
+            tail quadratic), in at most this many iterations; a factorisation only where that fails
+            (negative curvature met, or the iterations spent). 0: factorise every iteration.
         check_stability: compute the lowest eigenvalue at the solution (False:
             ``stable`` is reported as unknown, None, and the row cannot count as converged).
     """
@@ -70,11 +80,13 @@ class NewtonSolver:
     max_escapes: int = 8
     escape_h: float = 0.25
     chord_steps: int = 4
+    krylov_iterations: int = 20
     check_stability: bool = True
 
     def __post_init__(self):
         if not (self.force_tol > 0 and self.max_iterations >= 1 and self.max_step_h > 0 and self.stability_tol >= 0
-                and self.max_escapes >= 0 and self.escape_h > 0 and self.chord_steps >= 0):
+                and self.max_escapes >= 0 and self.escape_h > 0 and self.chord_steps >= 0
+                and self.krylov_iterations >= 0):
             raise WitherInputError(f"invalid Newton settings: {self}")
 
 
@@ -83,7 +95,7 @@ class NewtonInfo:
     """How one Newton relaxation went (plain Python numbers).
 
     Attributes:
-        iterations: Newton iterations (each one factorisation).
+        iterations: Newton iterations (each one factorisation, or one conjugate-gradient solve).
         energy, energy_start: final and starting energy, J.
         force_residual: the final largest relative vertex force (`relative_force`).
         lowest_eigenvalue: the true Hessian's lowest eigenvalue at the end, in units
@@ -96,6 +108,8 @@ class NewtonInfo:
         seconds: wall time.
         factor_seconds: of which sparse Cholesky (analysis and factorisation).
         factorisations: Cholesky factorisations tried (the shift search's failed ones included).
+        krylov_solves: iterations whose step came from conjugate gradients on a lagged factor, not a factorisation.
+        krylov_iterations: conjugate-gradient iterations, those of solves that failed included.
         history: per step, Newton's and chord steps' alike, (force residual, shift μ, step length α, energy,
             the direction's largest vertex move in h) before it.
     """
@@ -113,6 +127,8 @@ class NewtonInfo:
     seconds: float = 0.0
     factor_seconds: float = 0.0
     factorisations: int = 0
+    krylov_solves: int = 0
+    krylov_iterations: int = 0
     history: list = dataclasses.field(default_factory=list)
 
 
@@ -342,7 +358,8 @@ def newton_relax(rest: ShellRest, foundation: Foundation, material: ShellMateria
 
     e_start = total(d)
     history = []
-    iterations = escapes = chords = 0
+    iterations = escapes = chords = krylov_solves = krylov_iterations = 0
+    lagged = None  # a factor to precondition the next Newton system with (`NewtonSolver.krylov_iterations`)
     mu = 0.0
     lowest, stable, finite = float("nan"), None, True
     while True:
@@ -354,6 +371,7 @@ def newton_relax(rest: ShellRest, foundation: Foundation, material: ShellMateria
         if res < solver.force_tol:  # a force balance: is it stable?
             if not solver.check_stability:
                 break
+            lagged = None  # the factor is refactorised here
             try:
                 mu = factor_shifted(a, 0.0)
                 inverse = RankOneUpdate(factor, u, c_volume)
@@ -376,14 +394,22 @@ def newton_relax(rest: ShellRest, foundation: Foundation, material: ShellMateria
             continue
         if iterations >= solver.max_iterations:
             break
-        try:
-            mu = factor_shifted(a, mu / 8.0)
-        except NotPositiveDefinite:  # no shift up to 1e12 K̄ factorises: give up, unconverged
-            break
-        inverse = RankOneUpdate(factor, u, c_volume)
+        krylov_step = None
+        if lagged is not None:  # the last factor (of an unshifted Hessian) as the preconditioner
+            krylov_step, k = preconditioned_cg(full_operator(a), -g, lagged, min(0.1, res), solver.krylov_iterations)
+            krylov_iterations += k
+        if krylov_step is None:
+            try:
+                mu = factor_shifted(a, mu / 8.0)
+            except NotPositiveDefinite:  # no shift up to 1e12 K̄ factorises: give up, unconverged
+                break
+            inverse = RankOneUpdate(factor, u, c_volume)
+            lagged = inverse if mu == 0.0 and solver.krylov_iterations else None
+        else:
+            krylov_solves += 1
         iterations += 1
         stuck = False
-        for chord in range(solver.chord_steps + 1):
+        for chord in range(solver.chord_steps + 1 if krylov_step is None else 1):
             # chord > 0: the same factor again, on the new gradient (Shamanskii's lagged Newton), while
             # each such step at least halves the force residual: a gradient and a solve instead of a
             # Hessian and a factorisation.
@@ -394,13 +420,14 @@ def newton_relax(rest: ShellRest, foundation: Foundation, material: ShellMateria
                     break
                 res = res_chord
                 chords += 1
-            p = -inverse.solve(g).reshape(v, 3)
+            p = (-inverse.solve(g) if krylov_step is None else krylov_step).reshape(v, 3)
             alpha = min(1.0, solver.max_step_h * h / max(float(np.max(np.linalg.norm(p, axis=1))), 1e-300))
             step = line_search(e, g, p, alpha)
             history.append((res, mu, step[2] if step is not None else 0.0, e,
                             float(np.max(np.linalg.norm(p, axis=1))) / h))
             if step is None:
-                stuck = not chord
+                stuck = not chord and krylov_step is None  # an inexact step that fails: factorise instead
+                lagged = None
                 break
             d, e = step[0], step[1]
         if stuck:
@@ -413,6 +440,7 @@ def newton_relax(rest: ShellRest, foundation: Foundation, material: ShellMateria
                       lowest_eigenvalue=lowest, stable=stable, escapes=escapes, converged=converged, chord_steps=chords,
                       contact_pairs=contact.active_pairs(anchors + d) if contact is not None else 0,
                       seconds=time.perf_counter() - t_start, factor_seconds=factor.seconds - factor_start,
-                      factorisations=factor.count - count_start,
+                      factorisations=factor.count - count_start, krylov_solves=krylov_solves,
+                      krylov_iterations=krylov_iterations,
                       history=history)
     return d, info

@@ -266,7 +266,7 @@ def relax_run(rest_nodes, tets, node_rows, surface_vertices, surface_faces, sett
         onset_here = float(np.min(local.onset_strain))
         n_sub = max(1, math.ceil(abs(mismatch - prev_mismatch) / (settings.substep * onset_here)))
         t0 = time.perf_counter()
-        d_start, x_start, steps, escapes, chords = d, x_prev, 0, 0, 0
+        d_start, x_start, steps, escapes, chords, krylov = d, x_prev, 0, 0, 0, 0
         for attempt in range(3):  # a row that fails is relaxed again from its start in 3x the sub-steps
             d, x_before = d_start, x_start
             for s in range(1, n_sub + 1):
@@ -286,6 +286,7 @@ def relax_run(rest_nodes, tets, node_rows, surface_vertices, surface_faces, sett
                     steps += info.iterations
                     escapes += info.escapes
                     chords += info.chord_steps
+                    krylov += info.krylov_solves
                     lowest = info.lowest_eigenvalue
                     residual, energy, energy_start = info.force_residual, info.energy, info.energy_start
                     ok = info.converged if last else bool(np.isfinite(residual) and residual < newton.force_tol)
@@ -316,7 +317,7 @@ def relax_run(rest_nodes, tets, node_rows, surface_vertices, surface_faces, sett
                "flesh_modulus_pa": _spread(modulus, vertex_area),
                "predicted_wavelength_m": _spread(local.wavelength_m, vertex_area),
                "predicted_onset_strain": _spread(local.onset_strain, vertex_area),
-               "substeps": n_sub, "iterations": steps, "chord_steps": chords, "escapes": escapes,
+               "substeps": n_sub, "iterations": steps, "chord_steps": chords, "krylov_solves": krylov, "escapes": escapes,
                "force_residual": residual, "lowest_eigenvalue": lowest, "converged": bool(converged),
                "energy_j": energy, "energy_start_j": energy_start, "seconds": time.perf_counter() - t0}
         k_mean = float(np.sum(vertex_area * k_v) / np.sum(vertex_area))
