@@ -233,3 +233,35 @@ def test_refusals(scene, tmp_path):
     with pytest.raises(WitherInputError) as e:
         visual_hull(moved, cal.intrinsics, cal.photos, names=names)
     one_line_error(e, "hull is empty")
+
+
+def test_segmentation_of_a_fruit_taller_than_stated(tmp_path):
+    """A fruit given by its width alone is taken as tall as wide (`wither photos`' default when its
+    height is unknown); the textured packaged pear is 52.5 mm wide and 90 mm tall, and in low views
+    its neck pokes out of the "probable fruit" cylinder's top, where the segmentation may not call
+    anything fruit: the masks were cut off there (issue 29: the pear's masks 2-3x noisier than the
+    apple's, benchmarks/RESULTS.md). `segment_photo` grows the cylinder when the mask reaches its
+    top; the masks must then match the true silhouettes (the pear alone through the same camera and
+    lens, undistorted with the true camera) as well as the apple's do above. Measured (3 views at
+    20-25 degrees): without the regrowth every photo was refused ("only 40-46 % of the region found
+    differs in colour": the cut-off neck, in the certain background, made the fruit's colours common
+    there); with the refusal off too, IoU 0.934-0.959, area -6.1 to -3.5 %. With it: IoU
+    0.9953-0.9964, area +0.10 to +0.23 %. Asserted with the apple's bars above."""
+    from data_synthetic.board_photos import hand_held_poses
+    from fitting.photos._calibration import Intrinsics, PhotoPose
+
+    fruit = fruit_on_board("pear", offset_m=(0.003, 0.002), turn_deg=20.0)
+    poses = hand_held_poses(3, seed=5, distance=(0.40, 0.45), elevation_deg=(20.0, 25.0), aim_m=0.01)
+    paths, truths, coverage = render_fruit_photos(tmp_path, SPEC, fruit, n=3, seed=5, backdrop_rgb=BACKDROP, poses=poses)
+    width_only_m = 0.0525  # fruits.toml's diameter_m: no height given
+    ious, area = [], []
+    for p, tc, cover in zip(paths, truths, coverage):
+        intr = Intrinsics(tc.width, tc.height, tc.fx, tc.fy, tc.cx, tc.cy, tc.k1, tc.k2)
+        pose = PhotoPose(str(p), tc.rotation, tc.translation, 0.0, 0)
+        m = segment_photo(undistort(read_photo(p), intr), intr, pose, SPEC, width_only_m, name=str(p))
+        t = undistort(cover, intr) >= 0.5
+        ious.append((m & t).sum() / (m | t).sum())
+        area.append(m.sum() / t.sum() - 1)
+        print(f"{p.name}: IoU {ious[-1]:.4f}, area {area[-1]:+.2%}")
+    assert min(ious) > 0.99
+    assert max(np.abs(area)) < 0.005

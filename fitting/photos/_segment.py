@@ -48,6 +48,13 @@ RIM_MIN_CONTRAST = 24.0
 #: the background's.
 COMMON_BACKGROUND = 1e-3
 BACKGROUND_ODDS = 10.0
+#: A fruit's height is often unknown (``wither photos`` then takes it as tall as wide): when the
+#: mask reaches the "probable fruit" cylinder's top rim over at least `REGROW_MIN_PX` pixels, the
+#: region cut the fruit off there, and `segment_photo` segments again in a cylinder
+#: `REGROW_FACTOR` times taller, at most `REGROW_TIMES` tries in all.
+REGROW_MIN_PX = 3
+REGROW_FACTOR = 1.5
+REGROW_TIMES = 4
 
 
 def _size(fruit_size_m) -> tuple[float, float]:
@@ -127,6 +134,15 @@ def segment_photo(image, intrinsics: Intrinsics, pose: PhotoPose, spec: BoardSpe
     read from its colour against the pure fruit's and background's beside it (`_rim_alpha`), twice
     (tests/test_photos_pipeline.py measures both).
 
+    A fruit taller than stated (a pear given as tall as wide) pokes out of the cylinder's top in
+    low views, where everything is background for certain: the mask would be cut off there
+    (benchmarks/RESULTS.md, the pear's masks). So when the mask reaches the region's edge beside
+    the projection of the cylinder's top disc (`REGROW_MIN_PX` pixels or more, `_truncated_at`),
+    the photo is segmented again in a cylinder `REGROW_FACTOR` times taller (the seed stays the
+    stated height's), up to `REGROW_TIMES` tries; the last try's mask is returned, and the refusal
+    below is judged on it (a cut-off top lies in the certain background, so its colours are not
+    rare there).
+
     The result is refused when it is empty, misses the seed, or looks like the scene rather than
     a fruit: when fewer than `MIN_DISTINCT` of its pixels have colours rarer in the certain
     background than the colours of 95 % of that background (a fruit coloured like the board or
@@ -138,7 +154,7 @@ def segment_photo(image, intrinsics: Intrinsics, pose: PhotoPose, spec: BoardSpe
         pose: the photo's pose in the board frame (`fitting.calibrate`).
         spec: the board (its frame: origin at the chessboard's centre, z up).
         fruit_size_m: the fruit's largest horizontal width, or (width, height), metres; rough is
-            enough (the slack is ``placement_m``).
+            enough (the slack is ``placement_m``; a height too small is grown, as above).
         placement_m: how far from the board's centre the fruit may stand, metres.
         iterations: GrabCut rounds (each re-learns both colour models from the last labels; on the
             test photos more rounds let the fruit model drift towards the black squares it touches:
@@ -155,17 +171,45 @@ def segment_photo(image, intrinsics: Intrinsics, pose: PhotoPose, spec: BoardSpe
     Raises:
         WitherInputError: a wrong image size or type, or a refused result (one line naming ``name``).
     """
-    cv2 = _cv2()
     del spec  # the board frame is all that is used: the fruit stands at its origin
     image = np.asarray(image)
     if image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3:
         raise WitherInputError(f"{name}: expected an RGB uint8 image, got {image.dtype} of shape {image.shape}")
     if image.shape[:2] != (intrinsics.height, intrinsics.width):
         raise WitherInputError(f"{name}: {image.shape[1]}x{image.shape[0]} pixels, but the camera was calibrated at {intrinsics.width}x{intrinsics.height}")
-    diameter, height = _size(fruit_size_m)
+    diameter, stated = _size(fruit_size_m)
+    height = stated
+    for _ in range(REGROW_TIMES):
+        mask, probable, distinct = _segment_in_cylinder(image, intrinsics, pose, diameter, height, stated, placement_m,
+                                                        iterations, refine_px, drop_background, rim_alpha, name)
+        top = _cylinder_region(mask.shape, intrinsics, pose, diameter / 2 + placement_m, height + placement_m, height + placement_m)
+        if _truncated_at(mask, probable, top) < REGROW_MIN_PX:
+            break
+        height *= REGROW_FACTOR  # the fruit reaches the region's top: it is taller than stated
+    if distinct < MIN_DISTINCT:  # judged on the last try: a cut-off fruit's top lies in the "certain background"
+        raise WitherInputError(f"{name}: no fruit found at the board's centre (only {100 * distinct:.0f} % of the region found "
+                               f"differs in colour from the board and backdrop; need {100 * MIN_DISTINCT:.0f} %)")
+    return mask
+
+
+def _truncated_at(mask, region, part) -> int:
+    """How many of ``mask``'s pixels lie on or outside the edge of ``region`` (uint8 0/1) and
+    within 2 px of ``part`` (uint8 0/1): where the region cut the mask off, there."""
+    cv2 = _cv2()
+    near_part = cv2.dilate(part, np.ones((5, 5), np.uint8)) > 0
+    edge = cv2.erode(region, np.ones((3, 3), np.uint8)) == 0
+    return int(np.count_nonzero(mask & edge & near_part))
+
+
+def _segment_in_cylinder(image, intrinsics, pose, diameter, height, seed_height, placement_m, iterations, refine_px,
+                         drop_background, rim_alpha, name):
+    """`segment_photo` in the "probable fruit" cylinder of one height (its seed from ``seed_height``,
+    the stated one): ``(mask, probable, distinct)``, the full photo's bool mask, the region (uint8
+    0/1) and the mask's `_distinct_fraction` against the certain background."""
+    cv2 = _cv2()
     shape = image.shape[:2]
     probable = _cylinder_region(shape, intrinsics, pose, diameter / 2 + placement_m, 0.0, height + placement_m)
-    seed = _cylinder_region(shape, intrinsics, pose, diameter / 8, 0.2 * height, 0.5 * height) & probable
+    seed = _cylinder_region(shape, intrinsics, pose, diameter / 8, 0.2 * seed_height, 0.5 * seed_height) & probable
     if not seed.any():
         raise WitherInputError(f"{name}: the board's centre is not in the photo; the fruit must stand on the board and be in view")
 
@@ -203,13 +247,9 @@ def segment_photo(image, intrinsics: Intrinsics, pose: PhotoPose, spec: BoardSpe
     if rim_alpha:
         for _ in range(2):  # the second pass reads from the first's outline, nearer the true one
             mask = pick(_rim_alpha(crop, mask))
-    distinct = _distinct_fraction(crop, mask, certain_bg)
-    if distinct < MIN_DISTINCT:
-        raise WitherInputError(f"{name}: no fruit found at the board's centre (only {100 * distinct:.0f} % of the region found "
-                               f"differs in colour from the board and backdrop; need {100 * MIN_DISTINCT:.0f} %)")
     out = np.zeros(shape, bool)
     out[y0:y1, x0:x1] = mask
-    return out
+    return out, probable, _distinct_fraction(crop, mask, certain_bg)
 
 
 def _refine(image, mask, r) -> np.ndarray:
