@@ -60,8 +60,9 @@ def _rows(model, params, state, n_rows, save_every, save_fields):
     return jax.lax.scan(chunk, state, None, length=n_rows)
 
 
-def _one_row(record):
-    return jax.tree.map(lambda a: a[None], record)
+def _row_record(model, params, state, save_fields):
+    """`_record` of one state, with a leading (1,) row axis."""
+    return jax.tree.map(lambda a: a[None], _record(model, params, state, save_fields))
 
 
 def _curve(chunks, n_steps: int, save_every: int) -> Curve:
@@ -102,20 +103,20 @@ def rollout(
     if n_steps < 0 or save_every < 1:
         raise ValueError("n_steps must be >= 0 and save_every >= 1")
     n_full, tail = divmod(n_steps, save_every)
-    chunks = [_jit_row_record(model, params, state, save_fields)]
+    chunks = [_row_record(model, params, state, save_fields)]
     state, rest = _rows(model, params, state, n_full, save_every, save_fields)
     chunks.append(rest)
     if tail:
         state = _advance(model, params, state, tail)
-        chunks.append(_one_row(_record(model, params, state, save_fields)))
-    return state, _jit_curve(chunks, n_steps, save_every)
+        chunks.append(_row_record(model, params, state, save_fields))
+    return state, _curve(chunks, n_steps, save_every)
 
 
 _jit_rows = eqx.filter_jit(_rows)
 _jit_advance = eqx.filter_jit(_advance)
 # The start's and the tail's records and the concatenation, each one program (op by op they were ~30
 # small programs, each compiled on its own: ~1.5 s of a run's start on 2 cores).
-_jit_row_record = eqx.filter_jit(lambda model, params, state, save_fields: _one_row(_record(model, params, state, save_fields)))
+_jit_row_record = eqx.filter_jit(_row_record)
 _jit_curve = eqx.filter_jit(_curve)
 
 

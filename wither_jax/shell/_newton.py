@@ -11,8 +11,9 @@ reused, `CholeskyFactor`); where the Hessian is indefinite, a Levenberg–Marqua
 shift H + μ K̄ I with the smallest μ that factorises. Where the previous
 iteration's Hessian factorised unshifted, that factor first preconditions
 conjugate gradients on the new system (an inexact Newton step; a factorisation
-only where CG meets negative curvature or runs out of iterations: 1.2–1.3×
-faster on the demo raisin's and the 20k apple's rows, benchmarks/RESULTS.md).
+only where CG meets negative curvature or runs out of iterations, or where its
+step finds no descent). The factor is the solver's one `CholeskyFactor`, so it
+stays the preconditioner only until the next factorisation, which resets it.
 A backtracking line search
 on the energy (bounded by continuous collision detection when the skin has
 `contact`) takes the step.
@@ -291,7 +292,11 @@ def newton_relax(rest: ShellRest, foundation: Foundation, material: ShellMateria
             e += contact.energy(anchors + dd)
         return e
 
+    last_derivs = [None, None]  # (d, its derivatives): a failed inexact step factorises at the same d
+
     def derivs(dd):
+        if last_derivs[0] is dd:
+            return last_derivs[1]
         e, g, data = _derivatives(rest, foundation, material, jnp.asarray(dd), rest_scale, pattern.slot, nnz=pattern.nnz)
         e, g, a = float(e), np.asarray(g, np.float64).reshape(-1), pattern.matrix(data)
         if contact is not None:
@@ -299,6 +304,7 @@ def newton_relax(rest: ShellRest, foundation: Foundation, material: ShellMateria
             e += contact.energy(x)
             g = g + contact.gradient(x)
             a = (a + contact.hessian(x)).tocsr()
+        last_derivs[:] = dd, (e, g, a)
         return e, g, a
 
     def gradient(dd):
