@@ -114,7 +114,7 @@ def probe_size(frequency: int) -> dict:
     _, g, data = jax.block_until_ready(_derivatives(*args, nnz=pattern.nnz))
     out["derivatives_s"] = time.perf_counter() - t
     # The hinges' Hessians two ways, same process: `jax.hessian` of each hinge's energy vmapped (until
-    # 2026-12-24) and the closed-form dihedral gradient's forward-mode Jacobian (`hinge_hessians`).
+    # 2026-12-24) and the closed-form dihedral gradient and Hessian (`hinge_hessians`).
     bending = material.theory.bending_stiffness
     corners = hinge_corners(rest, fo, d)
     by_autodiff = jax.jit(lambda c: jax.vmap(jax.hessian(hinge_element), (0, 0, 0, None))(c, rest.hinge_weight, rest.rest_angle, bending))

@@ -10,7 +10,8 @@ import scipy.sparse as sp
 
 from wither_jax.shell import _measure as ms
 from wither_jax.shell._contact import SkinContact
-from wither_jax.shell._energy import (ShellMaterial, ShellRest, dihedral_angle, dihedral_angle_gradient, hinge_angle_energy, hinge_element,
+from wither_jax.shell._energy import (ShellMaterial, ShellRest, dihedral_angle, dihedral_angle_gradient,
+                                     dihedral_angle_hessian, hinge_angle_energy, hinge_element,
                                       make_foundation, shell_energy)
 from wither_jax.shell._flat import flat_strip
 from wither_jax.shell._mesh import ShellMesh, geodesic_sphere
@@ -38,8 +39,8 @@ def test_assembled_hessian_is_the_energys_own():
 
 
 def test_closed_form_hinge_derivatives_are_autodiffs():
-    """The dihedral angle's closed-form gradient and the hinge Hessians built from it equal `jax.grad` and
-    `jax.hessian` of the hinge energy, on random hinges folded anywhere in (-π, π) and of any shape."""
+    """The dihedral angle's closed-form gradient and Hessian, and the hinge Hessians built from them, equal
+    `jax.grad` and `jax.hessian` of the angle and of the hinge energy, on random hinges folded anywhere in (-π, π) and of any shape."""
     rng = np.random.default_rng(3)
     c = jnp.asarray(rng.normal(size=(400, 4, 3)))
     weight, rest_angle = jnp.asarray(rng.uniform(0.5, 2.0, 400)), jnp.asarray(rng.uniform(-0.5, 0.5, 400))
@@ -48,8 +49,11 @@ def test_closed_form_hinge_derivatives_are_autodiffs():
     g_ref = np.asarray(jax.vmap(jax.grad(dihedral_angle))(c)).reshape(-1, 12)
     g = np.asarray(dihedral_angle_gradient(c.reshape(-1, 12).T)).T
     assert np.abs(g - g_ref).max() <= 1e-12 * np.abs(g_ref).max()
+    hessian_ref = np.asarray(jax.vmap(jax.hessian(dihedral_angle))(c)).reshape(-1, 12, 12)
+    hessian = np.asarray(dihedral_angle_hessian(c.reshape(-1, 12).T)).transpose(2, 0, 1)
+    assert np.abs(hessian - hessian_ref).max() <= 1e-12 * np.abs(hessian_ref).max()
     h_ref = np.asarray(jax.vmap(jax.hessian(hinge_element), (0, 0, 0, None))(c, weight, rest_angle, 3.0)).reshape(-1, 12, 12)
-    h = np.asarray(hinge_hessians(c, weight, rest_angle, 3.0)).transpose(2, 0, 1)
+    h = np.asarray(hinge_hessians(c, weight, rest_angle, 3.0)).transpose(4, 0, 2, 1, 3).reshape(-1, 12, 12)
     assert np.abs(h - h_ref).max() <= 1e-11 * np.abs(h_ref).max()
 
 

@@ -2,7 +2,8 @@
 
 Each element's Hessian comes from the element energies of `_energy` (the same
 functions `shell_energy` sums): `jax.hessian` of a face's, and for a hinge the
-chain rule through its energy's function of the dihedral angle (`hinge_hessians`),
+chain rule through its energy's function of the dihedral angle, whose gradient and Hessian are in
+closed form (`hinge_hessians`),
 summed into a CSR matrix whose
 pattern is built once per mesh (`HessianPattern`); the volume term's dense
 rank-one part is applied by Sherman–Morrison. The direction solves that
@@ -42,7 +43,8 @@ import scipy.sparse as sp
 from scipy.sparse.linalg import ArpackNoConvergence
 
 from .._errors import WitherInputError
-from ._energy import (Foundation, ShellMaterial, ShellRest, dihedral_angle, dihedral_angle_gradient, face_corners, hinge_angle_energy,
+from ._energy import (Foundation, ShellMaterial, ShellRest, dihedral_angle, dihedral_angle_gradient,
+                      dihedral_angle_hessian_blocks, face_corners, hinge_angle_energy,
                       hinge_corners, lame_h, membrane_element, shear_element, shell_energy)
 from ._cholesky import CholeskyFactor, NotPositiveDefinite, RankOneUpdate, eigenvalue_near, preconditioned_cg
 from ._relax import relative_force
@@ -69,7 +71,9 @@ class NewtonSolver:
             one's Newton system by conjugate gradients preconditioned by that factor, to a relative
             residual of min(0.1, force residual) (an inexact Newton step whose forcing term keeps the
             tail quadratic), in at most this many iterations; a factorisation only where that fails
-            (negative curvature met, or the iterations spent). 0: factorise every iteration.
+            (negative curvature met, or the iterations spent). 0: factorise every iteration. A CG
+            iteration costs a solve with the factor: a twentieth of a factorisation at 5k triangles, a
+            tenth at 20k (the factor no longer in cache), so the budget is small (benchmarks/RESULTS.md).
         check_stability: compute the lowest eigenvalue at the solution (False:
             ``stable`` is reported as unknown, None, and the row cannot count as converged).
     """
@@ -81,7 +85,7 @@ class NewtonSolver:
     max_escapes: int = 8
     escape_h: float = 0.25
     chord_steps: int = 4
-    krylov_iterations: int = 20
+    krylov_iterations: int = 8
     check_stability: bool = True
 
     def __post_init__(self):
@@ -137,7 +141,7 @@ class HessianPattern:
     """The fixed sparsity of the shell's Hessian on one mesh, and where each element entry goes.
 
     Built once per mesh (NumPy): DOF 3 v + c for vertex v, component c (ipctk's
-    order). ``slot`` maps the flattened per-face (F, 9, 9), per-hinge (12, 12, H)
+    order). ``slot`` maps the flattened per-face (F, 9, 9), per-hinge (4, 4, 3, 3, H)
     (hinges last: `hinge_hessians`' layout) and per-vertex-diagonal (3 V) entries to the CSR data array.
     """
 
@@ -158,7 +162,8 @@ class HessianPattern:
         self.indptr = np.searchsorted(keys // n, np.arange(n + 1)).astype(np.int32)
         slot = slot.reshape(-1)
         n_face, n_hinge = 81 * len(faces), 144 * len(hinges)
-        slot[n_face:n_face + n_hinge] = slot[n_face:n_face + n_hinge].reshape(len(hinges), 12, 12).transpose(1, 2, 0).ravel()
+        slot[n_face:n_face + n_hinge] = (slot[n_face:n_face + n_hinge].reshape(len(hinges), 4, 3, 4, 3)
+                                         .transpose(1, 3, 2, 4, 0).ravel())
         self.slot = jnp.asarray(slot.astype(np.int32))
 
     def matrix(self, data) -> sp.csr_matrix:
@@ -188,29 +193,36 @@ def _derivatives(rest: ShellRest, foundation: Foundation, material: ShellMateria
     hh = hinge_hessians(hinge_corners(rest, foundation, d), rest.hinge_weight, rest.rest_angle, bending)
     springs = jnp.repeat(foundation.winkler * foundation.vertex_area, 3)
     # The barrier keeps XLA from fusing the element Hessians into the scatter, a serial loop on CPU (measured at
-    # 20k triangles: the scatter 172 ms fused against 11 ms alone).
-    entries = jax.lax.optimization_barrier(jnp.concatenate([hf.reshape(-1), hh.reshape(-1), springs]))
-    data = jax.ops.segment_sum(entries, slot, num_segments=nnz)
+    # 20k triangles: the scatter 172 ms fused against 11 ms alone); each part is scattered by itself (one
+    # concatenation of them all was another copy of every entry).
+    data = jnp.zeros(nnz, d.dtype)
+    start = 0
+    for part in jax.lax.optimization_barrier((hf.reshape(-1), hh.reshape(-1), springs)):
+        data = data.at[slot[start:start + part.size]].add(part)
+        start += part.size
     return energy, grad, data
 
 
 def hinge_hessians(corners, weight, rest_angle, bending) -> jax.Array:
-    """(12, 12, H) the Hessians of the hinges' bending energies (`hinge_angle_energy` of `dihedral_angle`)
-    at ``corners`` (H, 4, 3), by the chain rule: e''(θ) ∇θ ∇θᵀ + e'(θ) ∇²θ.
+    """(4, 4, 3, 3, H) the Hessians of the hinges' bending energies (`hinge_angle_energy` of `dihedral_angle`)
+    at ``corners`` (H, 4, 3), by the chain rule: e''(θ) ∇θ ∇θᵀ + e'(θ) ∇²θ. Entry [a, b, r, c, h] is
+    ∂²E_h/∂x_{a,r}∂x_{b,c} for corners a, b of hinge h's [i, j, k, l] and components r, c.
 
-    e' and e'' are `jax.grad` of the energy's own function of θ; ∇θ is `dihedral_angle_gradient` and ∇²θ
-    its forward-mode Jacobian, twelve tangent passes over the hinges laid out structure-of-arrays: 3–4x
-    faster than `jax.hessian` of each hinge's energy vmapped (benchmarks/RESULTS.md), and equal to it
-    (tests/test_shell_newton.py).
+    e' and e'' are `jax.grad` of the energy's own function of θ; ∇θ and ∇²θ are the dihedral angle's
+    closed forms (`dihedral_angle_gradient`, `dihedral_angle_hessian_blocks`), laid out structure-of-arrays
+    and combined block by block into one array, corner blocks outermost (XLA's CPU concatenation of the
+    blocks into a (12, 12, H) layout cost more than computing them); 3–4x faster than forward-mode
+    passes through the gradient (benchmarks/RESULTS.md), and equal to `jax.hessian` of each hinge's
+    energy (tests/test_shell_newton.py).
     """
     x = corners.reshape(-1, 12).T
     theta = jax.vmap(dihedral_angle)(corners)
     e1 = jax.vmap(jax.grad(hinge_angle_energy), (0, 0, 0, None))(theta, weight, rest_angle, bending)
     e2 = jax.vmap(jax.grad(jax.grad(hinge_angle_energy)), (0, 0, 0, None))(theta, weight, rest_angle, bending)
-    g = dihedral_angle_gradient(x)
-    basis = jnp.eye(12, dtype=x.dtype)[:, :, None] * jnp.ones_like(x[:1])
-    curvature = jnp.stack([jax.jvp(dihedral_angle_gradient, (x,), (basis[k],))[1] for k in range(12)], 1)
-    return e2 * (g[:, None] * g[None, :]) + e1 * curvature
+    g = dihedral_angle_gradient(x).reshape(4, 3, -1)
+    blocks = dihedral_angle_hessian_blocks(x)
+    return jnp.stack([jnp.stack([e2 * (g[a][:, None] * g[b][None, :]) + e1 * blocks[a][b] for b in range(4)])
+                      for a in range(4)])
 
 
 @jax.jit
