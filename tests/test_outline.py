@@ -122,6 +122,7 @@ def test_hard_mode_is_pyrenders_depth_mask(thesis_pear):
             assert ref.sum() > 4000
 
 
+@pytest.mark.xla_optimise(False)  # compile-bound: three one-off programs
 def test_gradient_on_the_folded_pear_matches_finite_differences(thesis_pear):
     """float64: d/ds of a weighted sum of S at the last pear frame scaled by s about its centre,
     reverse mode and forward mode against central differences (h = 1e-7). The outline spans
@@ -134,17 +135,23 @@ def test_gradient_on_the_folded_pear_matches_finite_differences(thesis_pear):
     centre = pos.mean(axis=0)
     weights = jnp.asarray(np.random.default_rng(0).random((SIZE, SIZE)))
     adjacency = edge_adjacency(faces)
-    for cam in cams:
-        def loss(s, autodiff):
-            img = soft_silhouette(centre + s * (pos - centre), faces, cam, sigma=SIGMA, autodiff=autodiff,
-                                  adjacency=adjacency)
-            return jnp.sum(weights * img)
 
-        rev = float(jax.jit(jax.grad(lambda s: loss(s, "reverse")))(1.0))
-        fwd = float(jax.jit(lambda s: jax.jvp(lambda z: loss(z, "forward"), (s,), (1.0,))[1])(1.0))
-        f = jax.jit(lambda s: loss(s, "reverse"))
+    def loss(s, cam, autodiff):
+        img = soft_silhouette(centre + s * (pos - centre), faces, cam, sigma=SIGMA, autodiff=autodiff,
+                              adjacency=adjacency)
+        return jnp.sum(weights * img)
+
+    # The camera an argument under one name (its name is static): both views run one compiled
+    # program of each of the three, not one per view.
+    rev_of = jax.jit(jax.grad(lambda s, cam: loss(s, cam, "reverse")))
+    fwd_of = jax.jit(lambda s, cam: jax.jvp(lambda z: loss(z, cam, "forward"), (s,), (1.0,))[1])
+    f = jax.jit(lambda s, cam: loss(s, cam, "reverse"))
+    for cam in cams:
+        view = dataclasses.replace(cam, name="view")
+        rev = float(rev_of(1.0, view))
+        fwd = float(fwd_of(1.0, view))
         h = 1e-7
-        fd = (float(f(1.0 + h)) - float(f(1.0 - h))) / (2 * h)
+        fd = (float(f(1.0 + h, view)) - float(f(1.0 - h, view))) / (2 * h)
         assert abs(fd) > 100, fd
         assert abs(rev - fd) <= 1e-7 * abs(fd), (cam.name, rev, fd)
         assert abs(fwd - rev) <= 1e-9 * abs(rev), (cam.name, fwd, rev)
