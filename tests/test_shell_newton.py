@@ -21,6 +21,7 @@ from wither_jax.shell._relax import relax
 FILM = ShellMaterial(1e-4, 10e6, 0.3, 10e3, 0.45)
 
 
+@pytest.mark.xla_optimise(False)  # compile-bound
 def test_assembled_hessian_is_the_energys_own():
     v, f = geodesic_sphere(3)
     mat = ShellMaterial(0.02, 2e3, 0.3, 1.0, 0.45)
@@ -31,12 +32,14 @@ def test_assembled_hessian_is_the_energys_own():
     scale = jnp.asarray(rng.uniform(0.98, 1.02, len(f)))
     pattern = HessianPattern(rest, len(v))
     _, g, data = _derivatives(rest, fo, mat, d, scale, pattern.slot, nnz=pattern.nnz)
-    dense = np.asarray(jax.hessian(lambda x: shell_energy(rest, fo, mat, x, scale))(d)).reshape(3 * len(v), 3 * len(v))
-    g_ref = np.asarray(jax.grad(lambda x: shell_energy(rest, fo, mat, x, scale))(d)).reshape(-1)
+    # The references jitted: op by op, jax.hessian's nested vmap(jvp(grad)) dispatches each of its ops eagerly.
+    dense = np.asarray(jax.jit(jax.hessian(lambda x: shell_energy(rest, fo, mat, x, scale)))(d)).reshape(3 * len(v), 3 * len(v))
+    g_ref = np.asarray(jax.jit(jax.grad(lambda x: shell_energy(rest, fo, mat, x, scale)))(d)).reshape(-1)
     assert np.allclose(np.asarray(g).reshape(-1), g_ref, rtol=1e-12, atol=1e-12 * np.abs(g_ref).max())
     assert np.abs(pattern.matrix(data).toarray() - dense).max() <= 1e-10 * np.abs(dense).max()
 
 
+@pytest.mark.xla_optimise(False)  # compile-bound
 def test_closed_form_hinge_derivatives_are_autodiffs():
     """The dihedral angle's closed-form gradient and the hinge Hessians built from it equal `jax.grad` and
     `jax.hessian` of the hinge energy, on random hinges folded anywhere in (-π, π) and of any shape."""
@@ -45,10 +48,10 @@ def test_closed_form_hinge_derivatives_are_autodiffs():
     weight, rest_angle = jnp.asarray(rng.uniform(0.5, 2.0, 400)), jnp.asarray(rng.uniform(-0.5, 0.5, 400))
     angles = np.asarray(jax.vmap(dihedral_angle)(c))
     assert angles.min() < -2.5 and angles.max() > 2.5  # strongly folded hinges are among them
-    g_ref = np.asarray(jax.vmap(jax.grad(dihedral_angle))(c)).reshape(-1, 12)
+    g_ref = np.asarray(jax.jit(jax.vmap(jax.grad(dihedral_angle)))(c)).reshape(-1, 12)
     g = np.asarray(dihedral_angle_gradient(c.reshape(-1, 12).T)).T
     assert np.abs(g - g_ref).max() <= 1e-12 * np.abs(g_ref).max()
-    h_ref = np.asarray(jax.vmap(jax.hessian(hinge_element), (0, 0, 0, None))(c, weight, rest_angle, 3.0)).reshape(-1, 12, 12)
+    h_ref = np.asarray(jax.jit(jax.vmap(jax.hessian(hinge_element), (0, 0, 0, None)))(c, weight, rest_angle, 3.0)).reshape(-1, 12, 12)
     h = np.asarray(hinge_hessians(c, weight, rest_angle, 3.0)).transpose(2, 0, 1)
     assert np.abs(h - h_ref).max() <= 1e-11 * np.abs(h_ref).max()
 
