@@ -157,6 +157,7 @@ def test_gradient_on_the_folded_pear_matches_finite_differences(thesis_pear):
         assert abs(fwd - rev) <= 1e-9 * abs(rev), (cam.name, fwd, rev)
 
 
+@pytest.mark.xla_optimise(False)  # compile-bound: three one-off programs
 def test_outline_paths_agree(monkeypatch):
     """The outline's three ways give one image: its contour edges compacted (the usual way),
     every edge probed (more contour edges than the compact pass holds), and every face against
