@@ -58,7 +58,7 @@ def test_shell_run_writes_the_relaxed_skin(tmp_path):
 
     out = tmp_path / "grape"
     r = _wither("simulate", "--fruit", "grape", "--days", "6", "--temperature", "28", "--rh", "0.4",
-                "--ks", "250", "--save-every", "72", "--skin", "shell", "--skin-edge", "0.0009", "--quiet", "--out", str(out))
+                "--ks", "250", "--save-every", "72", "--skin", "shell", "--skin-edge", "0.0018", "--quiet", "--out", str(out))
     assert r.returncode == 0, r.stderr
     assert r.stdout == ""
     summary = json.loads((out / "summary.json").read_text())
