@@ -117,6 +117,7 @@ def test_existing_output_refused(tmp_path, capsys):
     assert "exists" in _one_line_error(capsys)
 
 
+@pytest.mark.xla_optimise(False)  # compile-bound: its fit compiles ~30 s and runs ~10 s
 def test_fit_silhouettes_from_the_command_line(tmp_path, capsys):
     """``wither fit --silhouettes`` on the stored pear masks (pyrender, 2 views x 4 days),
     the pear re-sampled coarsely (12 x 16 surface, 12 mm tets, 1.07k tets: the committed
