@@ -1,3 +1,5 @@
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -39,16 +41,19 @@ def test_matches_pyrender(name):
     mesh = MESHES[name]
     for cam in CAMERAS:
         ref = render_mask(mesh, cam)
-        hard = np.asarray(hard_silhouette(mesh.vertices, mesh.faces, cam))
-        soft = np.asarray(soft_silhouette(mesh.vertices, mesh.faces, cam, sigma=0.02, aggregate="softras")) > 0.5
+        # Ours see the camera under one name (its name is static in the rasteriser's compiled
+        # program): both views of one size run one compilation of each of the four, not one each.
+        view = dataclasses.replace(cam, name="view")
+        hard = np.asarray(hard_silhouette(mesh.vertices, mesh.faces, view))
+        soft = np.asarray(soft_silhouette(mesh.vertices, mesh.faces, view, sigma=0.02, aggregate="softras")) > 0.5
         assert iou(hard, ref) >= 0.99, (name, cam.name, iou(hard, ref))
         assert iou(soft, ref) >= 0.99, (name, cam.name, iou(soft, ref))
         # The contour aggregation's 0.5 level set is the hard silhouette at any sigma.
-        contour = np.asarray(soft_silhouette(mesh.vertices, mesh.faces, cam, sigma=2.0)) > 0.5
+        contour = np.asarray(soft_silhouette(mesh.vertices, mesh.faces, view, sigma=2.0)) > 0.5
         np.testing.assert_array_equal(contour, hard)
         # Culling back faces leaves a closed outward-wound mesh's silhouette unchanged.
         if name != "blob":
-            culled = np.asarray(hard_silhouette(mesh.vertices, mesh.faces, cam, cull_backfaces=True))
+            culled = np.asarray(hard_silhouette(mesh.vertices, mesh.faces, view, cull_backfaces=True))
             assert iou(culled, hard) >= 0.999
 
 
