@@ -10,8 +10,8 @@ import scipy.sparse as sp
 
 from wither_jax.shell import _measure as ms
 from wither_jax.shell._contact import SkinContact
-from wither_jax.shell._energy import (ShellMaterial, ShellRest, dihedral_angle, dihedral_angle_gradient,
-                                     dihedral_angle_hessian, hinge_angle_energy, hinge_element,
+from wither_jax.shell._energy import (ShellMaterial, ShellRest, dihedral_angle, dihedral_angle_derivatives,
+                                     dihedral_angle_gradient, hinge_angle_energy, hinge_element,
                                       make_foundation, shell_energy)
 from wither_jax.shell._flat import flat_strip
 from wither_jax.shell._mesh import ShellMesh, geodesic_sphere
@@ -53,7 +53,9 @@ def test_closed_form_hinge_derivatives_are_autodiffs():
     g = np.asarray(dihedral_angle_gradient(c.reshape(-1, 12).T)).T
     assert np.abs(g - g_ref).max() <= 1e-12 * np.abs(g_ref).max()
     hessian_ref = np.asarray(jax.jit(jax.vmap(jax.hessian(dihedral_angle)))(c)).reshape(-1, 12, 12)
-    hessian = np.asarray(dihedral_angle_hessian(c.reshape(-1, 12).T)).transpose(2, 0, 1)
+    g_both, blocks = dihedral_angle_derivatives(c.reshape(-1, 12).T)
+    assert np.array_equal(np.asarray(g_both).T, g)  # the one pass's gradient is the gradient's own
+    hessian = np.asarray(jnp.concatenate([jnp.concatenate(row, axis=1) for row in blocks], axis=0)).transpose(2, 0, 1)
     assert np.abs(hessian - hessian_ref).max() <= 1e-12 * np.abs(hessian_ref).max()
     h_ref = np.asarray(jax.jit(jax.vmap(jax.hessian(hinge_element), (0, 0, 0, None)))(c, weight, rest_angle, 3.0)).reshape(-1, 12, 12)
     h = np.asarray(hinge_hessians(c, weight, rest_angle, 3.0)).transpose(4, 0, 2, 1, 3).reshape(-1, 12, 12)
@@ -101,7 +103,9 @@ def test_conjugate_gradients_on_a_lagged_factor_solve_or_refuse():
 
     d = rng.normal(size=v.shape) * 0.01
     a, a_next = hessian(d), hessian(d + rng.normal(size=v.shape) * 0.002)
-    lowest = min(np.linalg.eigvalsh(a.toarray())[0], np.linalg.eigvalsh(a_next.toarray())[0])
+    lowest_next = np.linalg.eigvalsh(a_next.toarray())[0]
+    assert lowest_next < 0  # so that the unshifted a_next below is indefinite
+    lowest = min(np.linalg.eigvalsh(a.toarray())[0], lowest_next)
     eye = sp.identity(a.shape[0], format="csr")
     shift = (1.0 - lowest) * eye
     lagged = CholeskyFactor().factor(a + shift)

@@ -28,11 +28,13 @@ Each term is a sum of an element energy (`membrane_element`, `hinge_element`,
 `shear_element`, and the springs per vertex): the Newton solver's Hessians are
 those functions' own (`jax.hessian`; a hinge's through its energy's own function
 of the dihedral angle, `hinge_angle_energy`, by the chain rule on the angle's
-closed-form gradient and Hessian, `dihedral_angle_gradient` and `dihedral_angle_hessian`, which are
-geometry, tested equal to autodiff), not a second copy of the physics.
+closed-form gradient and Hessian, `dihedral_angle_gradient` and `dihedral_angle_derivatives`, which
+are geometry, tested equal to autodiff), not a second copy of the physics.
 """
 
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import dataclasses
 
@@ -236,6 +238,62 @@ def dihedral_angle(c) -> Float[Array, ""]:
     return _dihedral(c[None], jnp)[0]
 
 
+def _cross(p, q):
+    """p × q of (3, H) vectors, hinge by hinge."""
+    return jnp.stack([p[1] * q[2] - p[2] * q[1], p[2] * q[0] - p[0] * q[2], p[0] * q[1] - p[1] * q[0]])
+
+
+def _skew(a):
+    """(3, 3, H) the cross-product matrices of (3, H) vectors: _skew(a)[:, :, h] @ b = a × b."""
+    zero = jnp.zeros_like(a[0])
+    return jnp.stack([jnp.stack([zero, -a[2], a[1]]), jnp.stack([a[2], zero, -a[0]]), jnp.stack([-a[1], a[0], zero])])
+
+
+def _matmul(p, q):
+    """(3, 3, H) @ (3, 3, H), hinge by hinge (three products summed: XLA's CPU reduction over the middle
+    axis of a (3, 3, 3, H) product cost 2.6x as much)."""
+    return p[:, 0, None] * q[None, 0] + p[:, 1, None] * q[None, 1] + p[:, 2, None] * q[None, 2]
+
+
+def _outer(p, q):
+    return p[:, None] * q[None, :]
+
+
+class _HingeFrame(NamedTuple):
+    """What θ's gradient and Hessian share, per hinge (arrays (3, H) or (H,)): the edge e = x_j - x_i,
+    the wings w_k, w_l from x_i, the faces' normals n₁ = e × w_k, n₂ = w_l × e and their squared
+    lengths, |e|², |e|, the wings' gradients g_k, g_l and their positions a_k, a_l along the edge."""
+
+    e: jax.Array
+    wk: jax.Array
+    wl: jax.Array
+    n1: jax.Array
+    n2: jax.Array
+    s1: jax.Array
+    s2: jax.Array
+    ee: jax.Array
+    length: jax.Array
+    gk: jax.Array
+    gl: jax.Array
+    ak: jax.Array
+    al: jax.Array
+
+
+def _hinge_frame(x) -> _HingeFrame:
+    xi, xj, xk, xl = (x[3 * v:3 * v + 3] for v in range(4))
+    e, wk, wl = xj - xi, xk - xi, xl - xi
+    n1, n2 = _cross(e, wk), _cross(wl, e)
+    s1, s2 = jnp.sum(n1 * n1, 0), jnp.sum(n2 * n2, 0)
+    ee = jnp.sum(e * e, 0)
+    length = jnp.sqrt(ee)
+    return _HingeFrame(e, wk, wl, n1, n2, s1, s2, ee, length, -(length / s1) * n1, -(length / s2) * n2,
+                       jnp.sum(wk * e, 0) / ee, jnp.sum(wl * e, 0) / ee)
+
+
+def _gradient(f: _HingeFrame):
+    return jnp.concatenate([-((1.0 - f.ak) * f.gk + (1.0 - f.al) * f.gl), -(f.ak * f.gk + f.al * f.gl), f.gk, f.gl])
+
+
 def dihedral_angle_gradient(x) -> Float[Array, "12 H"]:
     """∇θ of the signed dihedral angle (`dihedral_angle`) of H hinges at once, in closed form.
 
@@ -245,86 +303,47 @@ def dihedral_angle_gradient(x) -> Float[Array, "12 H"]:
     e = x_j - x_i); the edge's ends take the rest so that θ is invariant to translation
     and rotation: with a = (x - x_i)·e/|e|² of each wing, ∇_j θ = -(a_k ∇_k θ + a_l ∇_l θ)
     and ∇_i θ = -((1 - a_k) ∇_k θ + (1 - a_l) ∇_l θ). Laid out structure-of-arrays, so that its
-    Jacobian (the Newton solver's ∇²θ, by forward mode) is a few element-wise passes over the hinges.
     Tested equal to `jax.grad` of `dihedral_angle`.
     """
-    xi, xj, xk, xl = (x[3 * v:3 * v + 3] for v in range(4))
-
-    def cross(p, q):
-        return jnp.stack([p[1] * q[2] - p[2] * q[1], p[2] * q[0] - p[0] * q[2], p[0] * q[1] - p[1] * q[0]])
-
-    e, wk, wl = xj - xi, xk - xi, xl - xi
-    n1, n2 = cross(e, wk), cross(wl, e)
-    ee = jnp.sum(e * e, 0)
-    length = jnp.sqrt(ee)
-    gk = -(length / jnp.sum(n1 * n1, 0)) * n1
-    gl = -(length / jnp.sum(n2 * n2, 0)) * n2
-    ak, al = jnp.sum(wk * e, 0) / ee, jnp.sum(wl * e, 0) / ee
-    return jnp.concatenate([-((1.0 - ak) * gk + (1.0 - al) * gl), -(ak * gk + al * gl), gk, gl])
+    return _gradient(_hinge_frame(x))
 
 
-def dihedral_angle_hessian_blocks(x) -> list:
-    """∇²θ of the signed dihedral angle of H hinges at once, in closed form, as 4 × 4 blocks (3, 3, H):
-    block [a][b] is ∂²θ/∂x_a∂x_b for corners a, b of [i, j, k, l] (``x`` (12, H) as for
-    `dihedral_angle_gradient`, whose Jacobian this is).
+def dihedral_angle_derivatives(x) -> tuple:
+    """∇θ and ∇²θ of the signed dihedral angle of H hinges at once, in closed form, from one pass:
+    ``(gradient (12, H), blocks)``, ``x`` (12, H) as for `dihedral_angle_gradient`; ``blocks[a][b]``
+    (3, 3, H) is ∂²θ/∂x_a∂x_b for corners a, b of [i, j, k, l] (the gradient's Jacobian).
 
     θ depends on the corners only through e = x_j - x_i, w_k = x_k - x_i and w_l = x_l - x_i, so each
     gradient block is differentiated in those three and the corners' columns follow (x_j ↔ e, x_k ↔ w_k,
-    x_l ↔ w_l, x_i ↔ minus their sum). With n₁ = e × w_k, s₁ = |n₁|², P₁ = I - 2 n₁n₁ᵀ/s₁ and [a]ₓ the
-    cross-product matrix (and n₂ = w_l × e likewise):
+    x_l ↔ w_l, x_i ↔ minus their sum). With P₁ = I - 2 n₁n₁ᵀ/s₁ and [a]ₓ the cross-product matrix
+    (P₂ likewise):
     ∂g_k/∂w_k = -(|e|/s₁) P₁[e]ₓ, ∂g_k/∂e = -n₁eᵀ/(|e| s₁) + (|e|/s₁) P₁[w_k]ₓ;
     ∂g_l/∂w_l = (|e|/s₂) P₂[e]ₓ, ∂g_l/∂e = -n₂eᵀ/(|e| s₂) - (|e|/s₂) P₂[w_l]ₓ;
     g_j = -(a_k g_k + a_l g_l) by the product rule, with ∂a/∂w = eᵀ/|e|², ∂a/∂e = (w - 2 a e)ᵀ/|e|²;
-    and g_i = -(g_j + g_k + g_l). Element-wise passes over the hinges: cheaper than forward-mode
-    passes through the gradient, and blocks, so that a caller combines them before writing one array.
+    and g_i = -(g_j + g_k + g_l). Element-wise passes over the hinges, cheaper than forward-mode
+    passes through the gradient; blocks, so that a caller combines them before writing one array.
+    Tested equal to `jax.grad` and `jax.hessian` of `dihedral_angle`.
     """
-    xi, xj, xk, xl = (x[3 * v:3 * v + 3] for v in range(4))
-    e, wk, wl = xj - xi, xk - xi, xl - xi
-    zero = jnp.zeros_like(e[0])
-
-    def cross(p, q):
-        return jnp.stack([p[1] * q[2] - p[2] * q[1], p[2] * q[0] - p[0] * q[2], p[0] * q[1] - p[1] * q[0]])
-
-    def skew(a):  # (3, 3, H): skew(a)[:, :, h] @ b = a × b
-        return jnp.stack([jnp.stack([zero, -a[2], a[1]]), jnp.stack([a[2], zero, -a[0]]), jnp.stack([-a[1], a[0], zero])])
-
-    def matmul(p, q):  # (3, 3, H) @ (3, 3, H), hinge by hinge (three products summed: no reduction over an axis)
-        return p[:, 0, None] * q[None, 0] + p[:, 1, None] * q[None, 1] + p[:, 2, None] * q[None, 2]
-
-    def outer(p, q):
-        return p[:, None] * q[None, :]
-
+    f = _hinge_frame(x)
     eye = jnp.eye(3, dtype=x.dtype)[:, :, None]
-    n1, n2 = cross(e, wk), cross(wl, e)
-    s1, s2 = jnp.sum(n1 * n1, 0), jnp.sum(n2 * n2, 0)
-    ee = jnp.sum(e * e, 0)
-    length = jnp.sqrt(ee)
-    gk, gl = -(length / s1) * n1, -(length / s2) * n2
-    ak, al = jnp.sum(wk * e, 0) / ee, jnp.sum(wl * e, 0) / ee
-    p1 = eye - (2.0 / s1) * outer(n1, n1)
-    p2 = eye - (2.0 / s2) * outer(n2, n2)
-    se = skew(e)
-    k_wk = -(length / s1) * matmul(p1, se)
-    k_e = -outer(n1, e) / (length * s1) + (length / s1) * matmul(p1, skew(wk))
-    l_wl = (length / s2) * matmul(p2, se)
-    l_e = -outer(n2, e) / (length * s2) - (length / s2) * matmul(p2, skew(wl))
-    j_e = -(outer(gk, (wk - 2.0 * ak * e) / ee) + ak * k_e + outer(gl, (wl - 2.0 * al * e) / ee) + al * l_e)
-    j_wk = -(outer(gk, e / ee) + ak * k_wk)
-    j_wl = -(outer(gl, e / ee) + al * l_wl)
+    p1 = eye - (2.0 / f.s1) * _outer(f.n1, f.n1)
+    p2 = eye - (2.0 / f.s2) * _outer(f.n2, f.n2)
+    se = _skew(f.e)
+    k_wk = -(f.length / f.s1) * _matmul(p1, se)
+    k_e = -_outer(f.n1, f.e) / (f.length * f.s1) + (f.length / f.s1) * _matmul(p1, _skew(f.wk))
+    l_wl = (f.length / f.s2) * _matmul(p2, se)
+    l_e = -_outer(f.n2, f.e) / (f.length * f.s2) - (f.length / f.s2) * _matmul(p2, _skew(f.wl))
+    j_e = -(_outer(f.gk, (f.wk - 2.0 * f.ak * f.e) / f.ee) + f.ak * k_e
+            + _outer(f.gl, (f.wl - 2.0 * f.al * f.e) / f.ee) + f.al * l_e)
+    j_wk = -(_outer(f.gk, f.e / f.ee) + f.ak * k_wk)
+    j_wl = -(_outer(f.gl, f.e / f.ee) + f.al * l_wl)
     # Each block is materialised once: XLA would otherwise recompute the shared terms in every output's fusion.
     j_e, j_wk, j_wl, k_e, k_wk, l_e, l_wl = jax.lax.optimization_barrier((j_e, j_wk, j_wl, k_e, k_wk, l_e, l_wl))
     zeros = jnp.zeros_like(k_e)
     by_wing = {"j": (j_e, j_wk, j_wl), "k": (k_e, k_wk, zeros), "l": (l_e, zeros, l_wl)}
     by_wing["i"] = tuple(-(a + b + c) for a, b, c in zip(*by_wing.values()))
-    return [[-(d_e + d_wk + d_wl), d_e, d_wk, d_wl] for d_e, d_wk, d_wl in (by_wing[b] for b in "ijkl")]
-
-
-def dihedral_angle_hessian(x) -> Float[Array, "12 12 H"]:
-    """∇²θ of the signed dihedral angle of H hinges at once, in closed form: the Jacobian of
-    `dihedral_angle_gradient` (same layout: ``x`` (12, H); entry [r, c, h] is ∂²θ/∂x_r∂x_c of hinge h).
-    Tested equal to `jax.hessian` of `dihedral_angle`; how it is formed: `dihedral_angle_hessian_blocks`.
-    """
-    return jnp.concatenate([jnp.concatenate(row, axis=1) for row in dihedral_angle_hessian_blocks(x)], axis=0)
+    blocks = [[-(d_e + d_wk + d_wl), d_e, d_wk, d_wl] for d_e, d_wk, d_wl in (by_wing[b] for b in "ijkl")]
+    return _gradient(f), blocks
 
 
 def hinge_angle_energy(theta, weight, rest_angle, bending) -> Float[Array, ""]:

@@ -43,8 +43,8 @@ import scipy.sparse as sp
 from scipy.sparse.linalg import ArpackNoConvergence
 
 from .._errors import WitherInputError
-from ._energy import (Foundation, ShellMaterial, ShellRest, dihedral_angle, dihedral_angle_gradient,
-                      dihedral_angle_hessian_blocks, face_corners, hinge_angle_energy,
+from ._energy import (Foundation, ShellMaterial, ShellRest, dihedral_angle, dihedral_angle_derivatives,
+                      face_corners, hinge_angle_energy,
                       hinge_corners, lame_h, membrane_element, shear_element, shell_energy)
 from ._cholesky import CholeskyFactor, NotPositiveDefinite, RankOneUpdate, eigenvalue_near, preconditioned_cg
 from ._relax import relative_force
@@ -114,7 +114,7 @@ class NewtonInfo:
         factor_seconds: of which sparse Cholesky (analysis and factorisation).
         factorisations: Cholesky factorisations tried (the shift search's failed ones included).
         krylov_solves: iterations whose step came from conjugate gradients on a lagged factor, not a factorisation.
-        krylov_iterations: conjugate-gradient iterations, those of solves that failed included.
+        cg_iterations: conjugate-gradient iterations, those of solves that failed included.
         history: per step, Newton's and chord steps' alike, (force residual, shift μ, step length α, energy,
             the direction's largest vertex move in h) before it.
     """
@@ -133,7 +133,7 @@ class NewtonInfo:
     factor_seconds: float = 0.0
     factorisations: int = 0
     krylov_solves: int = 0
-    krylov_iterations: int = 0
+    cg_iterations: int = 0
     history: list = dataclasses.field(default_factory=list)
 
 
@@ -209,7 +209,7 @@ def hinge_hessians(corners, weight, rest_angle, bending) -> jax.Array:
     ∂²E_h/∂x_{a,r}∂x_{b,c} for corners a, b of hinge h's [i, j, k, l] and components r, c.
 
     e' and e'' are `jax.grad` of the energy's own function of θ; ∇θ and ∇²θ are the dihedral angle's
-    closed forms (`dihedral_angle_gradient`, `dihedral_angle_hessian_blocks`), laid out structure-of-arrays
+    closed forms (`dihedral_angle_derivatives`, one pass for both), laid out structure-of-arrays
     and combined block by block into one array, corner blocks outermost (XLA's CPU concatenation of the
     blocks into a (12, 12, H) layout cost more than computing them); 3–4x faster than forward-mode
     passes through the gradient (benchmarks/RESULTS.md), and equal to `jax.hessian` of each hinge's
@@ -219,8 +219,8 @@ def hinge_hessians(corners, weight, rest_angle, bending) -> jax.Array:
     theta = jax.vmap(dihedral_angle)(corners)
     e1 = jax.vmap(jax.grad(hinge_angle_energy), (0, 0, 0, None))(theta, weight, rest_angle, bending)
     e2 = jax.vmap(jax.grad(jax.grad(hinge_angle_energy)), (0, 0, 0, None))(theta, weight, rest_angle, bending)
-    g = dihedral_angle_gradient(x).reshape(4, 3, -1)
-    blocks = dihedral_angle_hessian_blocks(x)
+    g, blocks = dihedral_angle_derivatives(x)
+    g = g.reshape(4, 3, -1)
     return jnp.stack([jnp.stack([e2 * (g[a][:, None] * g[b][None, :]) + e1 * blocks[a][b] for b in range(4)])
                       for a in range(4)])
 
@@ -376,7 +376,7 @@ def newton_relax(rest: ShellRest, foundation: Foundation, material: ShellMateria
 
     e_start = total(d)
     history = []
-    iterations = escapes = chords = krylov_solves = krylov_iterations = 0
+    iterations = escapes = chords = krylov_solves = cg_iterations = 0
     lagged = None  # a factor to precondition the next Newton system with (`NewtonSolver.krylov_iterations`)
     mu = 0.0
     lowest, stable, finite = float("nan"), None, True
@@ -415,7 +415,7 @@ def newton_relax(rest: ShellRest, foundation: Foundation, material: ShellMateria
         krylov_step = None
         if lagged is not None:  # the last factor (of an unshifted Hessian) as the preconditioner
             krylov_step, k = preconditioned_cg(full_operator(a), -g, lagged, min(0.1, res), solver.krylov_iterations)
-            krylov_iterations += k
+            cg_iterations += k
         if krylov_step is None:
             try:
                 mu = factor_shifted(a, mu / 8.0)
@@ -459,6 +459,6 @@ def newton_relax(rest: ShellRest, foundation: Foundation, material: ShellMateria
                       contact_pairs=contact.active_pairs(anchors + d) if contact is not None else 0,
                       seconds=time.perf_counter() - t_start, factor_seconds=factor.seconds - factor_start,
                       factorisations=factor.count - count_start, krylov_solves=krylov_solves,
-                      krylov_iterations=krylov_iterations,
+                      cg_iterations=cg_iterations,
                       history=history)
     return d, info
