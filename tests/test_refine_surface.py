@@ -32,6 +32,13 @@ def _ellipsoid(scale=1.0, turn_deg=0.0, move_mm=(0.0, 0.0, 0.0)):
     return m
 
 
+def _squashed(mesh, factors=(0.985, 0.985, 0.95)):
+    """``mesh`` shrunk about CENTRE by per-axis ``factors``: a shape change that is no similarity."""
+    out = mesh.copy()
+    out.vertices = CENTRE + (np.asarray(mesh.vertices) - CENTRE) * np.asarray(factors)
+    return out
+
+
 def _views(day: int, size: int = 96):
     return [fitting.silhouettes.camera_from_description(0.30, (12.0, 38.0)[i % 2], 45.0 * i + 17.0 * day + 5.0, 0.35, size, size,
                                             target=CENTRE, name=f"d{day}v{i}", up=(0.0, 0.0, 1.0)) for i in range(8)]
@@ -151,10 +158,12 @@ def test_structured_jacobian_is_plain_jacfwd(monkeypatch):
             obs.append(fitting.Observation(day * 86400.0, cam.name, render_mask(mesh, cam), cam.name))
     start = trimesh.creation.icosphere(subdivisions=2, radius=0.042)
     start.vertices += CENTRE
-    with pytest.raises(RuntimeError, match="captured"):
-        fitting.refine_surface(start, cams, obs, degree=2, subdivisions=2)
+    rest = _ellipsoid()
+    with pytest.raises(RuntimeError, match="captured"):  # day 1 changed as a squashed ellipsoid would: the change's path is differentiated too
+        fitting.refine_surface(start, cams, obs, degree=2, subdivisions=2, shape_change={86400.0: (rest, _squashed(rest))})
     obj, targets = captured["objective"], captured["targets"]
     assert obj.space.size == 9 + 5 and obj.n_local == 5
+    assert float(np.ptp(np.asarray(obj.change))) > 0.02
     rng = np.random.default_rng(0)
     x = jnp.asarray(captured["x0"]) + jnp.asarray(np.r_[rng.normal(0, 0.01, 9), [0.01, 1.0, 0.5, -0.5, 0.2]])
     jac = np.asarray(jax.jit(jax.jacfwd(lambda z: obj.residuals(z, targets)))(x))
@@ -166,6 +175,29 @@ def test_structured_jacobian_is_plain_jacfwd(monkeypatch):
         h = 1e-7 if k in (0, 4, 9) else 1e-5
         fd = (np.asarray(f(x.at[k].add(h))) - np.asarray(f(x.at[k].add(-h)))) / (2 * h)
         assert np.linalg.norm(jac[:, k] - fd) <= 1e-6 * np.linalg.norm(jac[:, k]), k
+
+
+def test_radial_change_is_the_ratio_of_the_radii():
+    """`radial_change` of an ellipsoid squashed by per-axis factors and moved equals the analytic
+    ratio of the two ellipsoids' radii along each direction (measured: 2e-4 at 5120 faces, their
+    facets); of a similarity, its factor; a surface with a hole is refused."""
+    from fitting.photos._refine_surface import radial_change
+
+    dirs = np.asarray(trimesh.creation.icosphere(subdivisions=2).vertices)
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    rest = trimesh.creation.icosphere(subdivisions=4)
+    rest.vertices = CENTRE + rest.vertices * AXES
+    factors = np.array([0.985, 0.985, 0.95])
+    later = _squashed(rest, factors)
+    later.vertices += [0.002, -0.001, 0.003]
+    radius = lambda axes: 1.0 / np.sqrt(((dirs / axes) ** 2).sum(axis=1))  # noqa: E731
+    exact = radius(AXES * factors) / radius(AXES)
+    assert np.abs(radial_change(rest, later, dirs) / exact - 1).max() < 5e-4
+    np.testing.assert_allclose(radial_change(rest, _squashed(rest, (0.97,) * 3), dirs), 0.97, rtol=1e-12)
+    holed = trimesh.Trimesh(rest.vertices, rest.faces[1:], process=False)  # face 0 gone
+    through = rest.triangles_center[:1] - CENTRE  # the ray through the hole
+    with pytest.raises(WitherInputError, match="leave it nowhere"):
+        radial_change(holed, later, through / np.linalg.norm(through))
 
 
 @pytest.mark.slow  # make validate (~26 s: three refinements); the default band's pixels stay in make test (above)
@@ -189,3 +221,48 @@ def test_the_band_fits_what_every_pixel_fits_and_a_missed_band_falls_back():
           f"narrow {np.abs(narrow.mesh.vertices - every.mesh.vertices).max() / scale:.2e} of the radius")
     np.testing.assert_allclose(banded.mesh.vertices, every.mesh.vertices, rtol=0, atol=1e-9 * scale)
     np.testing.assert_allclose(narrow.volume_m3, every.volume_m3, rtol=1e-4)
+
+
+def _tapered(mesh):
+    """``mesh`` shrunk as a pear does, faster at its top: heights by 0.97 about CENTRE, and the
+    horizontal radius by 0.985 at mid-height, 0.97 at the top and 1.0 at the bottom."""
+    out = mesh.copy()
+    rel = np.asarray(mesh.vertices) - CENTRE
+    t = rel[:, 2] / AXES[2]
+    rel[:, :2] *= (0.985 - 0.015 * t)[:, None]
+    rel[:, 2] *= 0.97
+    out.vertices = CENTRE + rel
+    return out
+
+
+@pytest.mark.slow  # make validate (~100 s: two refinements)
+def test_a_shape_change_keeps_a_non_similar_shrink_out_of_the_size():
+    """Day 1's ellipsoid has shrunk faster at its top (`_tapered`), turned and moved: no
+    similarity of day 0's. Given the shape change (the two ellipsoids, as a rollout's skins would
+    be), the fitted size is the linear size from the volume within 0.1 % and the surface stays
+    day 0's (a change applied wrongly, or not normalised, is off by ~1-2 %). Measured: +0.024 %;
+    fitted as a similarity +0.051 % here (on this symmetric shape, 8 views a day, the similarity's
+    pull is small; on the pear of benchmarks/RESULTS.md it is -0.3 to -0.5 %)."""
+    truth = _ellipsoid()
+    tapered = _tapered(truth)
+    th = np.deg2rad(TURN_DEG)
+    R = np.array([[np.cos(th), -np.sin(th), 0], [np.sin(th), np.cos(th), 0], [0, 0, 1]])
+    day1 = tapered.copy()
+    day1.vertices = CENTRE + (np.asarray(tapered.vertices) - CENTRE) @ R.T + 1e-3 * MOVE_MM
+    cameras, observations = {}, []
+    for day, mesh in ((0, truth), (1, day1)):
+        for cam in _views(day):
+            cameras[cam.name] = cam
+            observations.append(fitting.Observation(day * 86400.0, cam.name, render_mask(mesh, cam), cam.name))
+    start = trimesh.creation.icosphere(subdivisions=3, radius=0.045)
+    start.vertices += CENTRE + [0.001, -0.001, 0.0]
+    size = (tapered.volume / truth.volume) ** (1 / 3)
+    similar = fitting.refine_surface(start, cameras, observations, degree=4)
+    changed = fitting.refine_surface(start, cameras, observations, degree=4, shape_change={86400.0: (truth, tapered)})
+    err_similar, err_changed = similar.scales[86400.0] / size - 1, changed.scales[86400.0] / size - 1
+    print(f"size {size:.5f}; error: similarity {err_similar:+.4%}, with the shape change {err_changed:+.4%}; volume "
+          f"{similar.volume_m3 / truth.volume - 1:+.3%} / {changed.volume_m3 / truth.volume - 1:+.3%}; turn {changed.registration.start[0][0]:.2f} deg")
+    assert changed.converged, changed.result
+    assert abs(err_changed) < 0.001
+    assert abs(changed.volume_m3 / truth.volume - 1) < 0.01
+    assert abs(changed.registration.start[0][0] - TURN_DEG) < 0.5

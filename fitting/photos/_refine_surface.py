@@ -19,7 +19,7 @@ themselves, span exactly the harmonics of degree d.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import equinox as eqx
 import jax
@@ -147,6 +147,54 @@ def _start_turns(z0, placed, faces, cameras, masks, slot, yaw_index) -> np.ndarr
     return z0
 
 
+def radial_change(rest, later, dirs) -> np.ndarray:
+    """How a model's skin changes its radius along each direction: ``(N,)`` factors on ``dirs``.
+
+    Each surface's radius along a direction is the distance from its vertex mean to where the
+    ray that way leaves it (so a move changes nothing); the factor is the later radius over the
+    rest radius.
+
+    Arguments:
+        rest, later: closed ``trimesh.Trimesh`` skins of a model at the reference time and at a
+            later one (a rollout's positions on its skin faces), each star-shaped about its vertex mean.
+        dirs: (N, 3) unit directions.
+
+    Returns:
+        (N,) positive factors.
+
+    Raises:
+        WitherInputError: a ray that leaves a surface nowhere (not closed, or not star-shaped there).
+    """
+    dirs = np.asarray(dirs, np.float64)
+
+    def radius(mesh):
+        v = np.asarray(mesh.vertices, np.float64)
+        if v.ndim != 2 or v.shape[1] != 3 or not np.all(np.isfinite(v)):
+            raise WitherInputError(f"a shape change needs finite (M, 3) skin vertices, got an array of shape {v.shape}")
+        tri = v[np.asarray(mesh.faces)] - v.mean(axis=0)  # (F, 3, 3) about the centre
+        e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+        out = np.zeros(len(dirs))
+        for start in range(0, len(dirs), 64):  # Moller-Trumbore, rays from the centre, 64 at a time
+            d = dirs[start:start + 64, None, :]
+            p = np.cross(d, e2)
+            det = np.einsum("rfk,fk->rf", p, e1)
+            ok = np.abs(det) > 1e-30
+            inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
+            s0 = -tri[:, 0]
+            u = np.einsum("rfk,fk->rf", p, s0) * inv
+            q = np.cross(s0, e1)
+            w = np.einsum("rk,fk->rf", d[:, 0], q) * inv
+            t = np.einsum("fk,fk->f", e2, q) * inv
+            hit = ok & (u >= -1e-9) & (w >= -1e-9) & (u + w <= 1 + 1e-9) & (t > 0)  # edges and corners count
+            out[start:start + 64] = np.where(hit, t, 0.0).max(axis=1)  # the last exit: a star-shaped surface's radius
+        if not np.all(out > 0):
+            raise WitherInputError(f"{int(np.sum(out <= 0))} of {len(dirs)} rays from a shape change's skin centre leave it nowhere: "
+                                   "not a closed surface about its centre")
+        return out
+
+    return radius(later) / radius(rest)
+
+
 def _band_rows(masks, band: float | None) -> tuple[np.ndarray, np.ndarray]:
     """Each mask's pixels within ``band`` pixels of its outline (every pixel if None), as flat
     indices padded to one length: ``(rows, weights)``, (views, L) each, weight 0 on the padding."""
@@ -200,6 +248,7 @@ class _SurfaceObjective(eqx.Module):
     centre: Float[Array, " 3"]
     frame: Float[Array, "4 3"]
     penalty: Float[Array, " n_a"]
+    change: Float[Array, "slots N"]  # per registered time, the radial factor its shape has against the reference's (1: a similarity)
     cameras: Camera  # stacked: a leading view axis on every array
     rows: Int[Array, "views L"]  # each view's fitted pixels (flat indices; `_band_rows`)
     row_weight: Float[Array, "views L"]  # 1, or 0 on the padding that makes the views' rows equal in number
@@ -225,9 +274,11 @@ class _SurfaceObjective(eqx.Module):
         """(times, n_local) each registered time's size and pose in ``z`` (one row of zeros if none)."""
         return z[self.n_a:].reshape(self.n_slots, self.n_local) if self.n_slots else jnp.zeros((1, self.n_local), z.dtype)
 
-    def view(self, v, loc, cam, ref):
-        """The soft silhouette of vertices ``v`` posed by ``loc`` (unless ``ref``) as ``cam`` sees them."""
-        posed = jnp.where(ref, v, apply_pose(v, loc, self.frame))
+    def view(self, v, loc, cam, ref, k):
+        """The soft silhouette of vertices ``v`` as ``cam`` sees them at registered time slot ``k``: unless
+        ``ref``, their radii scaled by that time's shape change and the whole posed by ``loc``."""
+        changed = self.centre + (v - self.centre) * self.change[k][:, None]
+        posed = jnp.where(ref, v, apply_pose(changed, loc, self.frame))
         return soft_silhouette(posed, self.faces, cam, sigma=self.sigma, max_pairs=self.pairs, cull_backfaces=True,
                                autodiff="forward", adjacency=self.adjacency)
 
@@ -235,7 +286,7 @@ class _SurfaceObjective(eqx.Module):
         """Every view's fitted pixels (``rows``, weighted) minus its target's, then the smoothness rows
         (plain JAX; `residuals` has the same values)."""
         v, locs = self.vertices(z[:self.n_a]), self.locals(z)
-        rows = jax.lax.map(lambda a: (self.view(v, locs[a[2]], a[0], a[3]) - a[1]).reshape(-1)[a[4]] * a[5],
+        rows = jax.lax.map(lambda a: (self.view(v, locs[a[2]], a[0], a[3], a[2]) - a[1]).reshape(-1)[a[4]] * a[5],
                            (self.cameras, targets, self.slots, self.is_ref, self.rows, self.row_weight))
         return jnp.concatenate([rows.reshape(-1), self.penalty * z[:self.n_a]])
 
@@ -264,7 +315,7 @@ def _structured_residuals_jvp(primals, tangents, *, objective, targets):
 
     def one(args):
         cam, target, k, ref, px, w = args
-        f = lambda q, loc: o.view(q, loc, cam, ref)  # noqa: E731
+        f = lambda q, loc: o.view(q, loc, cam, ref, k)  # noqa: E731
         s, f_t = jax.linearize(f, v, locs[k])  # the primal once, then its linear map per tangent
         ds = jax.vmap(f_t)(t_v, t_loc)
         return (s - target).reshape(-1)[px] * w, ds.reshape(n_a + nl, -1)[:, px] * w
@@ -278,7 +329,8 @@ def _structured_residuals_jvp(primals, tangents, *, objective, targets):
 
 def refine_surface(surface, cameras: dict, observations: Sequence, *, registration: Registration | None = None,
                    degree: int = 6, sigma: float = 1.0, smoothness: float = 1e-3, subdivisions: int = 3,
-                   max_steps: int = 50, floor_z: float | None = None, band: float | None = 8.0) -> RefinedSurface:
+                   max_steps: int = 50, floor_z: float | None = None, band: float | None = 8.0,
+                   shape_change: Mapping | None = None) -> RefinedSurface:
     """Fit a smooth star-shaped surface to the silhouettes of every observation, from ``surface``.
 
     The reference time's observations (the earliest, where the surface was carved) see the
@@ -313,6 +365,14 @@ def refine_surface(surface, cameras: dict, observations: Sequence, *, registrati
             at the solution, and if any of them is not exactly fitted the fit goes on with every
             pixel. On the 8 x 6 photos of `benchmarks/bench_photos.py` the default band holds
             about a quarter of the pixels, and the fit reaches the same surface in half the time.
+        shape_change: per registered time, ``(rest, later)``: a model's skins (closed
+            ``trimesh.Trimesh``) at the reference time and at that time (a rollout's). That
+            time's surface is then the reference's with each direction's radius changed as the
+            model's (`radial_change`, over the model's linear size from its volumes, so that the
+            fitted size stays a linear size from the volume), before its fitted size and
+            pose: a fruit that shrinks faster at its neck than at its body is not a similarity
+            of its first shape, and a similarity fitted to it is pulled to the neck's size.
+            Times left out (or None) are similarities.
 
     Returns:
         A `RefinedSurface`.
@@ -360,6 +420,12 @@ def refine_surface(surface, cameras: dict, observations: Sequence, *, registrati
     _, nearest = cKDTree(rel / radius[:, None]).query(dirs)
     a0 = np.linalg.lstsq(basis, radius[nearest] / scale, rcond=None)[0]
     n_a, n_local = basis.shape[1], len(SCALED_POSE_COMPONENTS)
+    change = np.ones((max(len(times), 1), len(dirs)))
+    for t, (rest_v, later_v) in (shape_change or {}).items():
+        if float(t) not in times:
+            raise WitherInputError(f"shape_change names t = {float(t):g} s, which is not a registered time")
+        volumes = abs(float(later_v.volume)) / abs(float(rest_v.volume))  # so that the fitted size stays the volume's
+        change[times.index(float(t))] = radial_change(rest_v, later_v, dirs) / volumes ** (1 / 3)
     local0 = np.asarray(registration.with_scale().start, np.float64).reshape(-1) if times else np.zeros(0)
     z0 = np.concatenate([a0, local0])
 
@@ -371,9 +437,10 @@ def refine_surface(surface, cameras: dict, observations: Sequence, *, registrati
         return c + scale * (B @ a)[:, None] * D
 
     def placed(v, z, k):
-        """The reference surface's vertices ``v`` as observation ``k``'s camera sees them (posed by ``z``)."""
+        """The reference surface's vertices ``v`` as observation ``k``'s camera sees them (changed and posed by ``z``)."""
         if slot[k] < 0:
             return np.asarray(v)
+        v = centre + (np.asarray(v) - centre) * change[slot[k]][:, None]
         return np.asarray(apply_pose(jnp.asarray(v, dtype), jnp.asarray(z[n_a + n_local * slot[k]: n_a + n_local * (slot[k] + 1)], dtype),
                                      jnp.asarray(frame, dtype)))
 
@@ -387,7 +454,7 @@ def refine_surface(surface, cameras: dict, observations: Sequence, *, registrati
     plain = [Camera("view", cameras[o.camera].width, cameras[o.camera].height, cameras[o.camera].yfov, cameras[o.camera].pose,
                     cameras[o.camera].znear, cameras[o.camera].zfar, cameras[o.camera].principal_offset) for o in obs]
     parts = dict(
-        space=_Start(jnp.asarray(z0, dtype)), basis=B, dirs=D, centre=c, frame=jnp.asarray(frame, dtype),
+        space=_Start(jnp.asarray(z0, dtype)), basis=B, dirs=D, centre=c, frame=jnp.asarray(frame, dtype), change=jnp.asarray(change, dtype),
         penalty=jnp.asarray(np.sqrt(smoothness * degs * (degs + 1.0)), dtype), cameras=jax.tree.map(lambda *x: jnp.stack(x), *plain),
         slots=jnp.asarray(np.maximum(slot, 0)), is_ref=jnp.asarray(slot < 0), faces=jnp.asarray(faces),
         adjacency=jnp.asarray(edge_adjacency(faces)), scale=scale, n_local=n_local, n_slots=len(times), pairs=int(pairs),
