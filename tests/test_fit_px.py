@@ -34,6 +34,31 @@ def test_size_is_the_largest_crop_at_the_photos_resolution():
     assert 0.98 < scale <= 1.0
 
 
+def test_a_fit_view_keeps_the_outline_where_it_is():
+    """A disc sampled at the photo's pixel centres (an unbiased mask: its pixel count is the
+    disc's area to -0.001 +- 0.007 %), cut into 128 px fit views: over 24 discs of radius 60-90 px
+    at random places the fit views' mean area is the disc's +0.088 +- 0.039 % (measured; the same
+    with 1, 3, 9 or 15 samples a side, so not the sampling: the crop's grid is anchored to the
+    mask's bounding box, a likely but unverified cause), where the 4 x 4 samples of before, ties
+    at 1/2 kept, gave +0.39 % (~0.08 px of dilation). Asserted: within 0.15 %. An even count of
+    samples is refused."""
+    from fitting.photos._photos import _crop_box
+
+    rng = np.random.default_rng(1)
+    pose = PhotoPose("p.png", np.eye(3), np.array([0.0, 0.0, 0.5]), 0.1, 40)
+    errors = []
+    for _ in range(24):
+        r, cx, cy = rng.uniform(60, 90), rng.uniform(400, 600), rng.uniform(300, 450)
+        mask = _disc(1024, 768, cx, cy, r)
+        _, small = fit_view(mask, INTR, pose, size=128)
+        side = _crop_box(mask, INTR, 0.25)[2]
+        errors.append(small.sum() / (np.pi * (r * 128 / side) ** 2) - 1)
+    print(f"area error {np.mean(errors):+.4%} +- {np.std(errors) / np.sqrt(len(errors)):.4%}")
+    assert abs(np.mean(errors)) < 1.5e-3
+    with pytest.raises(WitherInputError, match="supersample must be an odd"):
+        fit_view(mask, INTR, pose, size=128, supersample=4)
+
+
 def test_size_is_capped():
     masks = [_disc(2048, 1536, 1000.0, 700.0, 400.0)]
     intr = Intrinsics(2048, 1536, 2400.0, 2400.0, 1023.5, 767.5)

@@ -209,12 +209,15 @@ def fit_px(masks, intrinsics: Intrinsics, *, margin: float = 0.25, limit: int = 
 
 
 def fit_view(mask, intrinsics: Intrinsics, pose: PhotoPose, *, size: int = 128, margin: float = 0.25,
-             name: str = "photo", supersample: int = 4) -> tuple[Camera, np.ndarray]:
+             name: str = "photo", supersample: int = 5) -> tuple[Camera, np.ndarray]:
     """A photo's mask and camera, cropped to the fruit and resampled to ``size`` x ``size`` square pixels.
 
     The crop is the mask's bounding box grown by ``margin`` of its size on each side, made square
     in the camera's angles (so ``fx != fy`` becomes square pixels); each output pixel is the
-    fraction of its ``supersample``^2 samples on the mask, kept where it is at least 1/2.
+    fraction of its ``supersample``^2 samples on the mask, kept where it is more than 1/2. The
+    count is odd, so that no pixel ties at exactly 1/2: with 4 x 4 samples, an edge between a
+    pixel's second and third sample columns ties, and keeping the ties dilated every outline by
+    ~0.07 px (a disc's area +0.3 % at 128 px, `tests/test_fit_px.py`).
 
     Arguments:
         mask: (H, W) bool mask of the *undistorted* photo.
@@ -223,7 +226,7 @@ def fit_view(mask, intrinsics: Intrinsics, pose: PhotoPose, *, size: int = 128, 
         size: the output's width and height, pixels.
         margin: the crop's margin around the mask, a fraction of its size.
         name: the camera's name.
-        supersample: samples per output pixel along each axis.
+        supersample: samples per output pixel along each axis, odd.
 
     Returns:
         ``(camera, mask)``: the `fitting.Camera` of the crop (board frame as world) and its
@@ -236,6 +239,8 @@ def fit_view(mask, intrinsics: Intrinsics, pose: PhotoPose, *, size: int = 128, 
         raise WitherInputError(f"{name}: mask is {m.shape[1]}x{m.shape[0]} but the camera is {intrinsics.width}x{intrinsics.height}")
     if not m.any():
         raise WitherInputError(f"{name}: the mask is empty")
+    if int(supersample) != supersample or supersample < 1 or supersample % 2 == 0:
+        raise WitherInputError(f"fit_view: supersample must be an odd number of samples a side, got {supersample!r}")
     fx = intrinsics.fx
     uc, vc, bw, bh = _crop_box(m, intrinsics, margin)  # the box in source pixels along x and y
     x0, y0 = uc - bw / 2, vc - bh / 2
@@ -251,7 +256,7 @@ def fit_view(mask, intrinsics: Intrinsics, pose: PhotoPose, *, size: int = 128, 
     cy = (intrinsics.cy + 0.5 - y0) * size / bh - 0.5
     K = np.array([[f, 0.0, cx], [0.0, f, cy], [0.0, 0.0, 1.0]])
     camera = camera_from_opencv(K, size, size, pose.rotation, pose.translation, name=name, znear=0.01, zfar=10.0)
-    return camera, cover >= 0.5
+    return camera, cover > 0.5
 
 
 def check_mass_units(mass_kg: float, volume_m3: float, density_kg_m3: float, source: str = "the scale readings") -> float:
