@@ -44,7 +44,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bench_photos  # noqa: E402
 
 import fitting  # noqa: E402
-import wither_cli  # noqa: E402
 from data_synthetic import board_photos  # noqa: E402
 
 DAY = 86400.0
