@@ -31,7 +31,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import sys
 import tempfile
 from pathlib import Path
 
@@ -39,9 +38,8 @@ import jax
 import numpy as np
 
 jax.config.update("jax_enable_x64", True)
-sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-import bench_photos  # noqa: E402
+import bench_photos  # noqa: E402  (run as a script: its folder, benchmarks/, is on the path)
 
 import fitting  # noqa: E402
 from data_synthetic import board_photos  # noqa: E402
