@@ -47,29 +47,10 @@ from data_synthetic import board_photos  # noqa: E402
 DAY = 86400.0
 
 
-def _truth_start(truth) -> tuple:
-    """Each later day's true (turn, move) against day 0, as a `Registration` start."""
-    placed, c0 = truth["placed"], truth["placed"][0].center_mass
-    return tuple((float(p[0] - truth["placements"][0][0]), *(1e3 * (placed[k + 1].center_mass - c0)).tolist())
-                 for k, p in enumerate(truth["placements"][1:]))
-
-
 def _rolled_skins(fruit: str, ks: float, days) -> dict:
-    """The experiment's model rolled out at ``ks``: its skins at day 0 and at each later day."""
-    import jax.numpy as jnp
-    import trimesh
-
-    import wither_jax as wj
-
-    spec = board_photos.EXPERIMENT_FRUITS[fruit]
-    base = wj.load_model(wj.fruit_files(fruit).mesh)
-    model = wj.Model.from_arrays(np.asarray(base.rest_nodes) * np.asarray(spec.stretch), np.asarray(base.tets))
-    params = wj.make_params(model, wj.load_fruit(fruit), ks=float(ks), dt=6 * 3600.0, contraction="solve", dtype=jnp.float64,
-                            **board_photos.EXPERIMENT_CLIMATE)
-    _, curve = wj.rollout(model, params, wj.init_state(model, params), 4 * max(days), 1, save_fields=True)
-    faces = np.asarray(model.boundary_faces)
-    skin = lambda d: trimesh.Trimesh(np.asarray(curve.positions[4 * d]), faces, process=False)  # noqa: E731
-    return {d * DAY: (skin(0), skin(d)) for d in days[1:]}
+    """The experiment's model rolled out at ``ks``: per later day, its skins at day 0 and that day."""
+    _, skins, _ = board_photos.experiment_skins(fruit, days, ks=ks)
+    return {d * DAY: (skins[0], skin) for d, skin in zip(days[1:], skins[1:])}
 
 
 def run(args) -> dict:
@@ -112,7 +93,7 @@ def run(args) -> dict:
 
     def refine(surface, cameras, obs, **k):
         if args.turns == "truth":
-            k["registration"] = fitting.Registration(tuple(d * DAY for d in days[1:]), _truth_start(captured["truth"]),
+            k["registration"] = fitting.Registration(tuple(d * DAY for d in days[1:]), bench_photos.true_poses(captured["truth"]),
                                                      pivot=tuple(float(v) for v in surface.centroid))
         if args.shape_change_ks is not None:
             k["shape_change"] = _rolled_skins(args.fruit, args.shape_change_ks, days)
@@ -122,7 +103,7 @@ def run(args) -> dict:
             refined = dataclasses.replace(refined, mesh=skin, volume_m3=float(skin.volume))
             if args.turns == "truth":
                 refined = dataclasses.replace(refined, registration=dataclasses.replace(
-                    refined.registration, start=_truth_start(captured["truth"]), pivot=tuple(float(v) for v in skin.center_mass)))
+                    refined.registration, start=bench_photos.true_poses(captured["truth"]), pivot=tuple(float(v) for v in skin.center_mass)))
         return refined
 
     bench_photos.drying_experiment, fitting.calibrate, fitting.refine_surface = experiment, calibrate, refine

@@ -55,11 +55,9 @@ def run_one(folder: Path, days, views: int, seed: int, fit_px: str, edge: float,
     intr_err = {k: cams["intrinsics"][k] / getattr(t, k) - 1 for k in ("fx", "fy", "cx", "cy")}
     centres = np.array([p["camera_centre_m"] for p in cams["photos"]])
     true_centres = np.array([c.centre for day in truth["truths"] for c in day])
-    placed = truth["placed"]
     poses = []
-    for p, (turn, _, _), mesh in zip(fit["stats"]["poses"]["times"], truth["placements"][1:], placed[1:]):
-        moved = 1e3 * (mesh.center_mass - placed[0].center_mass)
-        poses.append({"day": p["time_days"], "turn_err_deg": p["yaw_deg"] - (turn - truth["placements"][0][0]),
+    for p, (turn, *moved) in zip(fit["stats"]["poses"]["times"], true_poses(truth)):
+        poses.append({"day": p["time_days"], "turn_err_deg": p["yaw_deg"] - turn,
                       "move_err_mm": float(np.abs(np.array([p["x_mm"], p["y_mm"], p["z_mm"]]) - moved).max())})
     radius = _radius_photo_px(out / "masks")
     sizes = _size_errors(fit, out / "fitted_curve.csv", truth["linear_size"])
@@ -83,6 +81,14 @@ def run_one(folder: Path, days, views: int, seed: int, fit_px: str, edge: float,
             "poses": poses, "ks": fit["params"]["ks"]["value"], "ks_ci95": [lo, hi], "ks_rel_err": fit["params"]["ks"]["value"] / truth["ks"] - 1,
             "covered": bool(lo < truth["ks"] < hi), "ks_ci95_residuals_only": [lo0, hi0], "covered_residuals_only": bool(lo0 < truth["ks"] < hi0), "fruit": fruit, "true_ks": truth["ks"], "sizes": sizes, "radius_photo_px": radius, "fit_px": fit["photos"]["fit_px"], "n_rows": fit["photos"].get("n_rows"), "params": {k: v["value"] for k, v in fit["params"].items()}, "converged": fit["converged"], "mean_iou": fit["stats"]["mean_iou"],
             "outline_error": fit["stats"]["outline_error"], "stderr": {k: fit["stats"][f"stderr_{k}"] for k in ("gauss_newton", "cluster_robust", "outline_error")}}
+
+
+def true_poses(truth) -> tuple:
+    """Each later day's true pose against day 0 in a `drying_experiment`: ``(turn_deg, x_mm, y_mm,
+    z_mm)``, the turn planted and the skin's centre of mass moved (a `fitting.Registration` start)."""
+    placed, turn0 = truth["placed"], truth["placements"][0][0]
+    return tuple((float(turn - turn0), *(1e3 * (mesh.center_mass - placed[0].center_mass)).tolist())
+                 for (turn, _, _), mesh in zip(truth["placements"][1:], placed[1:]))
 
 
 def _radius_photo_px(mask_dir: Path) -> float:

@@ -304,6 +304,28 @@ EXPERIMENT_FRUITS = {"apple": ExperimentFruit("apple", EXPERIMENT_KS, stretch=(1
                      "pear": ExperimentFruit("pear", 40.0, turn_deg=25.0, move_m=0.006)}
 
 
+def experiment_skins(fruit: str, days, ks: float | None = None):
+    """The `EXPERIMENT_FRUITS` entry ``fruit`` withering as `drying_experiment`'s truth does (``physical``
+    mode, the ``solve`` contraction, `EXPERIMENT_CLIMATE`, 6-hour steps) under ``ks`` (default its own):
+    ``(model, skins, mass_kg)``, its skin (``trimesh.Trimesh``, the model's frame) on each of ``days`` and
+    its mass on every whole day up to the last."""
+    import jax.numpy as jnp
+    import trimesh
+
+    import wither_jax as wj
+
+    spec_fruit = EXPERIMENT_FRUITS[fruit]
+    base = wj.load_model(wj.fruit_files(fruit).mesh)
+    model = wj.Model.from_arrays(np.asarray(base.rest_nodes) * np.asarray(spec_fruit.stretch), np.asarray(base.tets))
+    params = wj.make_params(model, wj.load_fruit(fruit), ks=spec_fruit.ks if ks is None else float(ks), dt=6 * 3600.0,
+                            contraction="solve", dtype=jnp.float64, **EXPERIMENT_CLIMATE)
+    per_day = 4
+    _, curve = wj.rollout(model, params, wj.init_state(model, params), max(days) * per_day, 1, save_fields=True)
+    faces = np.asarray(model.boundary_faces)
+    skins = [trimesh.Trimesh(np.asarray(curve.positions[d * per_day]), faces, process=False) for d in days]
+    return model, skins, np.asarray(curve.observables.mass_kg)[::per_day]
+
+
 def drying_experiment(folder, days=(0, 4, 8), views: int = 6, seed: int = 3, placements=None, distance=(0.38, 0.50),
                       fruit: str = "apple"):
     """Photos, tables and board of a synthetic drying experiment, as a person would bring them.
@@ -325,11 +347,7 @@ def drying_experiment(folder, days=(0, 4, 8), views: int = 6, seed: int = 3, pla
     """
     import csv
 
-    import jax.numpy as jnp
-    import trimesh
-
     import fitting
-    import wither_jax as wj
 
     if fruit not in EXPERIMENT_FRUITS:
         raise ValueError(f"fruit must be one of {', '.join(EXPERIMENT_FRUITS)}, got {fruit!r}")
@@ -339,14 +357,7 @@ def drying_experiment(folder, days=(0, 4, 8), views: int = 6, seed: int = 3, pla
     if placements is None:
         lim, turn = spec_fruit.move_m, spec_fruit.turn_deg
         placements = [(0.0, 0.004, -0.003)] + [(float(rng.uniform(-turn, turn)), *rng.uniform(-lim, lim, 2)) for _ in days[1:]]
-    base = wj.load_model(wj.fruit_files(fruit).mesh)
-    model = wj.Model.from_arrays(np.asarray(base.rest_nodes) * np.asarray(spec_fruit.stretch), np.asarray(base.tets))
-    params = wj.make_params(model, wj.load_fruit(fruit), ks=spec_fruit.ks, dt=6 * 3600.0, contraction="solve",
-                            dtype=jnp.float64, **EXPERIMENT_CLIMATE)
-    per_day = 4
-    _, curve = wj.rollout(model, params, wj.init_state(model, params), max(days) * per_day, 1, save_fields=True)
-    faces = np.asarray(model.boundary_faces)
-    surfaces = [trimesh.Trimesh(np.asarray(curve.positions[d * per_day]), faces, process=False) for d in days]
+    model, surfaces, mass_kg = experiment_skins(fruit, days)
     spec = fitting.BoardSpec(**EXPERIMENT_BOARD)
     paths, truths, placed = withering_fruit_photos(folder / "photos", spec, surfaces, placements, n=views, seed=seed,
                                                    distance=distance, **EXPERIMENT_LENS)
@@ -357,11 +368,10 @@ def drying_experiment(folder, days=(0, 4, 8), views: int = 6, seed: int = 3, pla
         for d, day_paths in zip(days, paths):
             for p in day_paths:
                 w.writerow([p.relative_to(folder).as_posix(), d])
-    mass_g = np.asarray(curve.observables.mass_kg) * 1e3
     with open(folder / "mass.csv", "w") as f:
         f.write("time_days,mass_g\n")
         for d in range(max(days) + 1):
-            f.write(f"{d},{np.round(mass_g[d * per_day]):.0f}\n")
+            f.write(f"{d},{np.round(mass_kg[d] * 1e3):.0f}\n")
     volumes = [abs(float(s.volume)) for s in surfaces]
     return dict(truths=truths, placed=placed, placements=placements, volume_m3=float(model.rest_volume.sum()), ks=spec_fruit.ks,
                 fruit=fruit, linear_size={d: (v / volumes[0]) ** (1 / 3) for d, v in zip(days, volumes)})

@@ -37,12 +37,11 @@ def test_size_is_the_largest_crop_at_the_photos_resolution():
 def test_a_fit_view_keeps_the_outline_where_it_is():
     """A disc sampled at the photo's pixel centres (an unbiased mask: its pixel count is the
     disc's area to -0.001 +- 0.007 %), cut into 128 px fit views: over 24 discs of radius 60-90 px
-    at random places the fit views' mean area is the disc's +0.088 +- 0.039 % (measured; the same
-    with 1, 3, 9 or 15 samples a side, so not the sampling: the crop's grid is anchored to the
-    mask's bounding box, so a disc's extremes fall at one phase of a fit pixel; with the crop's
-    centre jittered by +-0.5 px and its side by +-1 %, 48 discs gave -0.011 +- 0.020 %), where the 4 x 4 samples of before, ties
-    at 1/2 kept, gave +0.39 % (~0.08 px of dilation). Asserted: within 0.15 %. An even count of
-    samples is refused."""
+    at random places, the fit views' mean area is the disc's within 0.15 %. Measured: +0.088 +-
+    0.039 %, where 4 x 4 samples with the ties at 1/2 kept gave +0.39 % (~0.08 px of dilation).
+    What is left is not the sampling (the same with 1, 3, 9 or 15 samples a side) but the crop's
+    grid, anchored to the mask's bounding box: with its centre jittered by +-0.5 px and its side
+    by +-1 %, 48 discs gave -0.011 +- 0.020 %. An even count of samples is refused."""
     from fitting.photos._photos import _crop_box
 
     rng = np.random.default_rng(1)

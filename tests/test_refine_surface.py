@@ -235,14 +235,14 @@ def _tapered(mesh):
     return out
 
 
-@pytest.mark.slow  # make validate (~100 s: two refinements)
+@pytest.mark.slow  # make validate (~50 s: a refinement)
 def test_a_shape_change_keeps_a_non_similar_shrink_out_of_the_size():
     """Day 1's ellipsoid has shrunk faster at its top (`_tapered`), turned and moved: no
     similarity of day 0's. Given the shape change (the two ellipsoids, as a rollout's skins would
     be), the fitted size is the linear size from the volume within 0.1 % and the surface stays
-    day 0's (a change applied wrongly, or not normalised, is off by ~1-2 %). Measured: +0.024 %;
-    fitted as a similarity +0.051 % here (on this symmetric shape, 8 views a day, the similarity's
-    pull is small; on the pear of benchmarks/RESULTS.md it is -0.3 to -0.5 %)."""
+    day 0's. Measured: +0.024 %. (Fitted as a similarity it came out +0.051 % on this symmetric
+    shape with 8 views a day, too close to assert a difference; on the pear of benchmarks/RESULTS.md
+    the similarity's pull is -0.3 to -0.5 %.)"""
     truth = _ellipsoid()
     tapered = _tapered(truth)
     th = np.deg2rad(TURN_DEG)
@@ -257,11 +257,10 @@ def test_a_shape_change_keeps_a_non_similar_shrink_out_of_the_size():
     start = trimesh.creation.icosphere(subdivisions=3, radius=0.045)
     start.vertices += CENTRE + [0.001, -0.001, 0.0]
     size = (tapered.volume / truth.volume) ** (1 / 3)
-    similar = fitting.refine_surface(start, cameras, observations, degree=4)
     changed = fitting.refine_surface(start, cameras, observations, degree=4, shape_change={86400.0: (truth, tapered)})
-    err_similar, err_changed = similar.scales[86400.0] / size - 1, changed.scales[86400.0] / size - 1
-    print(f"size {size:.5f}; error: similarity {err_similar:+.4%}, with the shape change {err_changed:+.4%}; volume "
-          f"{similar.volume_m3 / truth.volume - 1:+.3%} / {changed.volume_m3 / truth.volume - 1:+.3%}; turn {changed.registration.start[0][0]:.2f} deg")
+    err_changed = changed.scales[86400.0] / size - 1
+    print(f"size {size:.5f}; error with the shape change {err_changed:+.4%}; volume {changed.volume_m3 / truth.volume - 1:+.3%}; "
+          f"turn {changed.registration.start[0][0]:.2f} deg")
     assert changed.converged, changed.result
     assert abs(err_changed) < 0.001
     assert abs(changed.volume_m3 / truth.volume - 1) < 0.01

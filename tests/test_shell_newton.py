@@ -11,7 +11,7 @@ import scipy.sparse as sp
 from wither_jax.shell import _measure as ms
 from wither_jax.shell._contact import SkinContact
 from wither_jax.shell._energy import (ShellMaterial, ShellRest, dihedral_angle, dihedral_angle_derivatives,
-                                     dihedral_angle_gradient, hinge_angle_energy, hinge_element,
+                                     hinge_angle_energy, hinge_element,
                                       make_foundation, shell_energy)
 from wither_jax.shell._flat import flat_strip
 from wither_jax.shell._mesh import ShellMesh, geodesic_sphere
@@ -50,11 +50,9 @@ def test_closed_form_hinge_derivatives_are_autodiffs():
     angles = np.asarray(jax.vmap(dihedral_angle)(c))
     assert angles.min() < -2.5 and angles.max() > 2.5  # strongly folded hinges are among them
     g_ref = np.asarray(jax.jit(jax.vmap(jax.grad(dihedral_angle)))(c)).reshape(-1, 12)
-    g = np.asarray(dihedral_angle_gradient(c.reshape(-1, 12).T)).T
-    assert np.abs(g - g_ref).max() <= 1e-12 * np.abs(g_ref).max()
+    g, blocks = dihedral_angle_derivatives(c.reshape(-1, 12).T)
+    assert np.abs(np.asarray(g).T - g_ref).max() <= 1e-12 * np.abs(g_ref).max()
     hessian_ref = np.asarray(jax.jit(jax.vmap(jax.hessian(dihedral_angle)))(c)).reshape(-1, 12, 12)
-    g_both, blocks = dihedral_angle_derivatives(c.reshape(-1, 12).T)
-    assert np.array_equal(np.asarray(g_both).T, g)  # the one pass's gradient is the gradient's own
     hessian = np.asarray(jnp.concatenate([jnp.concatenate(row, axis=1) for row in blocks], axis=0)).transpose(2, 0, 1)
     assert np.abs(hessian - hessian_ref).max() <= 1e-12 * np.abs(hessian_ref).max()
     h_ref = np.asarray(jax.jit(jax.vmap(jax.hessian(hinge_element), (0, 0, 0, None)))(c, weight, rest_angle, 3.0)).reshape(-1, 12, 12)

@@ -217,7 +217,7 @@ def fit_view(mask, intrinsics: Intrinsics, pose: PhotoPose, *, size: int = 128, 
     fraction of its ``supersample``^2 samples on the mask, kept where it is more than 1/2. The
     count is odd, so that no pixel ties at exactly 1/2: with 4 x 4 samples, an edge between a
     pixel's second and third sample columns ties, and keeping the ties dilated every outline by
-    ~0.07 px (a disc's area +0.3 % at 128 px, `tests/test_fit_px.py`).
+    ~0.08 px (a disc's area +0.39 % at 128 px, against +0.09 % now: `tests/test_fit_px.py`).
 
     Arguments:
         mask: (H, W) bool mask of the *undistorted* photo.

@@ -172,19 +172,20 @@ def radial_change(rest, later, dirs) -> np.ndarray:
         if v.ndim != 2 or v.shape[1] != 3 or not np.all(np.isfinite(v)):
             raise WitherInputError(f"a shape change needs finite (M, 3) skin vertices, got an array of shape {v.shape}")
         tri = v[np.asarray(mesh.faces)] - v.mean(axis=0)  # (F, 3, 3) about the centre
-        e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+        # Moller-Trumbore for rays from the centre: what depends on the face alone, once.
+        e1, e2, s0 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0], -tri[:, 0]
+        q = np.cross(s0, e1)
+        t_num = np.einsum("fk,fk->f", e2, q)
         out = np.zeros(len(dirs))
-        for start in range(0, len(dirs), 64):  # Moller-Trumbore, rays from the centre, 64 at a time
-            d = dirs[start:start + 64, None, :]
-            p = np.cross(d, e2)
+        for start in range(0, len(dirs), 64):  # 64 rays at a time
+            d = dirs[start:start + 64]
+            p = np.cross(d[:, None, :], e2)
             det = np.einsum("rfk,fk->rf", p, e1)
             ok = np.abs(det) > 1e-30
             inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
-            s0 = -tri[:, 0]
             u = np.einsum("rfk,fk->rf", p, s0) * inv
-            q = np.cross(s0, e1)
-            w = np.einsum("rk,fk->rf", d[:, 0], q) * inv
-            t = np.einsum("fk,fk->f", e2, q) * inv
+            w = (d @ q.T) * inv
+            t = t_num * inv
             hit = ok & (u >= -1e-9) & (w >= -1e-9) & (u + w <= 1 + 1e-9) & (t > 0)  # edges and corners count
             out[start:start + 64] = np.where(hit, t, 0.0).max(axis=1)  # the last exit: a star-shaped surface's radius
         if not np.all(out > 0):

@@ -28,15 +28,14 @@ Each term is a sum of an element energy (`membrane_element`, `hinge_element`,
 `shear_element`, and the springs per vertex): the Newton solver's Hessians are
 those functions' own (`jax.hessian`; a hinge's through its energy's own function
 of the dihedral angle, `hinge_angle_energy`, by the chain rule on the angle's
-closed-form gradient and Hessian, `dihedral_angle_gradient` and `dihedral_angle_derivatives`, which
-are geometry, tested equal to autodiff), not a second copy of the physics.
+closed-form gradient and Hessian, `dihedral_angle_derivatives`, which are geometry, tested equal
+to autodiff), not a second copy of the physics.
 """
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
 import dataclasses
+from typing import NamedTuple
 
 import equinox as eqx
 import jax
@@ -290,28 +289,17 @@ def _hinge_frame(x) -> _HingeFrame:
                        jnp.sum(wk * e, 0) / ee, jnp.sum(wl * e, 0) / ee)
 
 
-def _gradient(f: _HingeFrame):
-    return jnp.concatenate([-((1.0 - f.ak) * f.gk + (1.0 - f.al) * f.gl), -(f.ak * f.gk + f.al * f.gl), f.gk, f.gl])
-
-
-def dihedral_angle_gradient(x) -> Float[Array, "12 H"]:
-    """∇θ of the signed dihedral angle (`dihedral_angle`) of H hinges at once, in closed form.
-
-    ``x`` (12, H): row 3 v + c holds component c of hinge corner v (of [i, j, k, l]).
-    Each wing vertex moves θ along its face's normal over its height above the edge,
-    ∇_k θ = -|e| n₁/|n₁|², ∇_l θ = -|e| n₂/|n₂|² (n₁ = e × (x_k - x_i), n₂ = (x_l - x_i) × e,
-    e = x_j - x_i); the edge's ends take the rest so that θ is invariant to translation
-    and rotation: with a = (x - x_i)·e/|e|² of each wing, ∇_j θ = -(a_k ∇_k θ + a_l ∇_l θ)
-    and ∇_i θ = -((1 - a_k) ∇_k θ + (1 - a_l) ∇_l θ). Laid out structure-of-arrays, so that its
-    Tested equal to `jax.grad` of `dihedral_angle`.
-    """
-    return _gradient(_hinge_frame(x))
-
-
 def dihedral_angle_derivatives(x) -> tuple:
-    """∇θ and ∇²θ of the signed dihedral angle of H hinges at once, in closed form, from one pass:
-    ``(gradient (12, H), blocks)``, ``x`` (12, H) as for `dihedral_angle_gradient`; ``blocks[a][b]``
-    (3, 3, H) is ∂²θ/∂x_a∂x_b for corners a, b of [i, j, k, l] (the gradient's Jacobian).
+    """∇θ and ∇²θ of the signed dihedral angle (`dihedral_angle`) of H hinges at once, in closed form,
+    from one pass: ``(gradient (12, H), blocks)``. ``x`` (12, H): row 3 v + c holds component c of
+    hinge corner v (of [i, j, k, l]); ``blocks[a][b]`` (3, 3, H) is ∂²θ/∂x_a∂x_b for corners a, b
+    (the gradient's Jacobian).
+
+    The gradient: each wing vertex moves θ along its face's normal over its height above the edge,
+    ∇_k θ = -|e| n₁/|n₁|², ∇_l θ = -|e| n₂/|n₂|² (n₁ = e × (x_k - x_i), n₂ = (x_l - x_i) × e,
+    e = x_j - x_i); the edge's ends take the rest so that θ is invariant to translation and
+    rotation: with a = (x - x_i)·e/|e|² of each wing, ∇_j θ = -(a_k ∇_k θ + a_l ∇_l θ) and
+    ∇_i θ = -((1 - a_k) ∇_k θ + (1 - a_l) ∇_l θ).
 
     θ depends on the corners only through e = x_j - x_i, w_k = x_k - x_i and w_l = x_l - x_i, so each
     gradient block is differentiated in those three and the corners' columns follow (x_j ↔ e, x_k ↔ w_k,
@@ -343,7 +331,8 @@ def dihedral_angle_derivatives(x) -> tuple:
     by_wing = {"j": (j_e, j_wk, j_wl), "k": (k_e, k_wk, zeros), "l": (l_e, zeros, l_wl)}
     by_wing["i"] = tuple(-(a + b + c) for a, b, c in zip(*by_wing.values()))
     blocks = [[-(d_e + d_wk + d_wl), d_e, d_wk, d_wl] for d_e, d_wk, d_wl in (by_wing[b] for b in "ijkl")]
-    return _gradient(f), blocks
+    gradient = jnp.concatenate([-((1.0 - f.ak) * f.gk + (1.0 - f.al) * f.gl), -(f.ak * f.gk + f.al * f.gl), f.gk, f.gl])
+    return gradient, blocks
 
 
 def hinge_angle_energy(theta, weight, rest_angle, bending) -> Float[Array, ""]:
