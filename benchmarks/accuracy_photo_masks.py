@@ -3,8 +3,10 @@
     python benchmarks/accuracy_photo_masks.py --fruit apple --seed 3 [--views 6 --days 0,4,8] [--fit-px 128]
 
 The experiment of `data_synthetic.board_photos.drying_experiment`, calibrated and segmented as
-`wither photos` does; per photo, the fit view's mask (``--fit-px``, the fit's) and the same
-crop at 4x (``4 x fit-px``) are compared with the truth's placed skin, rasterised (hard, pixel
+`wither photos` does; per photo, the fit view's mask (``--fit-px``, the fit's), the same
+crop at 4x (``4 x fit-px``) and the fit view's coverage (`fitting.photos.fit_view_coverage`: each
+view pixel's fraction of samples on the photo's mask, whose sum is the area the fit's sub-pixel
+target encloses) are compared with the truth's placed skin, rasterised (hard, pixel
 centres) at 4x through the calibrated camera (what the masks alone err by) and through the
 true one (the calibration's share too). The dilation is (mask area - true area) / true
 outline length, in fit-view pixels; per day its mean, and the mean's change from day 0 as a
@@ -58,13 +60,15 @@ def measure(folder: Path, days, views: int, seed: int, fruit: str, fit_px: int) 
         row = {"day": t / 86400, "dilation_px": {}}
         for cam_name, (intr, ps) in {"calibrated": (cal.intrinsics, pose), "true": (true_i, true_p)}.items():
             cam, small = fitting.photos.fit_view(mask, cal.intrinsics, pose, size=fit_px)
+            _, soft = fitting.photos.fit_view_coverage(mask, cal.intrinsics, pose, size=fit_px)
             row["photo_px_per_fit_px"] = float(cal.intrinsics.fx / float(cam.focal_px()))
             _, big = fitting.photos.fit_view(mask, cal.intrinsics, pose, size=4 * fit_px)
             cam4, _ = fitting.photos.fit_view(mask, intr, ps, size=4 * fit_px)
             exact = np.asarray(hard_silhouette(np.asarray(mesh.vertices), np.asarray(mesh.faces), cam4, cull_backfaces=True))
             area = exact.sum() / 16.0
             length = _outline_length(exact) / 4.0
-            row["dilation_px"][cam_name] = {"mask": float((small.sum() - area) / length), "mask_4x": float((big.sum() / 16.0 - area) / length)}
+            row["dilation_px"][cam_name] = {"mask": float((small.sum() - area) / length), "mask_4x": float((big.sum() / 16.0 - area) / length),
+                                            "coverage": float((soft.sum() - area) / length)}
             row["radius_px"] = float(2 * area / length)
         rows.append(row)
     return rows, truth
@@ -82,16 +86,17 @@ def main(argv=None):
     with tempfile.TemporaryDirectory() as tmp:
         rows, _ = measure(Path(tmp), days, args.views, args.seed, args.fruit, args.fit_px)
     for cam in ("calibrated", "true"):
-        for kind in ("mask", "mask_4x"):
+        for kind in ("mask", "mask_4x", "coverage"):
             by_day = {d: np.array([r["dilation_px"][cam][kind] for r in rows if r["day"] == d]) for d in days}
             radius = np.mean([r["radius_px"] for r in rows])
             d0 = by_day[days[0]].mean()
             print(f"{cam:10s} {kind:7s}: " + "; ".join(
                 f"day {d} dilation {v.mean():+.3f} px (sd {v.std(ddof=1):.3f}), size {(v.mean() - d0) / radius:+.3%}" for d, v in by_day.items())
                   + f"  (R {radius:.1f} px)")
-    d = np.array([r["dilation_px"]["calibrated"]["mask"] * r["photo_px_per_fit_px"] for r in rows])
-    print(f"per photo, the fit-view mask's dilation in photo px about the shoot's mean: RMS {np.sqrt(np.mean((d - d.mean()) ** 2)):.4f} "
-          f"(n {len(d)}, mean {d.mean():+.4f}; photo px per fit-view px {np.mean([r['photo_px_per_fit_px'] for r in rows]):.3f})")
+    for kind in ("mask", "coverage"):
+        d = np.array([r["dilation_px"]["calibrated"][kind] * r["photo_px_per_fit_px"] for r in rows])
+        print(f"per photo, the fit view's {kind} dilation in photo px about the shoot's mean: RMS {np.sqrt(np.mean((d - d.mean()) ** 2)):.4f} "
+              f"(n {len(d)}, mean {d.mean():+.4f}; photo px per fit-view px {np.mean([r['photo_px_per_fit_px'] for r in rows]):.3f})")
     return rows
 
 

@@ -59,6 +59,34 @@ def test_a_fit_view_keeps_the_outline_where_it_is():
         fit_view(mask, INTR, pose, size=128, supersample=4)
 
 
+def test_a_coverage_view_keeps_what_the_photo_says_below_a_view_pixel():
+    """A disc's exact coverage (8 x 8 samples a photo pixel), cut into 128 px views: the coverage
+    view's area is the disc's to within hundredths of a percent, disc by disc, where the hard view's
+    (the same coverage above 1/2) scatters by its pixels. Over 24 discs of radius 60-90 px measured:
+    coverage -0.017 % (sd 0.039 %), hard +0.050 % (sd 0.218 %)."""
+    from fitting.photos import fit_view_coverage
+    from fitting.photos._photos import _crop_box
+
+    rng = np.random.default_rng(1)
+    pose = PhotoPose("p.png", np.eye(3), np.array([0.0, 0.0, 0.5]), 0.1, 40)
+    soft, hard = [], []
+    for _ in range(24):
+        r, cx, cy = rng.uniform(60, 90), rng.uniform(400, 600), rng.uniform(300, 450)
+        k, y0, x0, n = 8, int(cy - r - 3), int(cx - r - 3), int(2 * r + 7)
+        gx, gy = np.meshgrid(x0 + (np.arange(n * k) + 0.5) / k, y0 + (np.arange(n * k) + 0.5) / k)
+        cover = np.zeros((768, 1024), np.float32)
+        cover[y0:y0 + n, x0:x0 + n] = (np.hypot(gx - cx, gy - cy) < r).reshape(n, k, n, k).mean(axis=(1, 3))
+        true = np.pi * (r * 128 / _crop_box(cover > 0.5, INTR, 0.25)[2]) ** 2
+        _, view = fit_view_coverage(cover, INTR, pose, size=128)
+        _, view_hard = fit_view(cover > 0.5, INTR, pose, size=128)
+        soft.append(view.sum() / true - 1)
+        hard.append(view_hard.sum() / true - 1)
+    assert abs(np.mean(soft)) < 5e-4 and np.std(soft) < 8e-4, (np.mean(soft), np.std(soft))
+    assert np.std(hard) > 1e-3, np.std(hard)
+    with pytest.raises(WitherInputError, match="coverage of floats"):
+        fit_view_coverage(cover * 2, INTR, pose, size=128)
+
+
 def test_size_is_capped():
     masks = [_disc(2048, 1536, 1000.0, 700.0, 400.0)]
     intr = Intrinsics(2048, 1536, 2400.0, 2400.0, 1023.5, 767.5)
@@ -78,9 +106,9 @@ def test_photo_observations_take_auto(monkeypatch):
 
     def fake_fit_view(mask, intrinsics, pose, *, size, margin, name):
         seen[name] = size
-        return fitting.silhouettes.camera_from_description(1.0, 0.0, 0.0, 0.5, size, size, name=name), np.zeros((size, size), bool)
+        return fitting.silhouettes.camera_from_description(1.0, 0.0, 0.0, 0.5, size, size, name=name), np.zeros((size, size))
 
-    monkeypatch.setattr(fitting.photos._photos, "fit_view", fake_fit_view)
+    monkeypatch.setattr(fitting.photos._photos, "fit_view_coverage", fake_fit_view)
     masks = [_disc(1024, 768, 400.0, 300.0, 60.0), _disc(1024, 768, 600.0, 400.0, 90.0)]
     table = fitting.photos.PhotoTable(paths=("a.png", "b.png"), times_s=(0.0, 0.0), source="t.csv")
     fitting.photos.photo_observations(table, INTR, [None, None], masks, size="auto")

@@ -40,12 +40,19 @@ def _params(model, rate=RATE):
     return mst.constant_rate_params(model, rate, DT)
 
 
-def _stretched(model, stretch):
-    return wj.Model.from_arrays(np.asarray(model.rest_nodes) * [stretch, 1.0, 1.0], np.asarray(model.tets))
+def _stretched(model, stretch, lobes=0.0):
+    """``model`` stretched along x; with ``lobes``, its radius about the axis times 1 + lobes cos(4 phi) first
+    (four-fold: the same turned by 90 deg, facets included where the mesh has 4k of them around)."""
+    x = np.asarray(model.rest_nodes, np.float64).copy()
+    if lobes:
+        c = x[:, :2].mean(axis=0)
+        phi = np.arctan2(x[:, 1] - c[1], x[:, 0] - c[0])
+        x[:, :2] = c + (x[:, :2] - c) * (1.0 + lobes * np.cos(4 * phi))[:, None]
+    return wj.Model.from_arrays(x * [stretch, 1.0, 1.0], np.asarray(model.tets))
 
 
-def _fit(pear, stretch):
-    fine, model = _stretched(mst.truth_model(), stretch), _stretched(pear, stretch)
+def _fit(pear, stretch, lobes=0.0):
+    fine, model = _stretched(mst.truth_model(), stretch, lobes), _stretched(pear, stretch, lobes)
     p = _params(fine)
     _, curve = wj.rollout(fine, p, wj.init_state(fine, p), int(round(TIMES[-1] / DT)), 1, save_fields=True)
     cams = {c.name: c for c in mst.cameras(SIZE, 3)}
@@ -66,7 +73,8 @@ def _fit(pear, stretch):
         e = entries[t]
         print(f"stretch {stretch} day {t / DAY:g}: turn {e['yaw_deg']:+.2f} (planted {planted[0]:+.1f}), ci95 "
               f"{np.round(e['ci95']['yaw_deg'], 2)}, model error {e['turn_model_error_deg']:.3g} deg, a {5:g} deg turn moves "
-              f"{e['turn_outline_move_px']:.3f} px, "
+              f"{e['turn_outline_move_px']:.3f} px, best rival {e['turn_rival_offset_deg']:+g} deg at "
+              f"{e['turn_rival_misfit_ratio']:.3g}x the misfit, "
               f"identified {e['turn_identified']}; outline error {fit.report.stats['outline_error']['rms_px']:.4f} px; "
               f"{fit.report.stats['result']} in {fit.report.stats['num_steps']} steps; rate x{fit.report.values['rate'] / RATE:.4f}")
     return fit, entries
@@ -85,6 +93,7 @@ def test_an_oval_fruits_turns_are_identified_and_covered(pear):
         lo, hi = e["ci95"]["yaw_deg"]
         assert e["turn_identified"] and hi - lo < 2 * 5.0
         assert lo < planted[0] < hi, (t, planted[0], lo, hi)
+        assert e["turn_rival_misfit_ratio"] >= 2.0, e
     assert not any("turns not identified" in w for w in fit.report.warnings)
 
 
@@ -95,4 +104,18 @@ def test_a_symmetric_fruits_turns_are_not_identified(pear):
         lo, hi = e["ci95"]["yaw_deg"]
         assert not e["turn_identified"] and hi - lo > 2 * 5.0
         assert lo < planted[0] < hi, (t, planted[0], lo, hi)
+    assert any("turns not identified" in w for w in fit.report.warnings), fit.report.warnings
+
+
+def test_a_turn_that_another_fits_as_well_is_not_identified(pear):
+    """A four-lobed fruit: each turn is sharply seen (a 5 deg turn moves its outline far more than
+    its model error, and the local interval is narrow), but the same fruit turned by 90 deg fits its
+    photos as well, so no turn is identified (`fitting.silhouettes._intervals.turn_rivals`); the
+    oval's best rival (within +-90 deg) misfits by far more (test above: identified)."""
+    fit, entries = _fit(pear, 1.0, lobes=0.15)
+    for t in PLANTED:
+        e = entries[t]
+        assert e["turn_outline_move_px"] > 0.2, e  # the local test alone would call it seen
+        assert abs(abs(e["turn_rival_offset_deg"]) - 90.0) <= 5.0 and e["turn_rival_misfit_ratio"] < 2.0, e
+        assert not e["turn_identified"] and e["ci95"]["yaw_deg"][1] - e["ci95"]["yaw_deg"][0] >= 360.0, e
     assert any("turns not identified" in w for w in fit.report.warnings), fit.report.warnings

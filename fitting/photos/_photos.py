@@ -210,17 +210,33 @@ def fit_px(masks, intrinsics: Intrinsics, *, margin: float = 0.25, limit: int = 
 
 def fit_view(mask, intrinsics: Intrinsics, pose: PhotoPose, *, size: int = 128, margin: float = 0.25,
              name: str = "photo", supersample: int = 5) -> tuple[Camera, np.ndarray]:
-    """A photo's mask and camera, cropped to the fruit and resampled to ``size`` x ``size`` square pixels.
-
-    The crop is the mask's bounding box grown by ``margin`` of its size on each side, made square
-    in the camera's angles (so ``fx != fy`` becomes square pixels); each output pixel is the
-    fraction of its ``supersample``^2 samples on the mask, kept where it is more than 1/2. The
-    count is odd, so that no pixel ties at exactly 1/2: with 4 x 4 samples, an edge between a
+    """A photo's mask and camera, cropped to the fruit and resampled to ``size`` x ``size`` square pixels:
+    `fit_view_coverage`'s coverage kept where it is more than 1/2. The sample count is odd, so that
+    no pixel of a bool mask's view ties at exactly 1/2: with 4 x 4 samples, an edge between a
     pixel's second and third sample columns ties, and keeping the ties dilated every outline by
     ~0.08 px (a disc's area +0.39 % at 128 px, against +0.09 % now: `tests/test_fit_px.py`).
 
+    Returns:
+        ``(camera, mask)``: the `fitting.Camera` of the crop (board frame as world) and its
+        (size, size) bool mask.
+    """
+    camera, cover = fit_view_coverage(mask, intrinsics, pose, size=size, margin=margin, name=name, supersample=supersample)
+    return camera, cover > 0.5
+
+
+def fit_view_coverage(mask, intrinsics: Intrinsics, pose: PhotoPose, *, size: int = 128, margin: float = 0.25,
+                      name: str = "photo", supersample: int = 5) -> tuple[Camera, np.ndarray]:
+    """A photo's mask (or coverage) and camera, cropped to the fruit and resampled to ``size`` x ``size``
+    square pixels, each pixel its covered fraction.
+
+    The crop is the mask's bounding box grown by ``margin`` of its size on each side, made square
+    in the camera's angles (so ``fx != fy`` becomes square pixels); each output pixel is the mean
+    of ``mask`` at its ``supersample``^2 samples (nearest photo pixel): for a bool mask the fraction
+    of them on it, for a coverage (each photo pixel's fraction on the fruit) the area on it. Either
+    keeps what the photo says of the outline below a view pixel (`fitting.silhouettes.soft_target`).
+
     Arguments:
-        mask: (H, W) bool mask of the *undistorted* photo.
+        mask: (H, W) bool mask, or floats in [0, 1], of the *undistorted* photo (``> 0.5``: the fruit).
         intrinsics: the calibrated camera (fx, fy, cx, cy; OpenCV convention).
         pose: the photo's pose in the board frame.
         size: the output's width and height, pixels.
@@ -229,12 +245,15 @@ def fit_view(mask, intrinsics: Intrinsics, pose: PhotoPose, *, size: int = 128, 
         supersample: samples per output pixel along each axis, odd.
 
     Returns:
-        ``(camera, mask)``: the `fitting.Camera` of the crop (board frame as world) and its
-        (size, size) bool mask.
+        ``(camera, coverage)``: the `fitting.Camera` of the crop (board frame as world) and its
+        (size, size) float64 coverage in [0, 1].
     """
     import cv2
 
-    m = np.asarray(mask, bool)
+    src = np.asarray(mask)
+    if src.dtype != bool and not (np.issubdtype(src.dtype, np.floating) and np.all((src >= 0) & (src <= 1))):
+        raise WitherInputError(f"{name}: a mask must be bool, or a coverage of floats in [0, 1]; got {src.dtype}")
+    m = src > 0.5 if src.dtype != bool else src
     if m.shape != (intrinsics.height, intrinsics.width):
         raise WitherInputError(f"{name}: mask is {m.shape[1]}x{m.shape[0]} but the camera is {intrinsics.width}x{intrinsics.height}")
     if not m.any():
@@ -249,14 +268,14 @@ def fit_view(mask, intrinsics: Intrinsics, pose: PhotoPose, *, size: int = 128, 
     mx = (x0 + g * bw / size - 0.5).astype(np.float32)  # OpenCV source coordinates (centres at integers)
     my = (y0 + g * bh / size - 0.5).astype(np.float32)
     mx, my = np.meshgrid(mx, my)
-    samples = cv2.remap(m.astype(np.uint8), mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
-    cover = samples.reshape(size, k, size, k).mean(axis=(1, 3))
+    samples = cv2.remap(src.astype(np.float32), mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    cover = samples.reshape(size, k, size, k).mean(axis=(1, 3), dtype=np.float64)
     f = fx * size / bw
     cx = (intrinsics.cx + 0.5 - x0) * size / bw - 0.5  # OpenCV convention in the crop
     cy = (intrinsics.cy + 0.5 - y0) * size / bh - 0.5
     K = np.array([[f, 0.0, cx], [0.0, f, cy], [0.0, 0.0, 1.0]])
     camera = camera_from_opencv(K, size, size, pose.rotation, pose.translation, name=name, znear=0.01, zfar=10.0)
-    return camera, cover > 0.5
+    return camera, cover
 
 
 def check_mass_units(mass_kg: float, volume_m3: float, density_kg_m3: float, source: str = "the scale readings") -> float:
@@ -290,7 +309,10 @@ def photo_names(table: PhotoTable) -> list[str]:
 
 def photo_observations(table: PhotoTable, intrinsics: Intrinsics, poses, masks, *, size: int | str = 128,
                        margin: float = 0.25) -> tuple[dict, list]:
-    """The cameras and observations of a silhouette fit: every photo's `fit_view`.
+    """The cameras and observations of a silhouette fit: every photo's `fit_view_coverage`, its
+    fraction of samples on the photo's mask carried as the observation's ``coverage``, so that a
+    fit's target has the sub-pixel outline the photo's pixels give, not the view's
+    (`fitting.silhouettes.soft_target`), and its hard view (above 1/2) as the ``mask``.
 
     Arguments:
         table: the `PhotoTable`.
@@ -307,9 +329,9 @@ def photo_observations(table: PhotoTable, intrinsics: Intrinsics, poses, masks, 
         size = fit_px(masks, intrinsics, margin=margin)[0]
     cameras, observations = {}, []
     for name, path, t, pose, mask in zip(photo_names(table), table.paths, table.times_s, poses, masks):
-        cam, small = fit_view(mask, intrinsics, pose, size=size, margin=margin, name=name)
+        cam, cover = fit_view_coverage(mask, intrinsics, pose, size=size, margin=margin, name=name)
         cameras[name] = cam
-        observations.append(Observation(float(t), name, small, str(path)))
+        observations.append(Observation(float(t), name, cover > 0.5, str(path), cover))
     return cameras, observations
 
 

@@ -464,7 +464,7 @@ def refine_surface(surface, cameras: dict, observations: Sequence, *, registrati
     def build(rows, weights):
         return _SurfaceObjective(rows=jnp.asarray(rows), row_weight=jnp.asarray(weights, dtype), **parts)
 
-    targets = jnp.asarray(np.stack([soft_target(m, sigma) for m in masks]), dtype)
+    targets = jnp.asarray(np.stack([soft_target(m, sigma, o.coverage) for m, o in zip(masks, obs)]), dtype)
     z, steps = z0, 0
     for fitted_band in (band, None) if band is not None else (None,):
         rows, weights = _band_rows(masks, fitted_band)

@@ -55,7 +55,7 @@ from ..solvers._uncertainty import Z95, cluster_meat, covariance, gauss_newton_u
 from ._loss import mask_outline
 from ._options import LossOptions, NuisanceOptions
 from ._space import FitSpace, SilhouetteData, silhouette_data
-from ._intervals import TURN_IDENTIFIED_DEG, _outline_error, _turn_entry, _turn_identified, _turn_misfit
+from ._intervals import TURN_IDENTIFIED_DEG, TURN_RIVAL_RATIO, _outline_error, _turn_entry, _turn_identified, _turn_misfit, turn_rivals
 from ._objective import SilhouetteObjective, _residuals_and_silhouettes, _rows_at, _soft_all, jacobian_by_columns
 
 
@@ -278,23 +278,26 @@ def fit_silhouettes(
     se_outline = standard_errors(covariance(jtj, sigma2, outline["meat"])) if outline is not None else np.zeros_like(se)
     se_outline_res = standard_errors(covariance(jtj, sigma2, outline["meat_residuals"])) if outline is not None else np.zeros_like(se)
     turns = _turn_misfit(fspace, jac, outline) if outline is not None else {}
+    rivals = {}
     if turns:
+        rivals = turn_rivals(lambda z: _residuals_and_silhouettes(fwd, jnp.asarray(z, dtype), data)[0], x, data, fspace)
         se = se.copy()
         for j, (dtheta, _) in turns.items():
             se[j] = math.hypot(se[j], dtheta)
         loose = [f"day {fspace.registration.times_s[n] / 86400:g}" for n, j in enumerate(sorted(turns))
-                 if not _turn_identified(turns[j], se[j], outline["delta"])]
+                 if not _turn_identified(turns[j], se[j], outline["delta"], rivals.get(j))]
         if loose:
             warnings.append(f"turns not identified ({', '.join(loose)}): turned by {TURN_IDENTIFIED_DEG:g} deg the fruit's outline "
-                            f"moves on average by less than the outline's model error ({outline['delta']:.3g} px), or the turn's "
-                            f"interval is wider than +-{TURN_IDENTIFIED_DEG:g} deg (stats.poses): a near-symmetric fruit's turn is "
+                            f"moves on average by less than the outline's model error ({outline['delta']:.3g} px), the turn's "
+                            f"interval is wider than +-{TURN_IDENTIFIED_DEG:g} deg, or another turn fits its photos within "
+                            f"{TURN_RIVAL_RATIO:g}x its misfit (stats.poses): a near-symmetric fruit's turn is "
                             "not measured by its silhouettes; their ci95 is every turn")
     # The physics' intervals from the full covariance (offsets marginalised).
     phys_result = dataclasses.replace(result, x=np.asarray(result.x)[:p])
     values, ci = parameter_intervals(space, x[:p], phys_result, se[:p], identifiable, warnings)
     offsets, offset_stats = _offset_report(fspace, np.asarray(result.x, np.float64), se, corr)
     poses, pose_stats = _pose_report(fspace, np.asarray(result.x, np.float64), se, turns,
-                                     outline["delta"] if outline is not None else 0.0)
+                                     outline["delta"] if outline is not None else 0.0, rivals)
     if "loss_multiplier" in space.names:
         warnings.append("loss_multiplier intervals leave out the fit mesh's own error: they do not cover the mesh-to-mesh "
                         "spread (benchmarks/RESULTS.md, 'Planted cut')")
@@ -381,7 +384,7 @@ def _informative_pixels(silhouettes, data: SilhouetteData) -> int:
     return n
 
 
-def _pose_report(space: FitSpace, x, se, turns=None, delta: float = 0.0):
+def _pose_report(space: FitSpace, x, se, turns=None, delta: float = 0.0, rivals=None):
     """The fitted poses by time and their fit.json entry (values, 95 % intervals, standard errors)."""
     reg = space.registration
     if reg is None:
@@ -394,8 +397,8 @@ def _pose_report(space: FitSpace, x, se, turns=None, delta: float = 0.0):
         j = slice(j0 + k * n, j0 + k * (n + 1))
         v, s_ = x[j], se[j]
         poses[t] = v[-len(POSE_COMPONENTS):].copy()  # the rigid pose; a fitted size is in the entries
-        entry_turn = {} if not turns or "yaw_deg" not in comps else _turn_entry(v, s_, comps, turns[j.start + list(comps).index("yaw_deg")],
-                                                                                  delta)
+        yaw = j.start + list(comps).index("yaw_deg") if "yaw_deg" in comps else None
+        entry_turn = {} if not turns or yaw is None else _turn_entry(v, s_, comps, turns[yaw], delta, (rivals or {}).get(yaw))
         ci = {c: [float(a - Z95 * b), float(a + Z95 * b)] for c, a, b in zip(comps, v, s_)}
         if entry_turn and not entry_turn["turn_identified"]:
             ci["yaw_deg"] = [float(v[list(comps).index("yaw_deg")]) - 180.0, float(v[list(comps).index("yaw_deg")]) + 180.0]

@@ -11,6 +11,12 @@ from ._space import FitSpace, SilhouetteData
 
 
 TURN_IDENTIFIED_DEG = 5.0  # the turn whose effect on the silhouettes says whether a day's turn is seen at all
+#: The turns about each time's fitted one at which `turn_rivals` looks for another turn that fits as well, deg.
+TURN_SCAN_DEG = tuple(float(a) for a in range(-90, 91, 5))
+#: A rival turn (at least 2 TURN_IDENTIFIED_DEG from the fitted one) fits "as well" when its residual sum of
+#: squares over that time's photos is below this many times the fitted turn's: within the misfit the
+#: fitted turn itself leaves (the rest surface's shape error, the masks' error), it cannot be excluded.
+TURN_RIVAL_RATIO = 2.0
 
 
 def _outline_error(data: SilhouetteData, silhouettes, r, jac, *, floor_px: float = 0.0, rest_from_first: bool = False) -> dict:
@@ -84,19 +90,68 @@ def _turn_misfit(space: FitSpace, jac, outline) -> dict:
     return out
 
 
-def _turn_identified(turn, se_yaw: float, delta: float) -> bool:
+def turn_rivals(residuals, x, data: SilhouetteData, space: FitSpace) -> dict:
+    """{column of a time's yaw: (the offset from it of the best other turn, deg; that turn's residual sum
+    of squares over the time's photos, over the fitted turn's)}.
+
+    Every time's yaw is offset by each of `TURN_SCAN_DEG` at once (a time's residual rows depend on
+    its own pose alone), the rest of ``x`` held, and each time's sum of squares compared with its
+    own at the fit; the rival is the lowest at least 2 `TURN_IDENTIFIED_DEG` away. A near-symmetric
+    fruit whose rest surface errs fits its photos about as well turned tens of degrees away, where
+    the local test (`_turn_misfit`) sees a well-curved minimum: measured on a pear, turns 40-50 deg
+    off with intervals of +-2 deg (benchmarks/RESULTS.md).
+
+    Arguments:
+        residuals: ``x -> r``, the fit's residuals (the silhouette rows first, observation by observation).
+        x: the fitted vector.
+        data, space: the fit's.
+    """
+    reg = space.registration
+    if reg is None or "yaw_deg" not in reg.components:
+        return {}
+    k = len(reg.components)
+    cols = [space.n_physics + space.n_offset + list(reg.components).index("yaw_deg") + k * n for n in range(len(reg.times_s))]
+    per_obs = [int(np.asarray(m).size) if data.rows is None else int(data.rows[i].shape[0]) for i, m in enumerate(data.masks)]
+    start = np.concatenate([[0], np.cumsum(per_obs)])
+    obs_times = np.asarray(data.times_s, np.float64)
+
+    def by_time(r):
+        r2 = np.asarray(r, np.float64)[:start[-1]] ** 2
+        return np.array([sum(r2[start[i]:start[i + 1]].sum() for i in np.flatnonzero(obs_times == float(t))) for t in reg.times_s])
+
+    x = np.asarray(x, np.float64)
+    at_fit = by_time(residuals(x))
+    best = {j: (float("nan"), float("inf")) for j in cols}
+    for a in TURN_SCAN_DEG:
+        if abs(a) < 2 * TURN_IDENTIFIED_DEG:
+            continue
+        z = x.copy()
+        z[cols] += a
+        for n, (j, rss) in enumerate(zip(cols, by_time(residuals(z)))):
+            ratio = rss / at_fit[n] if at_fit[n] > 0 else float("inf")
+            if ratio < best[j][1]:
+                best[j] = (a, float(ratio))
+    return best
+
+
+def _turn_identified(turn, se_yaw: float, delta: float, rival=None) -> bool:
     """A turn is identified when a TURN_IDENTIFIED_DEG turn moves the outline on average by at
-    least the outline's model error ``delta`` and its 95 % interval is within +-TURN_IDENTIFIED_DEG."""
-    return bool(turn[1] >= delta and Z95 * se_yaw <= TURN_IDENTIFIED_DEG)
+    least the outline's model error ``delta``, its 95 % interval is within +-TURN_IDENTIFIED_DEG,
+    and no rival turn (`turn_rivals`: ``(offset, ratio)``) fits within TURN_RIVAL_RATIO of it."""
+    return bool(turn[1] >= delta and Z95 * se_yaw <= TURN_IDENTIFIED_DEG and (rival is None or rival[1] >= TURN_RIVAL_RATIO))
 
 
-def _turn_entry(v, s_, comps, turn, delta: float) -> dict:
-    """A time's turn in fit.json: its model error, what a TURN_IDENTIFIED_DEG turn moves, whether it is identified; an
-    unidentified turn's ci95 is every turn (its statistical one kept as ``ci95_statistical_yaw_deg``)."""
+def _turn_entry(v, s_, comps, turn, delta: float, rival=None) -> dict:
+    """A time's turn in fit.json: its model error, what a TURN_IDENTIFIED_DEG turn moves, the best rival turn,
+    whether it is identified; an unidentified turn's ci95 is every turn (its statistical one kept as
+    ``ci95_statistical_yaw_deg``)."""
     y = list(comps).index("yaw_deg")
     err, move = turn
-    identified = _turn_identified(turn, s_[y], delta)
+    identified = _turn_identified(turn, s_[y], delta, rival)
     out = {"turn_model_error_deg": float(err), "turn_outline_move_px": float(move), "turn_identified": identified}
+    if rival is not None:
+        out["turn_rival_offset_deg"] = float(rival[0])
+        out["turn_rival_misfit_ratio"] = float(rival[1])
     if not identified:
         out["ci95_statistical_yaw_deg"] = [float(v[y] - Z95 * s_[y]), float(v[y] + Z95 * s_[y])]
     return out

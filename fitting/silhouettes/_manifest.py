@@ -16,7 +16,7 @@ from pathlib import Path
 
 import imageio.v3 as iio
 import numpy as np
-from jaxtyping import Bool
+from jaxtyping import Bool, Float
 
 from wither_jax import WitherInputError, atomic_write
 
@@ -25,12 +25,15 @@ from ._camera import Camera
 
 @dataclasses.dataclass(frozen=True)
 class Observation:
-    """One silhouette: `mask` (H, W) bool seen by camera `camera` at `time_s`."""
+    """One silhouette: `mask` (H, W) bool seen by camera `camera` at `time_s`; optionally its
+    `coverage`, (H, W) floats in [0, 1] (each pixel's fraction on the fruit, above 1/2 exactly on
+    `mask`), from which a fit draws its target's sub-pixel outline (`soft_target`)."""
 
     time_s: float
     camera: str
     mask: Bool[np.ndarray, "H W"]
     mask_path: str
+    coverage: Float[np.ndarray, "H W"] | None = None
 
 
 def _write_in_new_folders(path: Path, data: bytes) -> None:

@@ -176,7 +176,7 @@ def silhouette_data(cameras: dict, observations, dtype, *, sigma: float | None =
             raise WitherInputError(f"observation {i} (camera {o.camera!r}, t = {o.time_s:g} s): mask is "
                                    f"{m.shape[1]}x{m.shape[0]} but the camera is {cam.width}x{cam.height}")
         check_mask(m, f"observation {i} (camera {o.camera!r}, t = {o.time_s:g} s)")
-        masks.append(jnp.asarray(m if sigma is None else soft_target(m, sigma), dtype))
+        masks.append(jnp.asarray(m if sigma is None else soft_target(m, sigma, o.coverage), dtype))
         dist.append(jnp.asarray(boundary_distance_map(m), dtype))
         w.append(1.0 / math.sqrt(m.sum()))
     rows = None if band is None else tuple(jnp.asarray(band_rows(o.mask, band)) for o in observations)
