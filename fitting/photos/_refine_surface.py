@@ -35,7 +35,10 @@ from ..silhouettes._loss import outline_distance, soft_target
 from ..solvers._solve import solve
 
 #: Levenberg-Marquardt's rtol and atol (on the coefficients, in mean radii, and on the summed squared residuals).
-TOLERANCE = 1e-5
+#: The surface is a start and a rest mesh, its degree's own error ~1 mm: at 1e-3 (a step under ~0.03 mm) the
+#: pear's 6 x 3 refinements stopped in 16-20 steps or at the 50-step limit where 1e-5 ran to the limit every
+#: time (30 / 60 / 31 s against 142 / 63 / 86 s), and its Ks moved by at most 0.31 points (benchmarks/RESULTS.md).
+TOLERANCE = 1e-3
 
 
 @dataclasses.dataclass(frozen=True)
