@@ -85,6 +85,9 @@ def test_a_coverage_view_keeps_what_the_photo_says_below_a_view_pixel():
     assert np.std(hard) > 1e-3, np.std(hard)
     with pytest.raises(WitherInputError, match="coverage of floats"):
         fit_view_coverage(cover * 2, INTR, pose, size=128)
+    mask = cover > 0.5  # a mask as integers (a PNG's 0 / 255) is the same mask
+    np.testing.assert_array_equal(fit_view_coverage(mask.astype(np.uint8) * 255, INTR, pose, size=128)[1],
+                                  fit_view_coverage(mask, INTR, pose, size=128)[1])
 
 
 def test_size_is_capped():

@@ -251,8 +251,10 @@ def fit_view_coverage(mask, intrinsics: Intrinsics, pose: PhotoPose, *, size: in
     import cv2
 
     src = np.asarray(mask)
-    if src.dtype != bool and not (np.issubdtype(src.dtype, np.floating) and np.all((src >= 0) & (src <= 1))):
-        raise WitherInputError(f"{name}: a mask must be bool, or a coverage of floats in [0, 1]; got {src.dtype}")
+    if src.dtype.kind in "biu":  # a mask (integers: nonzero is the fruit)
+        src = src != 0
+    elif not (src.dtype.kind == "f" and np.all((src >= 0) & (src <= 1))):
+        raise WitherInputError(f"{name}: a mask must be bool (or integers), or a coverage of floats in [0, 1]; got {src.dtype}")
     m = src > 0.5 if src.dtype != bool else src
     if m.shape != (intrinsics.height, intrinsics.width):
         raise WitherInputError(f"{name}: mask is {m.shape[1]}x{m.shape[0]} but the camera is {intrinsics.width}x{intrinsics.height}")
