@@ -73,7 +73,9 @@ def test_coverage_target_follows_the_outline_below_a_pixel(radius):
     """From a coverage image the target's outline moves with the disc's radius by hundredths of a
     pixel, where a bool mask's moves in whole-pixel steps: the fitted radius over ten radii a tenth
     of a pixel apart, its error's spread and mean (measured: binary sd 0.023 / 0.022 / 0.014 px,
-    coverage sd 0.0009 / 0.0006 / 0.0003 px, mean +0.010 / +0.005 / +0.002 px)."""
+    coverage sd 0.0009 / 0.0006 / 0.0003 px, mean +0.010 / +0.005 / +0.002 px). The mean's bound is
+    the tangent-line distance's own error on a circle, t^2 / 2r for a foot at most t = 1/2 px from
+    the nearest edge pixel's centre: 1 / (8 r)."""
     err_binary, err_cover = [], []
     for dr in np.arange(10) / 10:
         r = radius + dr
@@ -82,7 +84,7 @@ def test_coverage_target_follows_the_outline_below_a_pixel(radius):
         err_cover.append(_fitted_radius(soft_target(cover > 0.5, 1.0, cover), r) - r)
     assert np.std(err_binary) > 0.01, err_binary
     assert np.std(err_cover) < 0.002, err_cover
-    assert abs(np.mean(err_cover)) < 0.06 / radius + 0.002, err_cover
+    assert abs(np.mean(err_cover)) < 1 / (8 * radius), err_cover
 
 
 def test_coverage_distance_is_exact_on_a_straight_edge():

@@ -113,9 +113,11 @@ def test_a_turn_that_another_fits_as_well_is_not_identified(pear):
     photos as well, so no turn is identified (`fitting.silhouettes._intervals.turn_rivals`); the
     oval's best rival (within +-90 deg) misfits by far more (test above: identified)."""
     fit, entries = _fit(pear, 1.0, lobes=0.15)
+    delta = fit.report.stats["outline_error"]["delta_px"]
     for t in PLANTED:
         e = entries[t]
-        assert e["turn_outline_move_px"] > 0.2, e  # the local test alone would call it seen
+        lo, hi = e["ci95_statistical_yaw_deg"]
+        assert e["turn_outline_move_px"] >= delta and hi - lo <= 2 * 5.0, (e, delta)  # the local tests alone: seen
         assert abs(abs(e["turn_rival_offset_deg"]) - 90.0) <= 5.0 and e["turn_rival_misfit_ratio"] < 2.0, e
         assert not e["turn_identified"] and e["ci95"]["yaw_deg"][1] - e["ci95"]["yaw_deg"][0] >= 360.0, e
     assert any("turns not identified" in w for w in fit.report.warnings), fit.report.warnings

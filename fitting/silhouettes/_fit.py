@@ -56,7 +56,7 @@ from ._loss import mask_outline
 from ._options import LossOptions, NuisanceOptions
 from ._space import FitSpace, SilhouetteData, silhouette_data
 from ._intervals import TURN_IDENTIFIED_DEG, TURN_RIVAL_RATIO, _outline_error, _turn_entry, _turn_identified, _turn_misfit, turn_rivals
-from ._objective import SilhouetteObjective, _residuals_and_silhouettes, _rows_at, _soft_all, jacobian_by_columns
+from ._objective import SilhouetteObjective, _curve_of, _residuals_and_silhouettes, _residuals_on, _rows_at, _soft_all, jacobian_by_columns
 
 
 
@@ -278,14 +278,15 @@ def fit_silhouettes(
     se_outline = standard_errors(covariance(jtj, sigma2, outline["meat"])) if outline is not None else np.zeros_like(se)
     se_outline_res = standard_errors(covariance(jtj, sigma2, outline["meat_residuals"])) if outline is not None else np.zeros_like(se)
     turns = _turn_misfit(fspace, jac, outline) if outline is not None else {}
-    rivals = {}
+    rivals = {}  # filled wherever `turns` is
     if turns:
-        rivals = turn_rivals(lambda z: _residuals_and_silhouettes(fwd, jnp.asarray(z, dtype), data)[0], x, data, fspace)
+        curve = _curve_of(fwd, x)  # a turn moves only the silhouettes: the fit's rollout serves every one
+        rivals = turn_rivals(lambda z: _residuals_on(fwd, curve, jnp.asarray(z, dtype), data)[0], x, data, fspace)
         se = se.copy()
         for j, (dtheta, _) in turns.items():
             se[j] = math.hypot(se[j], dtheta)
         loose = [f"day {fspace.registration.times_s[n] / 86400:g}" for n, j in enumerate(sorted(turns))
-                 if not _turn_identified(turns[j], se[j], outline["delta"], rivals.get(j))]
+                 if not _turn_identified(turns[j], se[j], outline["delta"], rivals[j])]
         if loose:
             warnings.append(f"turns not identified ({', '.join(loose)}): turned by {TURN_IDENTIFIED_DEG:g} deg the fruit's outline "
                             f"moves on average by less than the outline's model error ({outline['delta']:.3g} px), the turn's "
@@ -384,7 +385,7 @@ def _informative_pixels(silhouettes, data: SilhouetteData) -> int:
     return n
 
 
-def _pose_report(space: FitSpace, x, se, turns=None, delta: float = 0.0, rivals=None):
+def _pose_report(space: FitSpace, x, se, turns, delta: float, rivals):
     """The fitted poses by time and their fit.json entry (values, 95 % intervals, standard errors)."""
     reg = space.registration
     if reg is None:
@@ -398,7 +399,7 @@ def _pose_report(space: FitSpace, x, se, turns=None, delta: float = 0.0, rivals=
         v, s_ = x[j], se[j]
         poses[t] = v[-len(POSE_COMPONENTS):].copy()  # the rigid pose; a fitted size is in the entries
         yaw = j.start + list(comps).index("yaw_deg") if "yaw_deg" in comps else None
-        entry_turn = {} if not turns or yaw is None else _turn_entry(v, s_, comps, turns[yaw], delta, (rivals or {}).get(yaw))
+        entry_turn = {} if not turns or yaw is None else _turn_entry(v, s_, comps, turns[yaw], delta, rivals[yaw])
         ci = {c: [float(a - Z95 * b), float(a + Z95 * b)] for c, a, b in zip(comps, v, s_)}
         if entry_turn and not entry_turn["turn_identified"]:
             ci["yaw_deg"] = [float(v[list(comps).index("yaw_deg")]) - 180.0, float(v[list(comps).index("yaw_deg")]) + 180.0]

@@ -134,24 +134,22 @@ def turn_rivals(residuals, x, data: SilhouetteData, space: FitSpace) -> dict:
     return best
 
 
-def _turn_identified(turn, se_yaw: float, delta: float, rival=None) -> bool:
+def _turn_identified(turn, se_yaw: float, delta: float, rival) -> bool:
     """A turn is identified when a TURN_IDENTIFIED_DEG turn moves the outline on average by at
     least the outline's model error ``delta``, its 95 % interval is within +-TURN_IDENTIFIED_DEG,
     and no rival turn (`turn_rivals`: ``(offset, ratio)``) fits within TURN_RIVAL_RATIO of it."""
-    return bool(turn[1] >= delta and Z95 * se_yaw <= TURN_IDENTIFIED_DEG and (rival is None or rival[1] >= TURN_RIVAL_RATIO))
+    return bool(turn[1] >= delta and Z95 * se_yaw <= TURN_IDENTIFIED_DEG and rival[1] >= TURN_RIVAL_RATIO)
 
 
-def _turn_entry(v, s_, comps, turn, delta: float, rival=None) -> dict:
+def _turn_entry(v, s_, comps, turn, delta: float, rival) -> dict:
     """A time's turn in fit.json: its model error, what a TURN_IDENTIFIED_DEG turn moves, the best rival turn,
     whether it is identified; an unidentified turn's ci95 is every turn (its statistical one kept as
     ``ci95_statistical_yaw_deg``)."""
     y = list(comps).index("yaw_deg")
     err, move = turn
     identified = _turn_identified(turn, s_[y], delta, rival)
-    out = {"turn_model_error_deg": float(err), "turn_outline_move_px": float(move), "turn_identified": identified}
-    if rival is not None:
-        out["turn_rival_offset_deg"] = float(rival[0])
-        out["turn_rival_misfit_ratio"] = float(rival[1])
+    out = {"turn_model_error_deg": float(err), "turn_outline_move_px": float(move), "turn_identified": identified,
+           "turn_rival_offset_deg": float(rival[0]), "turn_rival_misfit_ratio": float(rival[1])}
     if not identified:
         out["ci95_statistical_yaw_deg"] = [float(v[y] - Z95 * s_[y]), float(v[y] + Z95 * s_[y])]
     return out

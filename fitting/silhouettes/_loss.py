@@ -92,7 +92,8 @@ def coverage_outline_distance(coverage: Float[ArrayLike, "H W"], near_px: float 
     edge &= norm > 1e-9
     if not edge.any():
         return outline_distance(hard)
-    nx, ny = np.where(edge, gx / np.where(norm > 0, norm, 1.0), 0.0), np.where(edge, gy / np.where(norm > 0, norm, 1.0), 0.0)
+    safe = np.where(edge, norm, 1.0)
+    nx, ny = np.where(edge, gx / safe, 0.0), np.where(edge, gy / safe, 0.0)
     offset = np.where(edge, _edge_offset(nx, ny, c), 0.0)
     _, (iy, ix) = ndimage.distance_transform_edt(~edge, return_indices=True)
     yy, xx = np.mgrid[0:c.shape[0], 0:c.shape[1]]

@@ -232,7 +232,11 @@ class SilhouetteObjective(eqx.Module):
 
     def residuals_and_silhouettes(self, x: Float[Array, " p"], data: SilhouetteData) -> tuple[Float[Array, " m"], list]:
         """`plain_residuals` and the soft silhouettes they came from (one rollout)."""
-        curve = self._curve(x)
+        return self.residuals_on(self._curve(x), x, data)
+
+    def residuals_on(self, curve, x: Float[Array, " p"], data: SilhouetteData) -> tuple[Float[Array, " m"], list]:
+        """`residuals_and_silhouettes` on a rollout already run (`curve`, of ``x``'s physics or any other):
+        only ``x``'s offsets and poses move the silhouettes; its physics is not rolled out again."""
         sil = self._silhouettes_of(curve, x)
         r = self._assemble([self._rows(i, s, data) for i, s in enumerate(sil)], self._prior(x),
                            self.mass_rows(self.mass_predicted(curve, data), data))
@@ -439,6 +443,16 @@ def _soft_all(objective, x):
 @eqx.filter_jit
 def _residuals_and_silhouettes(objective, x, data):
     return objective.residuals_and_silhouettes(x, data)
+
+
+@eqx.filter_jit
+def _curve_of(objective, x):
+    return objective._curve(x)
+
+
+@eqx.filter_jit
+def _residuals_on(objective, curve, x, data):
+    return objective.residuals_on(curve, x, data)
 
 
 @eqx.filter_jit
