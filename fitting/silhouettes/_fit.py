@@ -56,7 +56,7 @@ from ._loss import mask_outline
 from ._options import LossOptions, NuisanceOptions
 from ._space import FitSpace, SilhouetteData, silhouette_data
 from ._intervals import TURN_IDENTIFIED_DEG, TURN_RIVAL_RATIO, _outline_error, _turn_entry, _turn_identified, _turn_misfit, turn_rivals
-from ._objective import SilhouetteObjective, _curve_of, _residuals_and_silhouettes, _residuals_on, _rows_at, _soft_all, jacobian_by_columns
+from ._objective import SilhouetteObjective, _residuals_and_silhouettes, _rows_at, _soft_all, jacobian_by_columns
 
 
 
@@ -280,8 +280,7 @@ def fit_silhouettes(
     turns = _turn_misfit(fspace, jac, outline) if outline is not None else {}
     rivals = {}  # filled wherever `turns` is
     if turns:
-        curve = _curve_of(fwd, x)  # a turn moves only the silhouettes: the fit's rollout serves every one
-        rivals = turn_rivals(lambda z: _residuals_on(fwd, curve, jnp.asarray(z, dtype), data)[0], x, data, fspace)
+        rivals = turn_rivals(fwd, x, data, fspace)
         se = se.copy()
         for j, (dtheta, _) in turns.items():
             se[j] = math.hypot(se[j], dtheta)

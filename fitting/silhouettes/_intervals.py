@@ -4,6 +4,8 @@
 from __future__ import annotations
 
 
+import equinox as eqx
+import jax.numpy as jnp
 import numpy as np
 
 from ..solvers._uncertainty import Z95
@@ -90,7 +92,17 @@ def _turn_misfit(space: FitSpace, jac, outline) -> dict:
     return out
 
 
-def turn_rivals(residuals, x, data: SilhouetteData, space: FitSpace) -> dict:
+@eqx.filter_jit
+def _curve_of(objective, x):
+    return objective._curve(x)
+
+
+@eqx.filter_jit
+def _residuals_on(objective, curve, x, data):
+    return objective.residuals_on(curve, x, data)[0]
+
+
+def turn_rivals(objective, x, data: SilhouetteData, space: FitSpace) -> dict:
     """{column of a time's yaw: (the offset from it of the best other turn, deg; that turn's residual sum
     of squares over the time's photos, over the fitted turn's)}.
 
@@ -102,7 +114,8 @@ def turn_rivals(residuals, x, data: SilhouetteData, space: FitSpace) -> dict:
     off with intervals of +-2 deg (benchmarks/RESULTS.md).
 
     Arguments:
-        residuals: ``x -> r``, the fit's residuals (the silhouette rows first, observation by observation).
+        objective: the fit's `SilhouetteObjective` (its residuals: the silhouette rows first, observation by
+            observation). A turn changes no physics, so every turn is rendered on the fit's own rollout.
         x: the fitted vector.
         data, space: the fit's.
     """
@@ -118,6 +131,12 @@ def turn_rivals(residuals, x, data: SilhouetteData, space: FitSpace) -> dict:
     def by_time(r):
         r2 = np.asarray(r, np.float64)[:start[-1]] ** 2
         return np.array([sum(r2[start[i]:start[i + 1]].sum() for i in np.flatnonzero(obs_times == float(t))) for t in reg.times_s])
+
+    dtype = jnp.asarray(x).dtype
+    curve = _curve_of(objective, x)
+
+    def residuals(z):
+        return _residuals_on(objective, curve, jnp.asarray(z, dtype), data)
 
     x = np.asarray(x, np.float64)
     at_fit = by_time(residuals(x))

@@ -446,16 +446,6 @@ def _residuals_and_silhouettes(objective, x, data):
 
 
 @eqx.filter_jit
-def _curve_of(objective, x):
-    return objective._curve(x)
-
-
-@eqx.filter_jit
-def _residuals_on(objective, curve, x, data):
-    return objective.residuals_on(curve, x, data)
-
-
-@eqx.filter_jit
 def _jac(objective, x, data):
     # The residuals as the aux of their own Jacobian: one rollout, not two.
     def f(z):
