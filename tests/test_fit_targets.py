@@ -191,7 +191,7 @@ def test_levenberg_marquardt_stops_where_the_loss_is_flat(amp, monkeypatch):
     objective = _NoisyLine(_ToySpace(jnp.zeros(2)), jnp.asarray(a), jnp.asarray(b), amp)
     kw = dict(method="lm", x0=np.array([3.0, -2.0]), scale_columns=False)
     flat = _solve.solve(objective, None, **kw)
-    monkeypatch.setattr(_solve, "_solver", lambda m, rtol, atol: optx.LevenbergMarquardt(rtol=rtol, atol=atol))
+    monkeypatch.setattr(_solve, "_solver", lambda m, rtol, atol, normal: optx.LevenbergMarquardt(rtol=rtol, atol=atol))
     plain = _solve.solve(objective, None, **kw)
     assert flat.converged and plain.converged
     # float64, rtol 1e-7: |x - best| 4e-9 (no wobble) and 2.7e-6 (the wobble's own minimum, as plain LM's)
@@ -203,15 +203,22 @@ def test_levenberg_marquardt_stops_where_the_loss_is_flat(amp, monkeypatch):
         assert flat.num_steps <= plain.num_steps
 
 
-@pytest.mark.parametrize("method", ["lm", "gauss-newton", "bfgs"])
-def test_every_method_reaches_the_least_squares_minimum(method):
+@pytest.mark.parametrize("method, normal", [("lm", False), ("lm", True), ("gauss-newton", False),
+                                            ("gauss-newton", True), ("bfgs", False)])
+def test_every_method_reaches_the_least_squares_minimum(method, normal):
     # Least squares runs the solver's loop alone, calling the objective back from the host;
-    # BFGS keeps the gradient inside its program: both reach the linear problem's minimum.
+    # BFGS keeps the gradient inside its program: both reach the linear problem's minimum,
+    # least squares by QR or by the normal equations alike.
     from fitting.solvers import _solve
 
     rng = np.random.default_rng(0)
     a, b = rng.standard_normal((12, 2)), rng.standard_normal(12)
     objective = _NoisyLine(_ToySpace(jnp.zeros(2)), jnp.asarray(a), jnp.asarray(b), 0.0)
-    res = _solve.solve(objective, None, method=method, x0=np.array([3.0, -2.0]), scale_columns=False)
+    res = _solve.solve(objective, None, method=method, x0=np.array([3.0, -2.0]), scale_columns=False,
+                       normal_equations=normal)
+    if method != "bfgs":  # the step's solver is the one asked for
+        import lineax as lx
+
+        assert isinstance(_solve._solver(method, 1e-7, 1e-7, normal).descent.linear_solver, lx.Normal) == normal
     assert res.converged and res.method == method
     np.testing.assert_allclose(res.x, np.linalg.lstsq(a, b, rcond=None)[0], atol=1e-7)

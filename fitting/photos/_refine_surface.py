@@ -471,9 +471,11 @@ def refine_surface(surface, cameras: dict, observations: Sequence, *, registrati
     z, steps = z0, 0
     for fitted_band in (band, None) if band is not None else (None,):
         rows, weights = _band_rows(masks, fitted_band)
-        # Unscaled columns: scaled, the 8 x 6 benchmark's refinement took the same 14 steps.
+        # Unscaled columns: scaled, the 8 x 6 benchmark's refinement took the same 14 steps. The normal
+        # equations: ~190k rows and 146 columns on the pear's 8 x 6, where QR cost 1.8 s a step more, the
+        # same surface to 15 digits (benchmarks/RESULTS.md).
         fit = solve(build(rows, weights), targets, method="lm", x0=z, max_steps=int(max_steps), rtol=TOLERANCE,
-                    atol=TOLERANCE, scale_columns=False)
+                    atol=TOLERANCE, scale_columns=False, normal_equations=True)
         z, result, steps = np.asarray(fit.x, np.float64), fit.result, steps + fit.num_steps
         if fitted_band is not None and _fitted_outside(build, masks, rows, weights, z, targets, dtype):
             break

@@ -26,6 +26,7 @@ import time
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import lineax as lx
 import numpy as np
 import optimistix as optx
 from wither_jax import WitherInputError
@@ -309,19 +310,21 @@ class _LevenbergMarquardt(optx.LevenbergMarquardt):
     """`optimistix.LevenbergMarquardt` that also stops at a flat trial step
     (`_FlatAwareTrustRegion` with ``ftol = rtol``), reported as successful."""
 
-    def __init__(self, rtol: float, atol: float):
-        super().__init__(rtol=rtol, atol=atol)
+    def __init__(self, rtol: float, atol: float, linear_solver=None):
+        super().__init__(rtol=rtol, atol=atol, **({} if linear_solver is None else {"linear_solver": linear_solver}))
         self.search = _FlatAwareTrustRegion(ftol=rtol)
 
     def terminate(self, fn, y, args, options, state, tags):
         return state.terminate | state.search_state.flat, state.result
 
 
-def _solver(method: str, rtol: float, atol: float):
+def _solver(method: str, rtol: float, atol: float, normal_equations: bool = False):
+    # optimistix's default for least squares is QR; the normal equations' Cholesky, on request.
+    linear = lx.Normal(lx.Cholesky()) if normal_equations else None
     if method == "lm":
-        return _LevenbergMarquardt(rtol=rtol, atol=atol)
+        return _LevenbergMarquardt(rtol=rtol, atol=atol, linear_solver=linear)
     if method == "gauss-newton":
-        return optx.GaussNewton(rtol=rtol, atol=atol)
+        return optx.GaussNewton(rtol=rtol, atol=atol, **({} if linear is None else {"linear_solver": linear}))
     return optx.BFGS(rtol=rtol, atol=atol)
 
 
@@ -350,7 +353,8 @@ def latin_hypercube_starts(space, n: int, seed: int = 0, decades: float = 1.0) -
 
 
 def solve(objective, data, *, method: str = "auto", x0=None, max_steps: int = 100, rtol: float | None = None,
-          atol: float | None = None, multistart: int = 0, seed: int = 0, scale_columns: bool = True) -> SolveResult:
+          atol: float | None = None, multistart: int = 0, seed: int = 0, scale_columns: bool = True,
+          normal_equations: bool = False) -> SolveResult:
     """Fit ``objective`` to ``data``.
 
     Arguments:
@@ -364,6 +368,10 @@ def solve(objective, data, *, method: str = "auto", x0=None, max_steps: int = 10
         seed: the hypercube's seed.
         scale_columns: solve in ``z = d * x`` with ``d`` the Jacobian's column
             norms at the start (least squares only; see `column_scales`).
+        normal_equations: solve each least-squares step by Cholesky on ``J^T J`` (`lineax.Normal`)
+            instead of QR on ``J``: for tall Jacobians, ~3.4x cheaper (190k x 146 on 2 cores: 0.38
+            against 1.28 s), at the price of squaring ``J``'s condition number (float64 problems
+            whose columns are of comparable size).
 
     Returns:
         The `SolveResult` (never raises on non-convergence: check ``converged``).
@@ -372,7 +380,7 @@ def solve(objective, data, *, method: str = "auto", x0=None, max_steps: int = 10
     method = pick_method(method, space)
     dtype = jnp.result_type(float)  # the solver's float: float64 where x64 is enabled
     d_rtol, d_atol = default_tolerances(space.start.dtype)
-    solver = _solver(method, d_rtol if rtol is None else rtol, d_atol if atol is None else atol)
+    solver = _solver(method, d_rtol if rtol is None else rtol, d_atol if atol is None else atol, normal_equations)
     if int(max_steps) < 1:
         raise WitherInputError(f"max_steps must be at least 1, got {max_steps}")
     starts = [np.zeros(space.size) if x0 is None else np.asarray(x0, np.float64)]
