@@ -136,9 +136,10 @@ def test_floor_moves_what_sank_below_it_onto_it():
 def test_structured_jacobian_is_plain_jacfwd(monkeypatch):
     """The refinement's Jacobian, built view by view from the shape's and the view's own pose's
     tangents (`_structured_residuals`), is plain ``jax.jacfwd`` of the residuals (to
-    1e-12 of its largest entry) and central differences, on two days of two 32-px views of the
-    ellipsoid (degree 2: 9 coefficients, one posed day with a size; the pixels of the default band). The objective is the one
-    `refine_surface` builds and hands the solver."""
+    1e-12 of its largest entry) and central differences, on three days of two 32-px views of the
+    ellipsoid (degree 2: 9 coefficients, two posed days with a size each, so that each view's pose rows
+    land in its own day's columns; the pixels of the default band). The objective is the one
+    `refine_surface` builds and hands the solver, and the solver reads its `value_and_jacobian`."""
     import jax
     import jax.numpy as jnp
 
@@ -152,7 +153,7 @@ def test_structured_jacobian_is_plain_jacfwd(monkeypatch):
 
     monkeypatch.setattr(rs, "solve", capture)
     cams, obs = {}, []
-    for day, mesh in ((0, _ellipsoid()), (1, _ellipsoid(SCALE, TURN_DEG, MOVE_MM))):
+    for day, mesh in ((0, _ellipsoid()), (1, _ellipsoid(SCALE, TURN_DEG, MOVE_MM)), (2, _ellipsoid(SCALE**2, -TURN_DEG, -MOVE_MM))):
         for cam in _views(day, size=32)[:2]:
             cams[cam.name] = cam
             obs.append(fitting.Observation(day * 86400.0, cam.name, render_mask(mesh, cam), cam.name))
@@ -162,17 +163,26 @@ def test_structured_jacobian_is_plain_jacfwd(monkeypatch):
     with pytest.raises(RuntimeError, match="captured"):  # day 1 changed as a squashed ellipsoid would: the change's path is differentiated too
         fitting.refine_surface(start, cams, obs, degree=2, subdivisions=2, shape_change={86400.0: (rest, _squashed(rest))})
     obj, targets = captured["objective"], captured["targets"]
-    assert obj.space.size == 9 + 5 and obj.n_local == 5
+    assert obj.space.size == 9 + 2 * 5 and obj.n_local == 5
     assert float(np.ptp(np.asarray(obj.change))) > 0.02
     rng = np.random.default_rng(0)
-    x = jnp.asarray(captured["x0"]) + jnp.asarray(np.r_[rng.normal(0, 0.01, 9), [0.01, 1.0, 0.5, -0.5, 0.2]])
+    x = jnp.asarray(captured["x0"]) + jnp.asarray(np.r_[rng.normal(0, 0.01, 9), [0.01, 1.0, 0.5, -0.5, 0.2],
+                                                         [-0.01, -1.0, 0.3, 0.4, -0.1]])
     jac = np.asarray(jax.jit(jax.jacfwd(lambda z: obj.residuals(z, targets)))(x))
     plain = np.asarray(jax.jit(jax.jacfwd(lambda z: obj.plain_residuals(z, targets)))(x))
     assert x.dtype == jnp.float64 and np.abs(plain[:, 9:]).max() > 0 and np.abs(plain[: 2 * obj.rows.shape[1], 9:]).max() == 0
     np.testing.assert_allclose(jac, plain, rtol=0, atol=1e-12 * np.abs(plain).max())
+    view_rows = obj.rows.shape[1]  # each day's pose moves its own two views' rows only
+    for day in (1, 2):
+        cols = slice(9 + 5 * (day - 1), 9 + 5 * day)
+        assert np.abs(plain[2 * day * view_rows:2 * (day + 1) * view_rows, cols]).max() > 0
+        assert not np.any(np.delete(plain[:6 * view_rows], np.s_[2 * day * view_rows:2 * (day + 1) * view_rows], axis=0)[:, cols])
+    r_own, jac_own = (np.asarray(a) for a in jax.jit(lambda z, t: obj.value_and_jacobian(z, t))(x, targets))
+    np.testing.assert_array_equal(r_own, np.asarray(obj.plain_residuals(x, targets)))
+    np.testing.assert_allclose(jac_own, plain, rtol=0, atol=1e-12 * np.abs(plain).max())
     f = jax.jit(lambda z: obj.plain_residuals(z, targets))
-    for k in (0, 4, 9, 10, 13):  # coefficients of degree 0 and 1, the size, the turn, a move
-        h = 1e-7 if k in (0, 4, 9) else 1e-5
+    for k in (0, 4, 9, 10, 13, 14, 15):  # coefficients of degree 0 and 1, the size, the turn, a move; day 2's size and turn
+        h = 1e-7 if k in (0, 4, 9, 14) else 1e-5
         fd = (np.asarray(f(x.at[k].add(h))) - np.asarray(f(x.at[k].add(-h)))) / (2 * h)
         assert np.linalg.norm(jac[:, k] - fd) <= 1e-6 * np.linalg.norm(jac[:, k]), k
 

@@ -41,6 +41,12 @@ from ..solvers._solve import solve
 TOLERANCE = 1e-3
 
 
+#: Tangents pushed through a view's rasteriser at once (`jax.lax.map`'s batch): all 126 of degree 10 at once
+#: spill the per-pixel tangent gathers out of cache. One view of the pear's 8 x 6 photos, medians of 15
+#: interleaved: 48 ms all at once, 19.9 / 14.9 / 18.6 / 33.6 ms in batches of 4 / 8 / 16 / 32 (benchmarks/RESULTS.md).
+TANGENT_BATCH = 8
+
+
 @dataclasses.dataclass(frozen=True)
 class RefinedSurface:
     """What `refine_surface` reached.
@@ -295,8 +301,38 @@ class _SurfaceObjective(eqx.Module):
         return jnp.concatenate([rows.reshape(-1), self.penalty * z[:self.n_a]])
 
     def residuals(self, z, targets):
-        """`plain_residuals` with the view-by-view forward-mode rule (what the solver differentiates)."""
+        """`plain_residuals` with the view-by-view forward-mode rule (`value_and_jacobian`'s Jacobian)."""
         return _structured_residuals(z, objective=self, targets=targets)
+
+    def value_and_jacobian(self, z, targets):
+        """``(r, J)``: `plain_residuals` and their (m, p) Jacobian, assembled view by view.
+
+        Each view's silhouette depends on the coefficients and its own time's pose only: its rows'
+        derivatives are pushed forward from the primal once (the shape's n_a tangents and the pose's
+        n_local, `TANGENT_BATCH` at a time) and placed in their columns, without a contraction with
+        the identity (what ``jax.jacfwd`` of a rule ``J @ t`` would cost: m p^2).
+        """
+        n_a, nl = self.n_a, self.n_local
+        v, locs = self.vertices(z[:n_a]), self.locals(z)
+        dv = self.scale * self.basis.T[:, :, None] * self.dirs[None]  # d vertices / d a_j: (n_a, N, 3)
+        t_v = jnp.concatenate([dv, jnp.zeros((nl,) + v.shape, v.dtype)])
+        t_loc = jnp.concatenate([jnp.zeros((n_a, nl), z.dtype), jnp.eye(nl, dtype=z.dtype)])
+
+        def one(args):
+            cam, target, k, ref, px, w = args
+            f = lambda q, loc: self.view(q, loc, cam, ref, k)  # noqa: E731
+            s, f_t = jax.linearize(f, v, locs[k])  # the primal once, then its linear map per tangent
+            ds = jax.lax.map(lambda t: f_t(*t), (t_v, t_loc), batch_size=TANGENT_BATCH)
+            return (s - target).reshape(-1)[px] * w, jnp.swapaxes(ds.reshape(n_a + nl, -1)[:, px] * w, 0, 1)
+
+        # (views, L) and (views, L, n_a + n_local)
+        rows, drows = jax.lax.map(one, (self.cameras, targets, self.slots, self.is_ref, self.rows, self.row_weight))
+        n_rows = rows.shape[0] * rows.shape[1]
+        slot = jax.nn.one_hot(self.slots, self.n_slots, dtype=drows.dtype)  # a reference view's pose rows are 0
+        poses = (slot[:, None, :, None] * drows[:, :, None, n_a:]).reshape(n_rows, self.n_slots * nl)
+        jac = jnp.concatenate([jnp.concatenate([drows[:, :, :n_a].reshape(n_rows, n_a), poses], axis=1),
+                               jnp.concatenate([jnp.diag(self.penalty), jnp.zeros((n_a, self.n_slots * nl), drows.dtype)], axis=1)])
+        return jnp.concatenate([rows.reshape(-1), self.penalty * z[:n_a]]), jac
 
 
 @eqx.filter_custom_jvp
@@ -306,29 +342,9 @@ def _structured_residuals(z, *, objective, targets):
 
 @_structured_residuals.def_jvp
 def _structured_residuals_jvp(primals, tangents, *, objective, targets):
-    # Every view's derivatives come from the primal alone (so under jacfwd they are computed
-    # once, not per column): the shape's n_a tangents and its own pose's n_local; only the
-    # final contraction with ``tz`` is batched.
     (z,), (tz,) = primals, tangents
-    o = objective
-    n_a, nl = o.n_a, o.n_local
-    v, locs = o.vertices(z[:n_a]), o.locals(z)
-    dv = o.scale * o.basis.T[:, :, None] * o.dirs[None]  # d vertices / d a_j: (n_a, N, 3)
-    t_v = jnp.concatenate([dv, jnp.zeros((nl,) + v.shape, v.dtype)])
-    t_loc = jnp.concatenate([jnp.zeros((n_a, nl), z.dtype), jnp.eye(nl, dtype=z.dtype)])
-
-    def one(args):
-        cam, target, k, ref, px, w = args
-        f = lambda q, loc: o.view(q, loc, cam, ref, k)  # noqa: E731
-        s, f_t = jax.linearize(f, v, locs[k])  # the primal once, then its linear map per tangent
-        ds = jax.vmap(f_t)(t_v, t_loc)
-        return (s - target).reshape(-1)[px] * w, ds.reshape(n_a + nl, -1)[:, px] * w
-
-    rows, drows = jax.lax.map(one, (o.cameras, targets, o.slots, o.is_ref, o.rows, o.row_weight))  # (views, L), (views, n_a + nl, L)
-    t_view = jnp.concatenate([jnp.broadcast_to(tz[:n_a], (rows.shape[0], n_a)), o.locals(tz)[o.slots]], axis=1)
-    t_rows = jnp.einsum("kjp,kj->kp", drows, t_view)
-    r = jnp.concatenate([rows.reshape(-1), o.penalty * z[:n_a]])
-    return r, jnp.concatenate([t_rows.reshape(-1), o.penalty * tz[:n_a]])
+    r, jac = objective.value_and_jacobian(z, targets)
+    return r, jac @ tz
 
 
 def refine_surface(surface, cameras: dict, observations: Sequence, *, registration: Registration | None = None,

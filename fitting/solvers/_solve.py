@@ -102,12 +102,19 @@ def _jacfwd_program(objective, x, data):
     return _value_and_jacfwd(objective, x, data)
 
 
+@eqx.filter_jit
+def _own_jacobian_program(objective, x, data):
+    return objective.value_and_jacobian(x, data)
+
+
 def _evaluation(objective, x, data) -> dict:
     """``residuals`` and forward-mode ``jac`` at ``x`` (with `evaluate`'s extras where the
-    objective has ``outputs``), from one compiled program per objective (`residuals_and_jacobian`)."""
+    objective has ``outputs``), from one compiled program per objective (`residuals_and_jacobian`).
+    An objective with ``value_and_jacobian(x, data) -> (r, J)`` gives its Jacobian itself."""
     if hasattr(objective, "outputs"):
         return evaluate(objective, x, data, "fwd")
-    r, jac = _jacfwd_program(objective, x, data)
+    program = _own_jacobian_program if hasattr(objective, "value_and_jacobian") else _jacfwd_program
+    r, jac = program(objective, x, data)
     return dict(residuals=r, jac=jac)
 
 
