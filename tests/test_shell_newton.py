@@ -187,6 +187,33 @@ def test_contact_keeps_two_sheets_apart():
     assert 0.4 < t < 0.5 and not c.intersects(stopped) and np.all(stopped[3:, 2] > 0)
 
 
+def test_a_step_too_short_to_reach_any_pair_is_free_without_a_search():
+    # Two sheets just beyond the barrier's reach (2.01 mm, d-hat 2 mm) moved towards each other: moves under
+    # d-hat / 2 a vertex cannot close the gap (`SkinContact.max_step` skips ipctk's search for them); moves up
+    # to 1.5 d-hat can, and are searched. Each answer equals ipctk's own search of the same path.
+    import ipctk
+
+    from wither_jax.shell._contact import _f
+
+    v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0.2, 0.2, 2.01e-3], [1.2, 0.2, 2.01e-3], [0.2, 1.2, 2.01e-3]], float)
+    f = np.array([[0, 1, 2], [3, 4, 5]])
+    c = SkinContact(v, f, dhat=2e-3, stiffness=1.0)
+    assert c.active_pairs(v) == 0
+    rng = np.random.default_rng(0)
+    short = cut = 0
+    for reach in np.linspace(0.2, 1.5, 27) * c.dhat:
+        move = np.zeros_like(v)
+        move[:3, 2], move[3:, 2] = reach, -reach  # straight at each other
+        move += rng.uniform(-0.05, 0.05, v.shape) * reach * np.r_[1, 1, 0]  # and a little sideways
+        move *= min(1.0, reach / np.max(np.linalg.norm(move, axis=1)))
+        t = c.max_step(v, v + move)
+        truth = float(ipctk.compute_collision_free_stepsize(c.mesh, _f(v), _f(v + move), narrow_phase_ccd=ipctk.AdditiveCCD()))
+        assert t == truth, (reach, t, truth)
+        short += reach < 0.5 * c.dhat
+        cut += truth < 1.0
+    assert short >= 5 and cut >= 10  # both kinds of step were taken, and the long ones met
+
+
 def test_the_default_barrier_costs_a_bend_at_half_its_reach():
     """ipctk's barrier is of the squared distance, b = -(d² - d̂²)² ln(d²/d̂²): measured here on one
     vertex over one triangle, and `default_contact`'s κ = B/d̂⁴ makes a pair at d̂/2 cost 0.78 B."""

@@ -78,7 +78,15 @@ class SkinContact:
         return sp.csr_matrix(h)
 
     def max_step(self, x0, x1) -> float:
-        """The largest t in [0, 1] with the straight path x0 → x0 + t (x1 - x0) free of crossings."""
+        """The largest t in [0, 1] with the straight path x0 → x0 + t (x1 - x0) free of crossings.
+
+        Where no pair is within d̂ at ``x0`` and no vertex moves d̂ / 2, the whole path is free
+        without a search: every pair's distance changes by at most the sum of its two elements'
+        largest moves, so it stays above 0 (ipctk's continuous collision detection is then skipped).
+        """
+        x0, x1 = np.asarray(x0, np.float64), np.asarray(x1, np.float64)
+        if 2.0 * float(np.max(np.linalg.norm(x1 - x0, axis=1))) < self.dhat and len(self._build(x0)) == 0:
+            return 1.0
         return float(self._ipc.compute_collision_free_stepsize(self.mesh, _f(x0), _f(x1), narrow_phase_ccd=self._ccd))
 
     def active_pairs(self, x) -> int:
