@@ -11,9 +11,7 @@ eigenvalue l(l + 1). What the masks do not constrain, the smoothness fills in: t
 go, its foot on the board stays roughly flat. A concavity no silhouette shows (a stem cavity)
 stays filled, as in the hull.
 
-The basis is built without special functions: the monomials of the unit direction of degree d,
-made orthogonal (area-weighted, over the sphere's vertices) to all lower degrees and among
-themselves, span exactly the harmonics of degree d.
+The harmonics are `fitting.photos._harmonics`'.
 """
 
 from __future__ import annotations
@@ -33,6 +31,7 @@ from ..silhouettes._raster import edge_adjacency, hard_silhouette, pair_capacity
 from ..silhouettes._registration import SCALED_POSE_COMPONENTS, Registration, apply_pose, initial_registration
 from ..silhouettes._loss import outline_distance, soft_target
 from ..solvers._solve import solve
+from ._harmonics import harmonic_basis, vertex_areas
 
 #: Levenberg-Marquardt's rtol and atol (on the coefficients, in mean radii, and on the summed squared residuals).
 #: The surface is a start and a rest mesh, its degree's own error ~1 mm: at 1e-3 (a step under ~0.03 mm) the
@@ -79,47 +78,6 @@ class RefinedSurface:
     num_steps: int
     degree: int
     band: float | None
-
-
-def _monomials(d: np.ndarray, degree: int) -> np.ndarray:
-    x, y, z = d.T
-    return np.stack([x**i * y**j * z ** (degree - i - j) for i in range(degree + 1) for j in range(degree + 1 - i)], axis=1)
-
-
-def harmonic_basis(directions: np.ndarray, weights: np.ndarray, degree: int) -> tuple[np.ndarray, np.ndarray]:
-    """An orthonormal basis of the spherical harmonics up to ``degree`` on a set of unit directions.
-
-    Arguments:
-        directions: (N, 3) unit vectors.
-        weights: (N,) quadrature weights (e.g. the vertices' areas), positive.
-        degree: the largest degree l.
-
-    Returns:
-        ``(B, l)``: (N, (degree + 1)^2) basis values, orthonormal under ``weights`` (summing to
-        4 pi), and each column's degree.
-    """
-    w = np.sqrt(weights * (4 * np.pi / weights.sum()))[:, None]
-    cols, degs = [], []
-    for n in range(degree + 1):
-        m = _monomials(directions, n) * w
-        if cols:
-            q = np.concatenate(cols, axis=1)
-            m = m - q @ (q.T @ m)
-            m = m - q @ (q.T @ m)  # twice: orthogonal to float precision
-        u, s, _ = np.linalg.svd(m, full_matrices=False)
-        keep = u[:, : 2 * n + 1]  # the harmonics of degree n: 2n + 1 of them
-        if s.size < 2 * n + 1 or s[2 * n] < 1e-8 * s[0]:
-            raise WitherInputError(f"the {len(directions)} directions cannot carry harmonics of degree {n}; use fewer degrees or a finer sphere")
-        cols.append(keep)
-        degs += [n] * (2 * n + 1)
-    return np.concatenate(cols, axis=1) / w, np.array(degs)
-
-
-def _vertex_areas(vertices, faces) -> np.ndarray:
-    a = np.linalg.norm(np.cross(vertices[faces[:, 1]] - vertices[faces[:, 0]], vertices[faces[:, 2]] - vertices[faces[:, 0]]), axis=1) / 2
-    out = np.zeros(len(vertices))
-    np.add.at(out, faces.ravel(), np.repeat(a / 3, 3))
-    return out
 
 
 def _hard_iou(per_view_vertices, faces, cameras, masks) -> tuple:
@@ -432,7 +390,7 @@ def refine_surface(surface, cameras: dict, observations: Sequence, *, registrati
     dirs = np.asarray(sphere.vertices, np.float64)
     dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
     faces = np.asarray(sphere.faces, np.int32)
-    basis, degs = harmonic_basis(dirs, _vertex_areas(dirs, faces), degree)
+    basis, degs = harmonic_basis(dirs, vertex_areas(dirs, faces), degree)
     # Start: the harmonics' least-squares fit to the given surface's radius along each sphere
     # direction (its nearest vertex's, by direction), in units of the mean radius.
     from scipy.spatial import cKDTree
