@@ -135,7 +135,7 @@ def test_floor_moves_what_sank_below_it_onto_it():
 
 def test_structured_jacobian_is_plain_jacfwd(monkeypatch):
     """The refinement's Jacobian, built view by view from the shape's and the view's own pose's
-    tangents (`_structured_residuals`), is plain ``jax.jacfwd`` of the residuals (to
+    tangents (`value_and_jacobian`), is plain ``jax.jacfwd`` of the residuals (to
     1e-12 of its largest entry) and central differences, on three days of two 32-px views of the
     ellipsoid (degree 2: 9 coefficients, two posed days with a size each, so that each view's pose rows
     land in its own day's columns; the pixels of the default band). The objective is the one
@@ -168,18 +168,20 @@ def test_structured_jacobian_is_plain_jacfwd(monkeypatch):
     rng = np.random.default_rng(0)
     x = jnp.asarray(captured["x0"]) + jnp.asarray(np.r_[rng.normal(0, 0.01, 9), [0.01, 1.0, 0.5, -0.5, 0.2],
                                                          [-0.01, -1.0, 0.3, 0.4, -0.1]])
-    jac = np.asarray(jax.jit(jax.jacfwd(lambda z: obj.residuals(z, targets)))(x))
     plain = np.asarray(jax.jit(jax.jacfwd(lambda z: obj.plain_residuals(z, targets)))(x))
     assert x.dtype == jnp.float64 and np.abs(plain[:, 9:]).max() > 0 and np.abs(plain[: 2 * obj.rows.shape[1], 9:]).max() == 0
-    np.testing.assert_allclose(jac, plain, rtol=0, atol=1e-12 * np.abs(plain).max())
     view_rows = obj.rows.shape[1]  # each day's pose moves its own two views' rows only
     for day in (1, 2):
         cols = slice(9 + 5 * (day - 1), 9 + 5 * day)
         assert np.abs(plain[2 * day * view_rows:2 * (day + 1) * view_rows, cols]).max() > 0
         assert not np.any(np.delete(plain[:6 * view_rows], np.s_[2 * day * view_rows:2 * (day + 1) * view_rows], axis=0)[:, cols])
-    r_own, jac_own = (np.asarray(a) for a in jax.jit(lambda z, t: obj.value_and_jacobian(z, t))(x, targets))
-    np.testing.assert_array_equal(r_own, np.asarray(obj.plain_residuals(x, targets)))
-    np.testing.assert_allclose(jac_own, plain, rtol=0, atol=1e-12 * np.abs(plain).max())
+    from fitting.solvers._solve import residuals_and_jacobian
+
+    r, jac = (np.asarray(a) for a in jax.jit(lambda z, t: obj.value_and_jacobian(z, t))(x, targets))
+    np.testing.assert_array_equal(r, np.asarray(obj.plain_residuals(x, targets)))
+    np.testing.assert_allclose(jac, plain, rtol=0, atol=1e-12 * np.abs(plain).max())
+    # what the solver is handed: the assembled Jacobian, not jacfwd's
+    np.testing.assert_array_equal(np.asarray(residuals_and_jacobian(obj, x, targets)[1]), jac)
     f = jax.jit(lambda z: obj.plain_residuals(z, targets))
     for k in (0, 4, 9, 10, 13, 14, 15):  # coefficients of degree 0 and 1, the size, the turn, a move; day 2's size and turn
         h = 1e-7 if k in (0, 4, 9, 14) else 1e-5

@@ -11,7 +11,7 @@ eigenvalue l(l + 1). What the masks do not constrain, the smoothness fills in: t
 go, its foot on the board stays roughly flat. A concavity no silhouette shows (a stem cavity)
 stays filled, as in the hull.
 
-The harmonics are `fitting.photos._harmonics`'.
+The harmonic basis is `fitting.photos._harmonics`'.
 """
 
 from __future__ import annotations
@@ -206,8 +206,8 @@ class _SurfaceObjective(eqx.Module):
 
     ``z`` holds the radius's coefficients (in mean radii), then per registered time its
     ``SCALED_POSE_COMPONENTS``. Each view's silhouette depends on the coefficients and its own
-    time's pose only, so the forward-mode Jacobian is built view by view from those tangents
-    (`_structured_residuals`).
+    time's pose only, so the Jacobian is built view by view from those tangents
+    (`value_and_jacobian`, which the solver reads).
     """
 
     space: _Start
@@ -252,15 +252,15 @@ class _SurfaceObjective(eqx.Module):
 
     def plain_residuals(self, z, targets):
         """Every view's fitted pixels (``rows``, weighted) minus its target's, then the smoothness rows
-        (plain JAX; `residuals` has the same values)."""
+        (plain JAX)."""
         v, locs = self.vertices(z[:self.n_a]), self.locals(z)
         rows = jax.lax.map(lambda a: (self.view(v, locs[a[2]], a[0], a[3], a[2]) - a[1]).reshape(-1)[a[4]] * a[5],
                            (self.cameras, targets, self.slots, self.is_ref, self.rows, self.row_weight))
         return jnp.concatenate([rows.reshape(-1), self.penalty * z[:self.n_a]])
 
     def residuals(self, z, targets):
-        """`plain_residuals` with the view-by-view forward-mode rule (`value_and_jacobian`'s Jacobian)."""
-        return _structured_residuals(z, objective=self, targets=targets)
+        """The residuals (`plain_residuals`); their Jacobian is `value_and_jacobian`'s."""
+        return self.plain_residuals(z, targets)
 
     def value_and_jacobian(self, z, targets):
         """``(r, J)``: `plain_residuals` and their (m, p) Jacobian, assembled view by view.
@@ -291,18 +291,6 @@ class _SurfaceObjective(eqx.Module):
         jac = jnp.concatenate([jnp.concatenate([drows[:, :, :n_a].reshape(n_rows, n_a), poses], axis=1),
                                jnp.concatenate([jnp.diag(self.penalty), jnp.zeros((n_a, self.n_slots * nl), drows.dtype)], axis=1)])
         return jnp.concatenate([rows.reshape(-1), self.penalty * z[:n_a]]), jac
-
-
-@eqx.filter_custom_jvp
-def _structured_residuals(z, *, objective, targets):
-    return objective.plain_residuals(z, targets)
-
-
-@_structured_residuals.def_jvp
-def _structured_residuals_jvp(primals, tangents, *, objective, targets):
-    (z,), (tz,) = primals, tangents
-    r, jac = objective.value_and_jacobian(z, targets)
-    return r, jac @ tz
 
 
 def refine_surface(surface, cameras: dict, observations: Sequence, *, registration: Registration | None = None,

@@ -85,9 +85,12 @@ def _residual_fn(z, args):
 
 
 def _value_and_jacfwd(objective, x, data):
-    # The residuals are the aux of their own Jacobian: one rollout's primal with
-    # the p tangents batched beside it (``lambda z: (f(z), f(z))`` traced the
-    # rollout twice; tests/test_rollout_count.py counts them).
+    # An objective with ``value_and_jacobian(x, data) -> (r, J)`` gives its Jacobian itself (the rest
+    # surface's, assembled view by view). Otherwise the residuals are the aux of their own Jacobian:
+    # one rollout's primal with the p tangents batched beside it (``lambda z: (f(z), f(z))`` traced
+    # the rollout twice; tests/test_rollout_count.py counts them).
+    if hasattr(objective, "value_and_jacobian"):
+        return objective.value_and_jacobian(x, data)
 
     def f(z):
         r = objective.residuals(z, data)
@@ -102,19 +105,12 @@ def _jacfwd_program(objective, x, data):
     return _value_and_jacfwd(objective, x, data)
 
 
-@eqx.filter_jit
-def _own_jacobian_program(objective, x, data):
-    return objective.value_and_jacobian(x, data)
-
-
 def _evaluation(objective, x, data) -> dict:
     """``residuals`` and forward-mode ``jac`` at ``x`` (with `evaluate`'s extras where the
-    objective has ``outputs``), from one compiled program per objective (`residuals_and_jacobian`).
-    An objective with ``value_and_jacobian(x, data) -> (r, J)`` gives its Jacobian itself."""
+    objective has ``outputs``), from one compiled program per objective (`residuals_and_jacobian`)."""
     if hasattr(objective, "outputs"):
         return evaluate(objective, x, data, "fwd")
-    program = _own_jacobian_program if hasattr(objective, "value_and_jacobian") else _jacfwd_program
-    r, jac = program(objective, x, data)
+    r, jac = _jacfwd_program(objective, x, data)
     return dict(residuals=r, jac=jac)
 
 
@@ -317,8 +313,8 @@ class _LevenbergMarquardt(optx.LevenbergMarquardt):
     """`optimistix.LevenbergMarquardt` that also stops at a flat trial step
     (`_FlatAwareTrustRegion` with ``ftol = rtol``), reported as successful."""
 
-    def __init__(self, rtol: float, atol: float, linear_solver=None):
-        super().__init__(rtol=rtol, atol=atol, **({} if linear_solver is None else {"linear_solver": linear_solver}))
+    def __init__(self, rtol: float, atol: float, **linear_solver):
+        super().__init__(rtol=rtol, atol=atol, **linear_solver)
         self.search = _FlatAwareTrustRegion(ftol=rtol)
 
     def terminate(self, fn, y, args, options, state, tags):
@@ -326,12 +322,12 @@ class _LevenbergMarquardt(optx.LevenbergMarquardt):
 
 
 def _solver(method: str, rtol: float, atol: float, normal_equations: bool = False):
-    # optimistix's default for least squares is QR; the normal equations' Cholesky, on request.
-    linear = lx.Normal(lx.Cholesky()) if normal_equations else None
+    # optimistix's own linear solver (QR for these least squares) unless the normal equations are asked for.
+    linear = {"linear_solver": lx.Normal(lx.Cholesky())} if normal_equations else {}
     if method == "lm":
-        return _LevenbergMarquardt(rtol=rtol, atol=atol, linear_solver=linear)
+        return _LevenbergMarquardt(rtol=rtol, atol=atol, **linear)
     if method == "gauss-newton":
-        return optx.GaussNewton(rtol=rtol, atol=atol, **({} if linear is None else {"linear_solver": linear}))
+        return optx.GaussNewton(rtol=rtol, atol=atol, **linear)
     return optx.BFGS(rtol=rtol, atol=atol)
 
 
