@@ -164,18 +164,16 @@ def _release_compiled_programs():
 # handed out in collection order as workers come free, so a long module handed out last runs
 # alone at the end while the other worker idles (measured: the last 3 % of the tests took ~2
 # of 10 minutes; xdist's own reordering sorts by test count, not time). Longest first keeps
-# both workers busy to the end. Ordered by a full `make test` on the 2-core machine (2026-12-24,
-# 22:28, seconds per module of its slowest tests, less what the test cuts of that evening took off):
-# raster 93, image offsets 82, outline 60, turns 62, gradients 61, registration 56, shell Newton 45,
-# band 44, fit CLI 38, shell CLI 30, curve fits 30, README 28, flat shell 28, contraction 26, ...; the
-# turns, outline, shell Newton and band modules had been left to collection order, the turns' 62 s
-# among the last modules handed out.
-LONGEST_FIRST = ("test_raster.py", "test_image_offset.py", "test_turns.py", "test_outline.py", "test_gradients.py",
-                 "test_registration.py", "test_shell_newton.py", "test_fit_band.py", "test_fit_cli.py", "test_shell_cli.py",
-                 "test_fit_curve.py", "test_readme.py", "test_shell_flat.py", "test_contraction.py", "test_batch_sharded.py",
-                 "test_batch_run.py", "test_refine_surface.py", "test_notebook_01.py", "test_raster_analytic.py",
-                 "test_photos_fit.py", "test_rollout_count.py", "test_notebook_04.py", "test_compile_cache.py",
-                 "test_photos_pipeline.py", "test_cli.py", "test_shape_preconditioner.py")
+# both workers busy to the end. Ordered by a full `make test` on the 2-core machine (2026-12-25,
+# 11:59, seconds per module, setup and teardown included): raster 88, outline 77, gradients 65,
+# turns 59, fit CLI 41, image offsets 40, refine surface 34, shell Newton 31, contraction 29, batch
+# run 28, batch sharded 28, README 27, flat shell 26, shell CLI 25, reference 25, curve fits 21, ...
+LONGEST_FIRST = ("test_raster.py", "test_outline.py", "test_gradients.py", "test_turns.py", "test_fit_cli.py",
+                 "test_image_offset.py", "test_refine_surface.py", "test_shell_newton.py", "test_contraction.py",
+                 "test_batch_run.py", "test_batch_sharded.py", "test_readme.py", "test_shell_flat.py", "test_shell_cli.py",
+                 "test_against_reference.py", "test_fit_curve.py", "test_cli.py", "test_notebook_01.py",
+                 "test_photos_pipeline.py", "test_shape_preconditioner.py", "test_photos_fit.py", "test_compile_cache.py",
+                 "test_notebook_04.py", "test_rollout_count.py", "test_raster_analytic.py")
 
 
 def pytest_collection_modifyitems(session, config, items):

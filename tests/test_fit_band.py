@@ -54,6 +54,7 @@ def full(case):
     return _fit(model, cams, obs, None)
 
 
+@pytest.mark.slow  # make validate (with the next: ~60 s, two fits); make test keeps the refinement's band (test_refine_surface.py)
 def test_band_fit_is_the_every_pixel_fit(case, full):
     """An 8 px band: the same solution as every pixel's (the same solver path: the pixels left
     out are saturated all the way), on under half the rows; its stats say so."""
@@ -68,6 +69,7 @@ def test_band_fit_is_the_every_pixel_fit(case, full):
     assert band.report.stats["n_informative_pixels"] == full.report.stats["n_informative_pixels"]
 
 
+@pytest.mark.slow  # make validate
 def test_band_too_narrow_falls_back_to_every_pixel(case, full):
     """A band of just the cutoff (sqrt(20 sigma) px): at its solution soft values reach past it,
     so the fit goes on with every pixel and reaches the every-pixel solution."""

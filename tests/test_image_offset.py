@@ -72,6 +72,7 @@ def _fit(model, cams, obs, **kw):
     return fit
 
 
+@pytest.mark.slow  # make validate (~30-50 s: four one-off programs, reverse mode among them); recovering a planted shift stays in make test
 def test_offset_gradients_match_finite_differences(case):
     """d residual / d (offset, log rate) in float64: the structured forward rule, plain jacfwd,
     reverse mode and central differences agree (contour rows on, nonzero offsets)."""

@@ -109,14 +109,17 @@ def test_rest_volume_within_3_percent(experiment, photo_fit):
 
 @pytest.mark.slow
 def test_ks_within_5_percent_and_covered(experiment, photo_fit):
-    """The issue's goal: Ks within 5 % with its 95 % interval covering the truth. Measured (-s):
-    -2.1 %, CI 46.02 ... 51.07 (the refined rest surface, each later day's size free, the 9
-    readings; +0.67 % before background colours were dropped from the masks, +1.4 % before the
-    rim step; -3.4 % from the true silhouettes; on the visual hull alone -18.6 %)."""
+    """The issue's goal: Ks within 5 % with its 95 % interval covering the truth (the refined rest
+    surface, each later day's size free, the 9 readings). Measured (-s), 2026-12-25: +0.59 %, CI
+    48.39 ... 51.24 (2778 tets). Before the masks' weight counted their correlated errors
+    (`stats["mass"]["masks_variance_inflation"]`), six runs gave -3.9 ... -5.4 %, over 2658-2818
+    tets of one refined surface (fTetWild is not reproducible): the masks alone say Ks 12, the
+    readings alone +1.7 % on the truth's own mesh."""
     fit, _, _ = photo_fit
     ks = fit["params"]["ks"]["value"]
     lo, hi = fit["params"]["ks"]["ci95"]
-    print(f"Ks {ks:.3f} (truth {TRUE_KS}; {ks / TRUE_KS - 1:+.2%}), 95 % CI {lo:.3f} .. {hi:.3f}")
+    print(f"Ks {ks:.3f} (truth {TRUE_KS}; {ks / TRUE_KS - 1:+.2%}), 95 % CI {lo:.3f} .. {hi:.3f}, {fit['rest_mesh']['tets']} tets, "
+          f"masks' variance x{fit['stats']['mass']['masks_variance_inflation']:.3g}")
     assert fit["rest_mesh"]["surface"] == "refined" and fit["stats"]["poses"]["scale"]
     assert abs(ks / TRUE_KS - 1) < 0.05 and lo < TRUE_KS < hi
 

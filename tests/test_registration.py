@@ -79,7 +79,8 @@ def test_pose_moves_points_rigidly():
 
 # The rigid pose alone in make validate: pose+size runs the same structured rule with one more
 # local column (and the rigid 4-vector form of apply_pose is fitted in the joint test below).
-@pytest.mark.parametrize("scale", [pytest.param(False, marks=pytest.mark.slow), True], ids=["pose", "pose+size"])
+@pytest.mark.slow  # make validate (~35-50 s each: four one-off programs); the fits of this module and test_turns.py use the rule in make test
+@pytest.mark.parametrize("scale", [False, True], ids=["pose", "pose+size"])
 def test_structured_jacobian_with_poses_offsets_and_mass(case, scale):
     """d residual / d (log rate, shared offset, poses (and sizes)) in float64: the structured
     forward rule equals plain jacfwd and central differences, with contour rows and
@@ -141,7 +142,7 @@ def test_free_sizes_need_scale_readings(case):
         fitting.fit_silhouettes(model, _params(model), cams, obs, ["rate"], nuisances=fitting.NuisanceOptions(registration=reg))
 
 
-@pytest.mark.slow  # make validate (~40 s); the structured Jacobian with poses and sizes stays in make test
+@pytest.mark.slow  # make validate (~40 s)
 @pytest.mark.xla_optimise(True)  # runtime-bound: a fit
 def test_recovers_planted_poses_and_rate_jointly_with_scale_readings(case):
     """From the masks alone (translations started from the triangulated mask centroids, turns
@@ -175,7 +176,7 @@ def test_recovers_planted_poses_and_rate_jointly_with_scale_readings(case):
     assert abs(st["masks_alone_values"]["rate"] / RATE - 1) < 0.03
     assert abs(fit.report.values["rate"] / RATE - 1) < 0.03
     assert st["fitted"] and st["n_readings"] == 3 and st["sigma_from"] == "the curve's uncertainty column"
-    assert st["silhouette_noise"] > 0
+    assert st["silhouette_noise"] > 0 and st["masks_variance_inflation"] >= 1.0
     assert fitting.curves.fit_json(fit.report)["stats"]["poses"]["times"][0]["time_s"] == 10 * DAY
     assert [e["time_days"] for e in fit.report.stats["poses"]["times"]] == [10.0, 20.0]
 

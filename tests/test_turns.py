@@ -85,6 +85,7 @@ def pear(tmp_path_factory):
     return mst.fit_model(tmp_path_factory.mktemp("pear"), 12, 16, 0.012)
 
 
+@pytest.mark.slow  # make validate (~50 s: a fit); the four-lobed fruit's fit below stays in make test
 def test_an_oval_fruits_turns_are_identified_and_covered(pear):
     fit, entries = _fit(pear, 1.3)
     assert fit.report.converged, fit.report.stats["result"]
@@ -97,6 +98,7 @@ def test_an_oval_fruits_turns_are_identified_and_covered(pear):
     assert not any("turns not identified" in w for w in fit.report.warnings)
 
 
+@pytest.mark.slow  # make validate (~40 s: a fit)
 def test_a_symmetric_fruits_turns_are_not_identified(pear):
     fit, entries = _fit(pear, 1.0)
     for t, planted in PLANTED.items():

@@ -141,11 +141,13 @@ def fit_silhouettes(
         patches: `SkinPatches` or a patch count for ``loss_multiplier`` (default 32, drawn with ``solver.seed``).
         mass: an optional `fitting.CurveTarget` of scale readings (``mass_kg``) fitted with
             the masks. Each block is weighted by its noise: a first fit of the masks alone
-            gives the silhouettes' residual noise sigma_s; the readings' rows are then
-            ``(sigma_s / sigma_m) (a m(t) - y)`` with sigma_m the readings' own uncertainty
-            (their CSV column, else ``loss.mass_sigma_kg``) and ``a`` the mesh-to-fruit mass
-            ratio, eliminated as in `fitting.curves.CurveObjective`; the joint fit starts from the
-            first one.
+            gives the silhouettes' residual noise sigma_s, and how much their correlated errors
+            (the tiles' spread and the outline's model error, as in the intervals) widen what they
+            say of the physics, a variance ratio c >= 1 (``stats["mass"]["masks_variance_inflation"]``);
+            the readings' rows are then ``(sigma_s sqrt(c) / sigma_m) (a m(t) - y)`` with sigma_m the
+            readings' own uncertainty (their CSV column, else ``loss.mass_sigma_kg``) and ``a`` the
+            mesh-to-fruit mass ratio, eliminated as in `fitting.curves.CurveObjective`; the joint fit
+            starts from the first one.
         loss: the `LossOptions` (the rasteriser's sharpness, the targets, the contour term,
             the loss-multiplier prior, the readings' noise).
         nuisances: the `NuisanceOptions` (image offsets, the registration's poses).
@@ -218,10 +220,12 @@ def fit_silhouettes(
             r1 = np.asarray(r1, np.float64)[: r1.shape[0] - objective.n_extra]
             n_inf = _informative_pixels([np.asarray(s) for s in sil1], data)
             sigma_s = math.sqrt(float(r1 @ r1) / max(n_inf - fspace.size, 1))
+            inflation = _masks_variance_inflation(objective, data, result, sil1, sigma_s, space.size, cluster_px,
+                                                  intervals, outline_error, outline_floor, rest_from_first)
             sigma_m = (np.asarray(mass.sigma, np.float64) if mass.sigma is not None
                        else np.full(mass.n, 5e-4 if loss.mass_sigma_kg is None else float(loss.mass_sigma_kg)))
             data = dataclasses.replace(data, mass_times_s=jnp.asarray(mass.times_s, dtype), mass_kg=jnp.asarray(mass.values, dtype),
-                                       mass_weights=jnp.asarray(sigma_s / sigma_m, dtype))
+                                       mass_weights=jnp.asarray(sigma_s * math.sqrt(inflation) / sigma_m, dtype))
             first = result
             x0 = np.array(first.x)
             if registration is not None and registration.scale:
@@ -230,7 +234,8 @@ def fit_silhouettes(
                            rtol=rtol, atol=atol, scale_columns=method != "bfgs")
             mass_stats = {"fitted": True, "n_readings": mass.n, "source": mass.source, "sigma_kg": sigma_m.tolist(),
                           "sigma_from": "the curve's uncertainty column" if mass.sigma is not None else "mass_sigma_kg",
-                          "silhouette_noise": sigma_s, "masks_alone_steps": first.num_steps,
+                          "silhouette_noise": sigma_s, "masks_variance_inflation": inflation,
+                          "masks_alone_steps": first.num_steps,
                           "masks_alone_values": dict(zip(space.labels(), np.asarray(space.values(jnp.asarray(first.x[: space.size], dtype)), np.float64).tolist())),
                           **({"masks_alone_note": "each later day's size was free: the masks alone hardly measure the physics, "
                               "the joint fit started the physics from the given values"} if registration is not None and registration.scale else {})}
@@ -356,6 +361,35 @@ def fit_silhouettes(
     return SilhouetteFit(report=report, objective=objective, data=data, silhouettes=sil, iou=iou,
                          curve={"time_s": t_rows, "volume_m3": v_rows, "mass_kg": m_rows}, observations=observations,
                          image_offset=offsets, poses=poses)
+
+
+def _masks_variance_inflation(objective, data: SilhouetteData, result, silhouettes, sigma_s: float, p: int, cluster_px,
+                              intervals: str, outline_error: bool, outline_floor: float, rest_from_first: bool) -> float:
+    """How much the masks' correlated errors widen what they say of the physics, at the masks-alone fit.
+
+    The ratio, largest over the physics' parameters, of each one's variance by the intervals' own
+    sandwich (the tiles' cluster-robust spread, plus the outline's model error) to its variance with
+    every informative pixel independent at noise ``sigma_s``. The joint fit weights the masks by
+    ``sigma_s`` times its root, so that each block counts by its honest variance (inverse-variance
+    weighting); at least 1, and 1 where it cannot be computed.
+    """
+    from ..solvers._solve import residuals_and_jacobian
+
+    fwd = dataclasses.replace(objective, autodiff="forward")
+    r, jac = ((result.evaluation["residuals"], result.evaluation["jac"]) if result.evaluation is not None
+              else residuals_and_jacobian(fwd, jnp.asarray(result.x, data.weights.dtype), data))
+    r, jac = np.asarray(r, np.float64), np.asarray(jac, np.float64)
+    meat, n_clusters = cluster_meat(jac, r, objective.row_clusters(data, cluster_px))
+    jtj = jac.T @ jac
+    total = meat if intervals == "cluster" and n_clusters >= 2 * jac.shape[1] else sigma_s ** 2 * jtj
+    if outline_error:
+        total = total + _outline_error(data, [np.asarray(s, np.float64) for s in silhouettes], r, jac, floor_px=outline_floor,
+                                       rest_from_first=rest_from_first)["meat"]
+    white = np.diag(covariance(jtj, sigma_s ** 2))[:p]
+    honest = np.diag(covariance(jtj, sigma_s ** 2, total))[:p]
+    ratio = honest / white
+    ratio = ratio[np.isfinite(ratio) & (white > 0)]
+    return float(max(1.0, ratio.max())) if ratio.size else 1.0
 
 
 def _fitted_outside(objective, data: SilhouetteData, x) -> bool:
