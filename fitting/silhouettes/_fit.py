@@ -268,14 +268,12 @@ def fit_silhouettes(
     dof = n_eff - n_total
     sigma2 = float(r_data @ r_data) / dof if dof > 0 else float("nan")
     # Both covariances; the report's intervals use the one asked for.
-    meat, n_clusters = cluster_meat(jac, r, objective.row_clusters(data, cluster_px))
-    robust = intervals == "cluster" and n_clusters >= 2 * n_total
+    jtj = jac.T @ jac
+    meat, n_clusters, robust, stat_meat, outline = _interval_meat(objective, data, sil, r, jac, jtj, sigma2, cluster_px, intervals,
+                                                                  outline_error, outline_floor, rest_from_first)
     if intervals == "cluster" and not robust:
         warnings.append(f"only {n_clusters} informative {cluster_px}-px tiles for {n_total} parameters: Gauss-Newton intervals "
                         "(outline pixels counted as independent; likely too narrow)")
-    jtj = jac.T @ jac
-    stat_meat = meat if robust else sigma2 * jtj
-    outline = _outline_error(data, sil, r, jac, floor_px=outline_floor, rest_from_first=rest_from_first) if outline_error else None
     cond, identifiable, se, corr = gauss_newton_uncertainty(
         jac, sigma2, labels, "the silhouettes", warnings,
         meat=(stat_meat + outline["meat"]) if outline is not None else (meat if robust else None), jtj=jtj)
@@ -363,6 +361,20 @@ def fit_silhouettes(
                          image_offset=offsets, poses=poses)
 
 
+def _interval_meat(objective, data: SilhouetteData, silhouettes, r, jac, jtj, sigma2: float, cluster_px, intervals: str,
+                   outline_error: bool, outline_floor: float, rest_from_first: bool):
+    """The intervals' sandwich parts at ``(r, jac)``: ``(meat, n_clusters, robust, stat_meat, outline)``, the
+    tiles' cluster-robust meat and count, whether it is used (``intervals == "cluster"`` with at least
+    two tiles a column), the statistical meat (that, or ``sigma2 J^T J``) and the outline's model error
+    (`_outline_error`, None where it is off)."""
+    meat, n_clusters = cluster_meat(jac, r, objective.row_clusters(data, cluster_px))
+    robust = intervals == "cluster" and n_clusters >= 2 * jac.shape[1]
+    stat_meat = meat if robust else sigma2 * jtj
+    outline = (_outline_error(data, silhouettes, r, jac, floor_px=outline_floor, rest_from_first=rest_from_first)
+               if outline_error else None)
+    return meat, n_clusters, robust, stat_meat, outline
+
+
 def _masks_variance_inflation(objective, data: SilhouetteData, result, silhouettes, sigma_s: float, p: int, cluster_px,
                               intervals: str, outline_error: bool, outline_floor: float, rest_from_first: bool) -> float:
     """How much the masks' correlated errors widen what they say of the physics, at the masks-alone fit.
@@ -379,12 +391,11 @@ def _masks_variance_inflation(objective, data: SilhouetteData, result, silhouett
     r, jac = ((result.evaluation["residuals"], result.evaluation["jac"]) if result.evaluation is not None
               else residuals_and_jacobian(fwd, jnp.asarray(result.x, data.weights.dtype), data))
     r, jac = np.asarray(r, np.float64), np.asarray(jac, np.float64)
-    meat, n_clusters = cluster_meat(jac, r, objective.row_clusters(data, cluster_px))
     jtj = jac.T @ jac
-    total = meat if intervals == "cluster" and n_clusters >= 2 * jac.shape[1] else sigma_s ** 2 * jtj
-    if outline_error:
-        total = total + _outline_error(data, [np.asarray(s, np.float64) for s in silhouettes], r, jac, floor_px=outline_floor,
-                                       rest_from_first=rest_from_first)["meat"]
+    _, _, _, total, outline = _interval_meat(objective, data, [np.asarray(s, np.float64) for s in silhouettes], r, jac, jtj,
+                                             sigma_s ** 2, cluster_px, intervals, outline_error, outline_floor, rest_from_first)
+    if outline is not None:
+        total = total + outline["meat"]
     white = np.diag(covariance(jtj, sigma_s ** 2))[:p]
     honest = np.diag(covariance(jtj, sigma_s ** 2, total))[:p]
     ratio = honest / white
