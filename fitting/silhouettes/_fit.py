@@ -220,8 +220,12 @@ def fit_silhouettes(
             r1 = np.asarray(r1, np.float64)[: r1.shape[0] - objective.n_extra]
             n_inf = _informative_pixels([np.asarray(s) for s in sil1], data)
             sigma_s = math.sqrt(float(r1 @ r1) / max(n_inf - fspace.size, 1))
-            inflation = _masks_variance_inflation(objective, data, result, sil1, sigma_s, space.size, cluster_px,
-                                                  intervals, outline_error, outline_floor, rest_from_first)
+            r_all, j_all = ((result.evaluation["residuals"], result.evaluation["jac"]) if result.evaluation is not None
+                            else residuals_and_jacobian(dataclasses.replace(objective, autodiff="forward"),
+                                                        jnp.asarray(result.x, dtype), data))
+            inflation = _masks_variance_inflation(objective, data, r_all, j_all, [np.asarray(s, np.float64) for s in sil1],
+                                                  sigma_s, space.size, cluster_px, intervals, outline_error, outline_floor,
+                                                  rest_from_first)
             sigma_m = (np.asarray(mass.sigma, np.float64) if mass.sigma is not None
                        else np.full(mass.n, 5e-4 if loss.mass_sigma_kg is None else float(loss.mass_sigma_kg)))
             data = dataclasses.replace(data, mass_times_s=jnp.asarray(mass.times_s, dtype), mass_kg=jnp.asarray(mass.values, dtype),
@@ -375,9 +379,10 @@ def _interval_meat(objective, data: SilhouetteData, silhouettes, r, jac, jtj, si
     return meat, n_clusters, robust, stat_meat, outline
 
 
-def _masks_variance_inflation(objective, data: SilhouetteData, result, silhouettes, sigma_s: float, p: int, cluster_px,
+def _masks_variance_inflation(objective, data: SilhouetteData, r, jac, silhouettes, sigma_s: float, p: int, cluster_px,
                               intervals: str, outline_error: bool, outline_floor: float, rest_from_first: bool) -> float:
-    """How much the masks' correlated errors widen what they say of the physics, at the masks-alone fit.
+    """How much the masks' correlated errors widen what they say of the physics, at the masks-alone fit
+    (its residuals ``r`` and Jacobian ``jac``, the physics' ``p`` columns first).
 
     The ratio, largest over the physics' parameters, of each one's variance by the intervals' own
     sandwich (the tiles' cluster-robust spread, plus the outline's model error) to its variance with
@@ -385,14 +390,9 @@ def _masks_variance_inflation(objective, data: SilhouetteData, result, silhouett
     ``sigma_s`` times its root, so that each block counts by its honest variance (inverse-variance
     weighting); at least 1, and 1 where it cannot be computed.
     """
-    from ..solvers._solve import residuals_and_jacobian
-
-    fwd = dataclasses.replace(objective, autodiff="forward")
-    r, jac = ((result.evaluation["residuals"], result.evaluation["jac"]) if result.evaluation is not None
-              else residuals_and_jacobian(fwd, jnp.asarray(result.x, data.weights.dtype), data))
     r, jac = np.asarray(r, np.float64), np.asarray(jac, np.float64)
     jtj = jac.T @ jac
-    _, _, _, total, outline = _interval_meat(objective, data, [np.asarray(s, np.float64) for s in silhouettes], r, jac, jtj,
+    _, _, _, total, outline = _interval_meat(objective, data, silhouettes, r, jac, jtj,
                                              sigma_s ** 2, cluster_px, intervals, outline_error, outline_floor, rest_from_first)
     if outline is not None:
         total = total + outline["meat"]
