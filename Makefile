@@ -48,7 +48,7 @@ demo: $(STAMP)
 	@if [ -d $(OUT)/apple_render ]; then echo "  renders: $(OUT)/apple_render/  (before/after images, time-lapse GIF, cut-away)"; fi
 
 # make test: everything but the long validations (two workers, each module's fixtures built once;
-# ~8-11 min with the install on 2 cores, fresh clones (8 min 21 s on 2026-12-25 12:39; goal <= 10 min);
+# ~8-11 min with the install on 2 cores, fresh clones (2026-12-25: 8 min 21 s at 12:39, 10 min 52 s at 13:15 on a slower hour; goal <= 10 min);
 # make validate: the long validations (slow-marked, ~10-15 min with two workers: docs/validation.md);
 # make check: the quick unit tests, for development (<= 2 min).
 test: $(STAMP)
