@@ -35,9 +35,9 @@ def _data():
     return fitting.silhouettes.silhouette_data({cam.name: cam}, [fitting.Observation(0.0, cam.name, mask, "")], jnp.float64, sigma=1.0)
 
 
-def _inflation(r, k):
+def _inflation(r, k, jac=None):
     m = len(r)
-    jac = np.ones((m, 1))
+    jac = np.ones((m, 1)) if jac is None else jac
     sigma_s = float(np.sqrt(r @ r / (m - 1)))
     return _masks_variance_inflation(_Tiles(k, m), _data(), r, jac, [], sigma_s, 1, 16, "cluster", False, 0.0, False)
 
@@ -60,3 +60,10 @@ def test_independent_errors_do_not_inflate():
     r -= r.mean()
     c = _inflation(r, k)
     assert 1.0 <= c < 1.0 + 4 * np.sqrt(2.0 / g)  # at least 1 by definition; within 4 sd of 1 above
+
+
+def test_a_parameter_the_masks_do_not_see_leaves_it_unknown():
+    """No column moves any pixel: no ratio is finite, and the inflation is reported as unknown (None),
+    not as a measured 1."""
+    r = np.random.default_rng(1).standard_normal(640)
+    assert _inflation(r, 16, jac=np.zeros((640, 1))) is None

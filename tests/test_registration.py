@@ -79,7 +79,7 @@ def test_pose_moves_points_rigidly():
 
 # The rigid pose alone in make validate: pose+size runs the same structured rule with one more
 # local column (and the rigid 4-vector form of apply_pose is fitted in the joint test below).
-@pytest.mark.slow  # make validate (~35-50 s each: four one-off programs); the fits of this module and test_turns.py use the rule in make test
+@pytest.mark.slow  # make validate (~35-50 s each: four one-off programs); test_turns.py's four-lobed fit runs the rule in make test
 @pytest.mark.parametrize("scale", [False, True], ids=["pose", "pose+size"])
 def test_structured_jacobian_with_poses_offsets_and_mass(case, scale):
     """d residual / d (log rate, shared offset, poses (and sizes)) in float64: the structured

@@ -171,7 +171,7 @@ def fit_silhouettes(
     cluster_px = intervals.cluster_px
     outline_error, outline_floor, rest_from_first = intervals.outline_error, intervals.outline_floor_px, intervals.rest_from_first
     intervals = intervals.kind
-    from ..solvers._solve import pick_method, residuals_and_jacobian, solve
+    from ..solvers._solve import pick_method, solve
 
     if isinstance(cameras, (list, tuple)):
         cameras = {c.name: c for c in cameras}
@@ -220,16 +220,14 @@ def fit_silhouettes(
             r1 = np.asarray(r1, np.float64)[: r1.shape[0] - objective.n_extra]
             n_inf = _informative_pixels([np.asarray(s) for s in sil1], data)
             sigma_s = math.sqrt(float(r1 @ r1) / max(n_inf - fspace.size, 1))
-            r_all, j_all = ((result.evaluation["residuals"], result.evaluation["jac"]) if result.evaluation is not None
-                            else residuals_and_jacobian(dataclasses.replace(objective, autodiff="forward"),
-                                                        jnp.asarray(result.x, dtype), data))
+            r_all, j_all = _solution_jacobian(objective, result, data, "loss_multiplier" in space.names)
             inflation = _masks_variance_inflation(objective, data, r_all, j_all, [np.asarray(s, np.float64) for s in sil1],
                                                   sigma_s, space.size, cluster_px, intervals, outline_error, outline_floor,
                                                   rest_from_first)
             sigma_m = (np.asarray(mass.sigma, np.float64) if mass.sigma is not None
                        else np.full(mass.n, 5e-4 if loss.mass_sigma_kg is None else float(loss.mass_sigma_kg)))
             data = dataclasses.replace(data, mass_times_s=jnp.asarray(mass.times_s, dtype), mass_kg=jnp.asarray(mass.values, dtype),
-                                       mass_weights=jnp.asarray(sigma_s * math.sqrt(inflation) / sigma_m, dtype))
+                                       mass_weights=jnp.asarray(sigma_s * math.sqrt(inflation or 1.0) / sigma_m, dtype))
             first = result
             x0 = np.array(first.x)
             if registration is not None and registration.scale:
@@ -256,19 +254,10 @@ def fit_silhouettes(
     p = space.size  # the physics
     n_total = fspace.size  # and the offsets and poses
     labels = fspace.labels()
-    if "loss_multiplier" in space.names:
-        # Many columns: one tangent at a time. The prior's rows stay in J, so the
-        # covariance is the regularised (posterior) one, and sigma^2 comes from
-        # the silhouettes' rows alone.
-        r, jac = jacobian_by_columns(fwd, x, data)
-        n_prior = objective.n_extra
-        r_data = r[: len(r) - n_prior]
-    else:
-        # The solver's own evaluation at its last accepted step (else the same compiled program once more).
-        r, jac = ((result.evaluation["residuals"], result.evaluation["jac"]) if result.evaluation is not None
-                  else residuals_and_jacobian(fwd, x, data))
-        r, jac = np.asarray(r, np.float64), np.asarray(jac, np.float64)
-        r_data = r
+    # With the loss-multiplier field the prior's rows stay in J, so the covariance is the regularised
+    # (posterior) one, and sigma^2 comes from the silhouettes' rows alone.
+    r, jac = _solution_jacobian(objective, result, data, "loss_multiplier" in space.names)
+    r_data = r[: len(r) - objective.n_extra] if "loss_multiplier" in space.names else r
     dof = n_eff - n_total
     sigma2 = float(r_data @ r_data) / dof if dof > 0 else float("nan")
     # Both covariances; the report's intervals use the one asked for.
@@ -365,6 +354,23 @@ def fit_silhouettes(
                          image_offset=offsets, poses=poses)
 
 
+def _solution_jacobian(objective, result, data: SilhouetteData, by_columns: bool):
+    """The residuals and forward-mode Jacobian at ``result.x`` (float64 NumPy): one tangent at a time
+    where there are many columns (``by_columns``: the loss-multiplier field), else the solver's own
+    evaluation at its last accepted step, or the same compiled program once more."""
+    fwd = dataclasses.replace(objective, autodiff="forward")
+    x = jnp.asarray(result.x, data.weights.dtype)
+    if by_columns:
+        r, jac = jacobian_by_columns(fwd, x, data)
+    elif result.evaluation is not None:
+        r, jac = result.evaluation["residuals"], result.evaluation["jac"]
+    else:
+        from ..solvers._solve import residuals_and_jacobian
+
+        r, jac = residuals_and_jacobian(fwd, x, data)
+    return np.asarray(r, np.float64), np.asarray(jac, np.float64)
+
+
 def _interval_meat(objective, data: SilhouetteData, silhouettes, r, jac, jtj, sigma2: float, cluster_px, intervals: str,
                    outline_error: bool, outline_floor: float, rest_from_first: bool):
     """The intervals' sandwich parts at ``(r, jac)``: ``(meat, n_clusters, robust, stat_meat, outline)``, the
@@ -380,7 +386,7 @@ def _interval_meat(objective, data: SilhouetteData, silhouettes, r, jac, jtj, si
 
 
 def _masks_variance_inflation(objective, data: SilhouetteData, r, jac, silhouettes, sigma_s: float, p: int, cluster_px,
-                              intervals: str, outline_error: bool, outline_floor: float, rest_from_first: bool) -> float:
+                              intervals: str, outline_error: bool, outline_floor: float, rest_from_first: bool) -> float | None:
     """How much the masks' correlated errors widen what they say of the physics, at the masks-alone fit
     (its residuals ``r`` and Jacobian ``jac``, the physics' ``p`` columns first).
 
@@ -388,9 +394,9 @@ def _masks_variance_inflation(objective, data: SilhouetteData, r, jac, silhouett
     sandwich (the tiles' cluster-robust spread, plus the outline's model error) to its variance with
     every informative pixel independent at noise ``sigma_s``. The joint fit weights the masks by
     ``sigma_s`` times its root, so that each block counts by its honest variance (inverse-variance
-    weighting); at least 1, and 1 where it cannot be computed.
+    weighting); at least 1. None where no parameter's ratio is finite (the fit then counts the
+    pixels as independent, and ``stats["mass"]["masks_variance_inflation"]`` says None).
     """
-    r, jac = np.asarray(r, np.float64), np.asarray(jac, np.float64)
     jtj = jac.T @ jac
     _, _, _, total, outline = _interval_meat(objective, data, silhouettes, r, jac, jtj,
                                              sigma_s ** 2, cluster_px, intervals, outline_error, outline_floor, rest_from_first)
@@ -398,9 +404,9 @@ def _masks_variance_inflation(objective, data: SilhouetteData, r, jac, silhouett
         total = total + outline["meat"]
     white = np.diag(covariance(jtj, sigma_s ** 2))[:p]
     honest = np.diag(covariance(jtj, sigma_s ** 2, total))[:p]
-    ratio = honest / white
-    ratio = ratio[np.isfinite(ratio) & (white > 0)]
-    return float(max(1.0, ratio.max())) if ratio.size else 1.0
+    seen = np.isfinite(honest) & (white > 0)
+    ratio = honest[seen] / white[seen]
+    return float(max(1.0, ratio.max())) if ratio.size else None
 
 
 def _fitted_outside(objective, data: SilhouetteData, x) -> bool:
