@@ -14,7 +14,7 @@ import pytest
 
 import fitting
 from data_synthetic import make_silhouette_targets as mst
-from fitting.silhouettes._fit import _masks_variance_inflation
+from fitting.silhouettes._intervals import _masks_variance_inflation
 
 
 class _Tiles:

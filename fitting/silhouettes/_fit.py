@@ -48,14 +48,15 @@ from wither_jax import WitherInputError
 from ._camera import Camera
 from ..parameters._parameters import ParameterSpace
 from ..parameters._patches import SkinPatches, make_patches
-from ._registration import POSE_COMPONENTS
 from ..curves._report import FitReport, agg_subplots, parameter_intervals, solver_stats
 from ..solvers._options import IntervalOptions, SolverOptions
-from ..solvers._uncertainty import Z95, cluster_meat, covariance, gauss_newton_uncertainty, standard_errors
+from ..solvers._uncertainty import covariance, gauss_newton_uncertainty, standard_errors
 from ._loss import mask_outline
 from ._options import LossOptions, NuisanceOptions
-from ._space import FitSpace, SilhouetteData, silhouette_data
-from ._intervals import TURN_IDENTIFIED_DEG, TURN_RIVAL_RATIO, _outline_error, _turn_entry, _turn_identified, _turn_misfit, turn_rivals
+from ._space import SilhouetteData, silhouette_data
+from ._intervals import (TURN_IDENTIFIED_DEG, TURN_RIVAL_RATIO, _interval_meat, _masks_variance_inflation, _turn_identified,
+                         _turn_misfit, turn_rivals)
+from ._nuisance_report import _offset_report, _pose_report
 from ._objective import SilhouetteObjective, _residuals_and_silhouettes, _rows_at, _soft_all, jacobian_by_columns
 
 
@@ -371,44 +372,6 @@ def _solution_jacobian(objective, result, data: SilhouetteData, by_columns: bool
     return np.asarray(r, np.float64), np.asarray(jac, np.float64)
 
 
-def _interval_meat(objective, data: SilhouetteData, silhouettes, r, jac, jtj, sigma2: float, cluster_px, intervals: str,
-                   outline_error: bool, outline_floor: float, rest_from_first: bool):
-    """The intervals' sandwich parts at ``(r, jac)``: ``(meat, n_clusters, robust, stat_meat, outline)``, the
-    tiles' cluster-robust meat and count, whether it is used (``intervals == "cluster"`` with at least
-    two tiles a column), the statistical meat (that, or ``sigma2 J^T J``) and the outline's model error
-    (`_outline_error`, None where it is off)."""
-    meat, n_clusters = cluster_meat(jac, r, objective.row_clusters(data, cluster_px))
-    robust = intervals == "cluster" and n_clusters >= 2 * jac.shape[1]
-    stat_meat = meat if robust else sigma2 * jtj
-    outline = (_outline_error(data, silhouettes, r, jac, floor_px=outline_floor, rest_from_first=rest_from_first)
-               if outline_error else None)
-    return meat, n_clusters, robust, stat_meat, outline
-
-
-def _masks_variance_inflation(objective, data: SilhouetteData, r, jac, silhouettes, sigma_s: float, p: int, cluster_px,
-                              intervals: str, outline_error: bool, outline_floor: float, rest_from_first: bool) -> float | None:
-    """How much the masks' correlated errors widen what they say of the physics, at the masks-alone fit
-    (its residuals ``r`` and Jacobian ``jac``, the physics' ``p`` columns first).
-
-    The ratio, largest over the physics' parameters, of each one's variance by the intervals' own
-    sandwich (the tiles' cluster-robust spread, plus the outline's model error) to its variance with
-    every informative pixel independent at noise ``sigma_s``. The joint fit weights the masks by
-    ``sigma_s`` times its root, so that each block counts by its honest variance (inverse-variance
-    weighting); at least 1. None where no parameter's ratio is finite (the fit then counts the
-    pixels as independent, and ``stats["mass"]["masks_variance_inflation"]`` says None).
-    """
-    jtj = jac.T @ jac
-    _, _, _, total, outline = _interval_meat(objective, data, silhouettes, r, jac, jtj,
-                                             sigma_s ** 2, cluster_px, intervals, outline_error, outline_floor, rest_from_first)
-    if outline is not None:
-        total = total + outline["meat"]
-    white = np.diag(covariance(jtj, sigma_s ** 2))[:p]
-    honest = np.diag(covariance(jtj, sigma_s ** 2, total))[:p]
-    seen = np.isfinite(honest) & (white > 0)
-    ratio = honest[seen] / white[seen]
-    return float(max(1.0, ratio.max())) if ratio.size else None
-
-
 def _fitted_outside(objective, data: SilhouetteData, x) -> bool:
     """Whether at ``x`` every pixel outside ``data.rows`` has exactly zero residual (the soft
     silhouette saturated and equal to its target there): then ``x`` is a solution of the
@@ -433,51 +396,6 @@ def _informative_pixels(silhouettes, data: SilhouetteData) -> int:
         s = np.asarray(s)
         n += int((((s > 0.01) & (s < 0.99)) | mask_outline(np.asarray(m) > 0.5)).sum())
     return n
-
-
-def _pose_report(space: FitSpace, x, se, turns, delta: float, rivals):
-    """The fitted poses by time and their fit.json entry (values, 95 % intervals, standard errors)."""
-    reg = space.registration
-    if reg is None:
-        return {}, {"fitted": False}
-    j0 = space.n_physics + space.n_offset
-    comps = reg.components
-    k = len(comps)
-    poses, entries = {}, []
-    for n, t in enumerate(reg.times_s):
-        j = slice(j0 + k * n, j0 + k * (n + 1))
-        v, s_ = x[j], se[j]
-        poses[t] = v[-len(POSE_COMPONENTS):].copy()  # the rigid pose; a fitted size is in the entries
-        yaw = j.start + list(comps).index("yaw_deg") if "yaw_deg" in comps else None
-        entry_turn = {} if not turns or yaw is None else _turn_entry(v, s_, comps, turns[yaw], delta, rivals[yaw])
-        ci = {c: [float(a - Z95 * b), float(a + Z95 * b)] for c, a, b in zip(comps, v, s_)}
-        if entry_turn and not entry_turn["turn_identified"]:
-            ci["yaw_deg"] = [float(v[list(comps).index("yaw_deg")]) - 180.0, float(v[list(comps).index("yaw_deg")]) + 180.0]
-        entries.append({"time_s": t, "time_days": t / 86400, **{c: float(a) for c, a in zip(comps, v)},
-                        **({"scale": float(np.exp(v[0]))} if reg.scale else {}),
-                        "ci95": ci, "stderr": {c: float(b) for c, b in zip(comps, s_)}, **entry_turn})
-    size = (" The silhouettes' size at each time was fitted too (log_scale, scale: a factor about the pivot, before "
-            "the turn): it is not used to measure the physics." if reg.scale else "")
-    return poses, {"fitted": True, "convention": "the fruit at each time moved from the reference frame: a turn of "
-                   "yaw_deg about the vertical axis through the pivot, then a translation (x_mm, y_mm, z_mm) along "
-                   "(e1, e2, axis)." + size, "axis": list(reg.axis), "scale": bool(reg.scale), "times": entries}
-
-
-def _offset_report(space: FitSpace, x, se, corr):
-    """The fitted offsets by camera and their fit.json entry (values, 95 % intervals, standard errors, px)."""
-    p = space.n_physics
-    if not space.n_offset:
-        return {}, {"fitted": False}
-    cams, offsets = {}, {}
-    for k, name in enumerate(space.offset_cameras):
-        j = slice(p + 2 * k, p + 2 * k + 2)
-        v, s_ = x[j], se[j]
-        offsets[name] = v.copy()
-        cams[name] = {"value_px": v.tolist(), "ci95_px": [[float(a - Z95 * b), float(a + Z95 * b)] for a, b in zip(v, s_)],
-                      "stderr_px": s_.tolist(),
-                      "max_abs_correlation_with_physics": float(np.max(np.abs(corr[j, :p])))}
-    return offsets, {"fitted": True, "convention": "pixels, x right, y down: each camera's fitted principal-point "
-                     "correction, added to its principal_offset (the projected model moves by it)", "cameras": cams}
 
 
 def plot_overlays(out_dir, fit: SilhouetteFit, filename: str = "silhouette_overlay.png") -> list[str]:

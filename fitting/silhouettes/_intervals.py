@@ -1,5 +1,7 @@
-"""The outline's model error in a silhouette fit's intervals, and whether each day's turn is seen
-(`fitting.silhouettes._fit` adds them to its covariance and report; `IntervalOptions.outline_error`)."""
+"""What a silhouette fit's intervals are made of: the sandwich's parts (the tiles' cluster-robust meat,
+the statistical one, the outline's model error), the masks' variance inflation that weights them
+against scale readings, and whether each day's turn is seen (`fitting.silhouettes._fit` adds them to
+its covariance and report; `IntervalOptions`)."""
 
 from __future__ import annotations
 
@@ -8,7 +10,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from ..solvers._uncertainty import Z95
+from ..solvers._uncertainty import Z95, cluster_meat, covariance
 from ._space import FitSpace, SilhouetteData
 
 
@@ -172,3 +174,41 @@ def _turn_entry(v, s_, comps, turn, delta: float, rival) -> dict:
     if not identified:
         out["ci95_statistical_yaw_deg"] = [float(v[y] - Z95 * s_[y]), float(v[y] + Z95 * s_[y])]
     return out
+
+
+def _interval_meat(objective, data: SilhouetteData, silhouettes, r, jac, jtj, sigma2: float, cluster_px, intervals: str,
+                   outline_error: bool, outline_floor: float, rest_from_first: bool):
+    """The intervals' sandwich parts at ``(r, jac)``: ``(meat, n_clusters, robust, stat_meat, outline)``, the
+    tiles' cluster-robust meat and count, whether it is used (``intervals == "cluster"`` with at least
+    two tiles a column), the statistical meat (that, or ``sigma2 J^T J``) and the outline's model error
+    (`_outline_error`, None where it is off)."""
+    meat, n_clusters = cluster_meat(jac, r, objective.row_clusters(data, cluster_px))
+    robust = intervals == "cluster" and n_clusters >= 2 * jac.shape[1]
+    stat_meat = meat if robust else sigma2 * jtj
+    outline = (_outline_error(data, silhouettes, r, jac, floor_px=outline_floor, rest_from_first=rest_from_first)
+               if outline_error else None)
+    return meat, n_clusters, robust, stat_meat, outline
+
+
+def _masks_variance_inflation(objective, data: SilhouetteData, r, jac, silhouettes, sigma_s: float, p: int, cluster_px,
+                              intervals: str, outline_error: bool, outline_floor: float, rest_from_first: bool) -> float | None:
+    """How much the masks' correlated errors widen what they say of the physics, at the masks-alone fit
+    (its residuals ``r`` and Jacobian ``jac``, the physics' ``p`` columns first).
+
+    The ratio, largest over the physics' parameters, of each one's variance by the intervals' own
+    sandwich (the tiles' cluster-robust spread, plus the outline's model error) to its variance with
+    every informative pixel independent at noise ``sigma_s``. The joint fit weights the masks by
+    ``sigma_s`` times its root, so that each block counts by its honest variance (inverse-variance
+    weighting); at least 1. None where no parameter's ratio is finite (the fit then counts the
+    pixels as independent, and ``stats["mass"]["masks_variance_inflation"]`` says None).
+    """
+    jtj = jac.T @ jac
+    _, _, _, total, outline = _interval_meat(objective, data, silhouettes, r, jac, jtj,
+                                             sigma_s ** 2, cluster_px, intervals, outline_error, outline_floor, rest_from_first)
+    if outline is not None:
+        total = total + outline["meat"]
+    white = np.diag(covariance(jtj, sigma_s ** 2))[:p]
+    honest = np.diag(covariance(jtj, sigma_s ** 2, total))[:p]
+    seen = np.isfinite(honest) & (white > 0)
+    ratio = honest[seen] / white[seen]
+    return float(max(1.0, ratio.max())) if ratio.size else None
