@@ -42,6 +42,7 @@ def main():
         smooth = r["converged"] and r["amplitude_m"] / np.sqrt(2.0) < 0.02 * summary["skin"]["thickness_m"]
         pattern = ("unconverged" if not r["converged"] else
                    f"amplitude {1e3 * r['amplitude_m']:.2f} mm, smooth" if smooth else
+                   f"amplitude {1e3 * r['amplitude_m']:.2f} mm, wavelength finer than the mesh" if r["wavelength_m"] is None else
                    f"amplitude {1e3 * r['amplitude_m']:.2f} mm, wavelength {1e3 * r['wavelength_m']:.1f} mm")
         day = times[i] / 86400.0 if len(times) == len(rows) else float("nan")
         draw.text((8, 8), f"{r['mass_loss_percent']:.1f} % mass lost, day {day:.0f}", fill=(0, 0, 0))

@@ -30,7 +30,8 @@ def _wither(*args, cwd=None):
     (["--turgor-pa", "2e6"], "turgor_pa (2e+06) must be below cell_bulk_modulus_pa"),
     (["--wall-modulus-pa", "5e5"], "wall_modulus_pa (500000) must not exceed flesh_modulus_pa"),
     (["--skin-solver", "lbfgs"], "--skin-contact on needs --skin-solver newton"),
-    (["--skin-max-faces", "0"], "--skin-max-faces must lie in 1..400000"),
+    (["--skin-max-faces", "0"], "--skin-max-faces must lie in 80..400000"),
+    (["--skin-max-faces", "3"], "the coarsest skin mesh has 80 triangles"),
 ])
 def test_bad_shell_values_get_one_line_errors_before_compute(tmp_path, flags, message, capsys):
     # In this process (the command's `main`, as `python -m wither_cli` calls it; the exit status
@@ -76,6 +77,8 @@ def test_shell_run_writes_the_relaxed_skin(tmp_path):
     assert skin["mismatch_strain"] > skin["predicted_onset_strain"]  # buckled: the skin is past onset
     assert skin["solver"]["all_converged"] and all(r["converged"] and r["lowest_eigenvalue"] >= -1e-6 for r in rows)
     assert skin["amplitude_m"] > 0.1 * skin["thickness_m"]
+    # 3 edges a predicted wavelength (5.5 mm over 1.8 mm): the mesh carries it, so it is read.
+    assert skin["wavelength_resolved"] and skin["wavelength_m"] > 2 * skin["edge_m"]
     rest = trimesh.load(out / "surface_rest.obj", process=False)
     final = trimesh.load(out / "surface_final.obj", process=False)
     shell = np.load(out / "skin_shell.npz")
@@ -83,3 +86,22 @@ def test_shell_run_writes_the_relaxed_skin(tmp_path):
     assert np.array_equal(rest.faces, final.faces) and np.array_equal(rest.faces, shell["faces"])
     assert shell["positions"].shape == (3, len(rest.vertices), 3)
     assert np.allclose(final.vertices, shell["positions"][-1], atol=1e-7)
+
+
+def test_a_mesh_coarser_than_the_wavelength_reads_none(tmp_path, capsys):
+    """80 triangles (22 mm edges) under the apple's ~10 mm wavelength: no mesh pattern can have it, so the run
+    reports no wavelength (a reading would be the mesh's own scale) and says why; the rows still relax."""
+    from wither_cli import main
+
+    out = tmp_path / "apple"
+    code = main(["simulate", "--days", "2", "--save-every", "24", "--skin", "shell", "--skin-max-faces", "80",
+                 "--out", str(out)])
+    printed = capsys.readouterr().out
+    assert code == 0
+    skin = json.loads((out / "summary.json").read_text())["skin"]
+    assert skin["faces"] == 80 and skin["predicted_wavelength_m"] < 2 * skin["edge_m"]
+    rows = skin["solver"]["per_row"]
+    assert skin["wavelength_resolved"] is False and skin["wavelength_m"] is None
+    assert all(r["converged"] and r["wavelength_resolved"] is False and r["wavelength_m"] is None for r in rows)
+    assert all(np.isfinite(r["amplitude_m"]) for r in rows)
+    assert "wavelength n/a (finer than the mesh's" in printed

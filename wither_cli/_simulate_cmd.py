@@ -81,7 +81,7 @@ def _skin_flag_values(args) -> dict:
 
 def shell_settings(args, fruit):
     """`ShellSettings` from the flags and the fruit's preset (checked before any compute)."""
-    from wither_jax.shell import ShellSettings
+    from wither_jax.shell import MAX_FACES, MIN_FACES, ShellSettings
 
     given = _skin_flag_values(args)
     if args.skin_edge is not None and not (math.isfinite(args.skin_edge) and 0 < args.skin_edge <= 0.05):
@@ -93,8 +93,9 @@ def shell_settings(args, fruit):
         raise WitherInputError(f"fruit {fruit.name!r} has no skin preset for {', '.join(missing)}; give them as flags or in its fruits file")
     if args.skin_solver == "lbfgs" and args.skin_contact == "on":
         raise WitherInputError("--skin-contact on needs --skin-solver newton (give --skin-contact off with lbfgs)")
-    if not (1 <= args.skin_max_faces <= 400_000):
-        raise WitherInputError(f"--skin-max-faces must lie in 1..400000, got {args.skin_max_faces}")
+    if not (MIN_FACES <= args.skin_max_faces <= MAX_FACES):
+        raise WitherInputError(f"--skin-max-faces must lie in {MIN_FACES}..{MAX_FACES} (the coarsest skin mesh has "
+                               f"{MIN_FACES} triangles), got {args.skin_max_faces}")
     try:  # the table's bounds, checked by ShellSettings, said about the flags
         return ShellSettings.from_fruit(fruit, **given, edge_m=args.skin_edge, seed=args.skin_seed,
                                         max_faces=args.skin_max_faces, solver=args.skin_solver,
@@ -361,8 +362,10 @@ def run(args) -> int:
         sk = shell.summary
         mm = (lambda v: "n/a (unconverged)" if v is None else f"{1e3 * v:.2f} mm")  # noqa: E731
         solver = sk["solver"]
+        wavelength = (mm(sk["wavelength_m"]) if sk["wavelength_resolved"] else
+                      f"n/a (finer than the mesh's {1e3 * sk['edge_m']:.3g} mm edges)")
         print(f"skin shell: {sk['faces']} triangles, mismatch {100 * sk['mismatch_strain']:.1f} % "
-              f"(onset {100 * sk['predicted_onset_strain']:.2f} %), wavelength {mm(sk['wavelength_m'])} "
+              f"(onset {100 * sk['predicted_onset_strain']:.2f} %), wavelength {wavelength} "
               f"(predicted {1e3 * sk['predicted_wavelength_m']:.2f} mm), amplitude {mm(sk['amplitude_m'])}, "
               f"fold depth {mm(sk['fold_depth_m'])}, {solver['iterations_total']} {args.skin_solver} iterations, "
               f"{'all rows converged' if solver['all_converged'] else 'NOT all rows converged'}, "

@@ -15,6 +15,8 @@ from ._energy import ShellMaterial
 # The refined skin's triangle budget: 4 bytes x ~300 floats per face of solver state and
 # its L-BFGS history keep 400k faces under ~1 GB; past it a row's solve takes minutes.
 MAX_FACES = 400_000
+# The coarsest skin mesh the shell makes: an icosphere of one subdivision (`refine_skin_mesh`).
+MIN_FACES = 80
 
 
 @dataclass(frozen=True)
@@ -66,8 +68,9 @@ class ShellSettings:
                 row.check(v)
         if self.edge_m is not None and not (math.isfinite(self.edge_m) and self.edge_m > 0):
             raise WitherInputError(f"skin edge must be a positive length, got {self.edge_m!r}")
-        if not (1 <= self.max_faces <= MAX_FACES):
-            raise WitherInputError(f"max faces must lie in 1..{MAX_FACES}, got {self.max_faces!r}")
+        if not (MIN_FACES <= self.max_faces <= MAX_FACES):
+            raise WitherInputError(f"max faces must lie in {MIN_FACES}..{MAX_FACES} (the coarsest skin mesh has {MIN_FACES} "
+                                   f"triangles), got {self.max_faces!r}")
         if not (self.substep > 0 and self.max_steps >= 1):
             raise WitherInputError("substep must be positive and max_steps at least 1")
         turgor = (self.turgor_pa, self.cell_bulk_modulus_pa, self.wall_modulus_pa)

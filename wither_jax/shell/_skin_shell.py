@@ -28,6 +28,9 @@ from ._newton import HessianPattern, NewtonSolver, newton_relax
 from ._relax import relax_until_stationary
 from ._settings import MAX_FACES, ShellSettings
 
+#: The fewest mesh edges a wavelength can span (Nyquist): a measured wavelength below it is not reported.
+NYQUIST_EDGES = 2.0
+
 
 
 def _area(vertices, faces):
@@ -323,6 +326,10 @@ def relax_run(rest_nodes, tets, node_rows, surface_vertices, surface_faces, sett
         k_mean = float(np.sum(vertex_area * k_v) / np.sum(vertex_area))
         pattern_figures = measure_pattern(x, anchors, faces, k_mean)
         row["self_intersections"] = pattern_figures.pop("self_intersections")
+        # A mesh carries no wavelength shorter than two of its edges: a reading there is the mesh's, not the skin's.
+        row["wavelength_resolved"] = bool(row["predicted_wavelength_m"]["area_mean"] >= NYQUIST_EDGES * edge)
+        if not row["wavelength_resolved"]:
+            pattern_figures["wavelength_m"] = None
         if converged:
             row.update(pattern_figures)
         else:
@@ -359,8 +366,8 @@ def relax_run(rest_nodes, tets, node_rows, surface_vertices, surface_faces, sett
         "predicted_wavelength_m": last["predicted_wavelength_m"]["area_mean"],
         "predicted_onset_strain": last["predicted_onset_strain"]["area_mean"],
         "mismatch_strain": last["mismatch_strain"],
-        **{k: last[k] for k in ("wavelength_m", "amplitude_m", "amplitude_peak_m", "fold_depth_m", "folded_faces",
-                                "self_intersections")},
+        **{k: last[k] for k in ("wavelength_m", "wavelength_resolved", "amplitude_m", "amplitude_peak_m", "fold_depth_m",
+                                "folded_faces", "self_intersections")},
         "solver": {"method": method, "rows": len(rows_out), "iterations_total": int(sum(x["iterations"] for x in rows_out)),
                    "all_converged": bool(all(x["converged"] for x in rows_out)),
                    "max_force_residual": float(max(x["force_residual"] for x in rows_out)),
