@@ -155,6 +155,21 @@ def test_newton_finds_the_lbfgs_minimiser_and_the_amplitude_law(ratio):
         assert abs(amp / th.amplitude_m(ratio * th.onset_strain) - 1) < 0.05  # measured: 1.5 %, 0.8 %, 0.7 %
 
 
+def test_the_monitor_sees_every_iteration_and_the_converged_residual():
+    th = FILM.theory
+    strip = flat_strip(th.wavelength_m, 24, 4)
+    d0 = jnp.asarray(np.random.default_rng(0).normal(size=(len(strip.vertices), 3)) * 1e-3 * FILM.thickness)
+    seen = []
+    _, info = newton_relax(strip.rest, strip.foundation(1.5 * th.onset_strain, FILM), FILM, d0,
+                           jnp.ones(len(strip.mesh.faces)), HessianPattern(strip.rest, len(strip.vertices)),
+                           monitor=lambda k, res: seen.append((k, res)))
+    assert info.converged and info.iterations > 1
+    counts = [k for k, _ in seen]
+    assert counts[0] == 0 and counts[-1] == info.iterations and sorted(counts) == counts
+    assert set(range(info.iterations + 1)) <= set(counts)  # a call at every iteration's start (escapes add more)
+    assert seen[-1][1] == pytest.approx(info.force_residual, rel=1e-9) and seen[-1][1] < 1e-4
+
+
 def test_a_flat_skin_past_onset_is_a_saddle_that_newton_leaves():
     th = FILM.theory
     strip = flat_strip(th.wavelength_m, 24, 4)

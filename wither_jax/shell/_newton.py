@@ -242,7 +242,7 @@ def _energy_gradient(rest, foundation, material, d, rest_scale):
 
 def newton_relax(rest: ShellRest, foundation: Foundation, material: ShellMaterial, d0, rest_scale, pattern: HessianPattern,
                  solver: NewtonSolver = NewtonSolver(), contact=None, factor: CholeskyFactor | None = None,
-                 start_positions=None):
+                 start_positions=None, monitor=None):
     """Minimise the shell energy over the skin's displacement by Newton's method.
 
     Each iteration factorises the Hessian H (its sparse part; the volume term's
@@ -269,6 +269,8 @@ def newton_relax(rest: ShellRest, foundation: Foundation, material: ShellMateria
             moved (with ``contact``): the skin then moves from there to ``anchors + d0``
             only as far as continuous collision detection allows, so a change of the
             flesh under it cannot carry it through itself.
+        monitor: called as ``monitor(iterations, force_residual)`` at every iteration's start (a
+            progress display), or None.
 
     Returns:
         ``(d (V, 3) NumPy, NewtonInfo)``.
@@ -383,6 +385,8 @@ def newton_relax(rest: ShellRest, foundation: Foundation, material: ShellMateria
     while True:
         e, g, a = derivs(d)
         res = residual(g)
+        if monitor is not None:
+            monitor(iterations, res)
         if not (math.isfinite(e) and math.isfinite(res)):
             finite = False
             break

@@ -11,6 +11,7 @@ mismatch jumps by more than a fraction of the onset strain.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import time
 import warnings
@@ -182,6 +183,11 @@ def _spread(values, weights=None) -> dict:
     return out
 
 
+def _show_iteration(bar, substep: str, iteration: int, residual: float):
+    """The progress bar's note of a row's running relaxation (tqdm limits its own redraws)."""
+    bar.set_postfix_str(f"sub-step {substep}, Newton iteration {iteration}, force residual {residual:.1e}", refresh=False)
+
+
 def relax_run(rest_nodes, tets, node_rows, surface_vertices, surface_faces, settings: ShellSettings, *,
               phi_rows=None, mass_loss_percent=None, dtype: str = "float64", progress: bool = False,
               log=None, solver: NewtonSolver | None = None) -> ShellRun:
@@ -198,7 +204,8 @@ def relax_run(rest_nodes, tets, node_rows, surface_vertices, surface_faces, sett
             then follows the modulus of the tet under it.
         mass_loss_percent: (R,) the fruit's mass loss per row, reported with each row.
         dtype: the solve's float type ("float64" needs jax_enable_x64; Newton needs it).
-        progress: show a progress bar over rows.
+        progress: show a progress bar over rows, with the running row's sub-step, Newton iteration and
+            force residual (a row can take minutes).
         log: callable for one-line notes (what mesh was chosen); None: silent,
             but a mesh that the cap cut below 8 edges a wavelength warns.
         solver: `NewtonSolver` settings (None: its defaults).
@@ -255,10 +262,11 @@ def relax_run(rest_nodes, tets, node_rows, surface_vertices, surface_faces, sett
     prev_phi = phi[0]
     prev_mismatch = 0.0
     iterator = range(n_rows)
+    bar = None
     if progress:
         from tqdm.auto import tqdm
 
-        iterator = tqdm(iterator, desc="skin shell", unit="row", leave=False)
+        iterator = bar = tqdm(iterator, desc="skin shell", unit="row", leave=False)
     t_all = time.perf_counter()
     any_unconverged = False
     for r in iterator:
@@ -283,9 +291,10 @@ def relax_run(rest_nodes, tets, node_rows, surface_vertices, surface_faces, sett
                     # Only the row's own state (its last sub-step) is checked for stability: a saddle on the way
                     # stays a saddle (or falls) as the mismatch grows, and the last sub-step's check leaves it.
                     last = s == n_sub
+                    monitor = None if bar is None else functools.partial(_show_iteration, bar, f"{s}/{n_sub}")
                     d, info = newton_relax(rest, foundation, material, d, jnp.asarray(scale, dtype), pattern,
                                            newton if last else intermediate, contact=contact, factor=factor,
-                                           start_positions=x_before)
+                                           start_positions=x_before, monitor=monitor)
                     steps += info.iterations
                     escapes += info.escapes
                     chords += info.chord_steps
