@@ -317,3 +317,24 @@ def test_a_hinge_costs_the_classic_bend_when_small_and_without_bound_as_it_folds
     assert near_flat[0] < near_flat[1] < near_flat[2]
     assert near_flat[2] > 1e5 * 0.5 * b * w * (np.pi - rest) ** 2  # the classic energy stays finite there
     assert np.isfinite(float(jax.grad(hinge_angle_energy)(np.pi - 1e-3, w, rest, b)))
+
+
+def test_the_rows_progress_note_redraws_at_most_twice_a_second():
+    from wither_jax.shell._skin_shell import _RowProgress
+
+    class Bar:
+        def __init__(self):
+            self.calls = []
+
+        def set_postfix_str(self, text, refresh):
+            self.calls.append((text, refresh))
+
+    bar = Bar()
+    note = _RowProgress(bar)
+    for k in range(5):
+        note("2/3", k, 0.5 / (k + 1))
+    assert [r for _, r in bar.calls] == [True, False, False, False, False]  # one redraw for five quick iterations
+    assert bar.calls[-1][0] == "sub-step 2/3, Newton iteration 4, force residual 1.0e-01"
+    note.drawn -= 0.5  # half a second later: drawn again
+    note("2/3", 5, 0.05)
+    assert bar.calls[-1][1] is True

@@ -183,9 +183,20 @@ def _spread(values, weights=None) -> dict:
     return out
 
 
-def _show_iteration(bar, substep: str, iteration: int, residual: float):
-    """The progress bar's note of a row's running relaxation (tqdm limits its own redraws)."""
-    bar.set_postfix_str(f"sub-step {substep}, Newton iteration {iteration}, force residual {residual:.1e}", refresh=False)
+class _RowProgress:
+    """The rows' progress bar's note of the running relaxation (sub-step, Newton iteration, force residual),
+    redrawn at most twice a second: a `newton_relax` monitor once its sub-step is bound."""
+
+    def __init__(self, bar):
+        self.bar, self.drawn = bar, 0.0
+
+    def __call__(self, substep: str, iteration: int, residual: float):
+        now = time.monotonic()
+        redraw = now - self.drawn >= 0.5
+        if redraw:
+            self.drawn = now
+        self.bar.set_postfix_str(f"sub-step {substep}, Newton iteration {iteration}, force residual {residual:.1e}",
+                                 refresh=redraw)
 
 
 def relax_run(rest_nodes, tets, node_rows, surface_vertices, surface_faces, settings: ShellSettings, *,
@@ -262,11 +273,12 @@ def relax_run(rest_nodes, tets, node_rows, surface_vertices, surface_faces, sett
     prev_phi = phi[0]
     prev_mismatch = 0.0
     iterator = range(n_rows)
-    bar = None
+    row_progress = None
     if progress:
         from tqdm.auto import tqdm
 
-        iterator = bar = tqdm(iterator, desc="skin shell", unit="row", leave=False)
+        iterator = tqdm(iterator, desc="skin shell", unit="row", leave=False)
+        row_progress = _RowProgress(iterator)
     t_all = time.perf_counter()
     any_unconverged = False
     for r in iterator:
@@ -291,7 +303,7 @@ def relax_run(rest_nodes, tets, node_rows, surface_vertices, surface_faces, sett
                     # Only the row's own state (its last sub-step) is checked for stability: a saddle on the way
                     # stays a saddle (or falls) as the mismatch grows, and the last sub-step's check leaves it.
                     last = s == n_sub
-                    monitor = None if bar is None else functools.partial(_show_iteration, bar, f"{s}/{n_sub}")
+                    monitor = None if row_progress is None else functools.partial(row_progress, f"{s}/{n_sub}")
                     d, info = newton_relax(rest, foundation, material, d, jnp.asarray(scale, dtype), pattern,
                                            newton if last else intermediate, contact=contact, factor=factor,
                                            start_positions=x_before, monitor=monitor)
