@@ -18,8 +18,10 @@ factor L: its non-zeros × 12 bytes, a value and a row index each).
 from __future__ import annotations
 
 import argparse
+import functools
 import os
 import platform
+import sys
 import time
 
 import jax
@@ -54,6 +56,13 @@ def sphere_onset(material: ShellMaterial, radius: float) -> float:
     return th.onset_strain / (1.0 + material.skin_poisson) * (2.0 * np.sqrt(1.0 + c) + 1.0) / 3.0
 
 
+def _progress(what: str, t0: float, iteration: int, residual: float):
+    """Every tenth Newton iteration, a line on stderr (a 200k row runs for an hour)."""
+    if iteration % 10 == 0:
+        print(f"# {what}: iteration {iteration}, force residual {residual:.2e}, {time.perf_counter() - t0:.0f} s",
+              file=sys.stderr, flush=True)
+
+
 def _pattern(d, anchors, faces, k0):
     w = ms.normal_deflection(d, anchors, faces)
     whp = ms.high_pass(anchors, faces, w, 0.3 * k0)
@@ -77,7 +86,8 @@ def bench_size(frequency: int, rows: int, increment: float, lbfgs: bool, cap: in
     for r in range(rows):
         fo = make_foundation(rest, v * (1 - eps), material=material, bulk_modulus=10.0)
         t = time.perf_counter()
-        d_n, info = newton_relax(rest, fo, material, d_n, ones, pattern, factor=factor)
+        d_n, info = newton_relax(rest, fo, material, d_n, ones, pattern, factor=factor,
+                                 monitor=functools.partial(_progress, f"{len(f)} triangles, row {r}", t))
         row = {"row": r, "eps_over_onset": eps / sphere_onset(material, 1.0), "newton_s": time.perf_counter() - t,
                "newton_it": info.iterations, "newton_ok": info.converged, "newton_res": info.force_residual,
                "lowest": info.lowest_eigenvalue, "escapes": info.escapes, "newton_e": info.energy,
