@@ -39,7 +39,8 @@ def _inflation(r, k, jac=None):
     m = len(r)
     jac = np.ones((m, 1)) if jac is None else jac
     sigma_s = float(np.sqrt(r @ r / (m - 1)))
-    return _masks_variance_inflation(_Tiles(k, m), _data(), r, jac, [], sigma_s, 1, 16, "cluster", False, 0.0, False)
+    return _masks_variance_inflation(_Tiles(k, m), _data(), r, jac, [], sigma_s, 1,
+                                     fitting.IntervalOptions(kind="cluster", cluster_px=16, outline_error=False))
 
 
 @pytest.mark.parametrize("k", [4, 16, 40])

@@ -81,7 +81,7 @@ def _skin_flag_values(args) -> dict:
 
 def shell_settings(args, fruit):
     """`ShellSettings` from the flags and the fruit's preset (checked before any compute)."""
-    from wither_jax.shell import MAX_FACES, MIN_FACES, ShellSettings
+    from wither_jax.shell import ShellSettings, check_max_faces
 
     given = _skin_flag_values(args)
     if args.skin_edge is not None and not (math.isfinite(args.skin_edge) and 0 < args.skin_edge <= 0.05):
@@ -93,9 +93,7 @@ def shell_settings(args, fruit):
         raise WitherInputError(f"fruit {fruit.name!r} has no skin preset for {', '.join(missing)}; give them as flags or in its fruits file")
     if args.skin_solver == "lbfgs" and args.skin_contact == "on":
         raise WitherInputError("--skin-contact on needs --skin-solver newton (give --skin-contact off with lbfgs)")
-    if not (MIN_FACES <= args.skin_max_faces <= MAX_FACES):
-        raise WitherInputError(f"--skin-max-faces must lie in {MIN_FACES}..{MAX_FACES} (the coarsest skin mesh has "
-                               f"{MIN_FACES} triangles), got {args.skin_max_faces}")
+    check_max_faces(args.skin_max_faces, "--skin-max-faces")
     try:  # the table's bounds, checked by ShellSettings, said about the flags
         return ShellSettings.from_fruit(fruit, **given, edge_m=args.skin_edge, seed=args.skin_seed,
                                         max_faces=args.skin_max_faces, solver=args.skin_solver,

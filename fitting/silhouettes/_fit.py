@@ -57,7 +57,7 @@ from ._space import SilhouetteData, silhouette_data
 from ._intervals import (TURN_IDENTIFIED_DEG, TURN_RIVAL_RATIO, _interval_meat, _masks_variance_inflation, _turn_identified,
                          _turn_misfit, turn_rivals)
 from ._nuisance_report import _offset_report, _pose_report
-from ._objective import SilhouetteObjective, _residuals_and_silhouettes, _rows_at, _soft_all, jacobian_by_columns
+from ._objective import SilhouetteObjective, _rows_at, _soft_all, jacobian_by_columns
 
 
 
@@ -169,8 +169,7 @@ def fit_silhouettes(
     image_offset, registration = nuisances.image_offset, nuisances.registration
     method, max_steps, multistart, seed, rtol, atol = (solver.method, solver.max_steps, solver.multistart, solver.seed,
                                                        solver.rtol, solver.atol)
-    cluster_px = intervals.cluster_px
-    outline_error, outline_floor, rest_from_first = intervals.outline_error, intervals.outline_floor_px, intervals.rest_from_first
+    interval_options, cluster_px = intervals, intervals.cluster_px
     intervals = intervals.kind
     from ..solvers._solve import pick_method, solve
 
@@ -216,15 +215,14 @@ def fit_silhouettes(
                        rtol=rtol, atol=atol, scale_columns=method != "bfgs")
         mass_stats = {"fitted": False}
         if mass is not None:
-            # The silhouettes' noise from the masks-alone fit, then the joint fit from there.
-            r1, sil1 = _residuals_and_silhouettes(dataclasses.replace(objective, autodiff="forward"), jnp.asarray(result.x, dtype), data)
-            r1 = np.asarray(r1, np.float64)[: r1.shape[0] - objective.n_extra]
-            n_inf = _informative_pixels([np.asarray(s) for s in sil1], data)
-            sigma_s = math.sqrt(float(r1 @ r1) / max(n_inf - fspace.size, 1))
-            r_all, j_all = _solution_jacobian(objective, result, data, "loss_multiplier" in space.names)
-            inflation = _masks_variance_inflation(objective, data, r_all, j_all, [np.asarray(s, np.float64) for s in sil1],
-                                                  sigma_s, space.size, cluster_px, intervals, outline_error, outline_floor,
-                                                  rest_from_first)
+            # The silhouettes' noise and their correlated errors' weight from the masks-alone fit, then the joint
+            # fit from there.
+            r1, j1 = _solution_jacobian(objective, result, data, "loss_multiplier" in space.names)
+            sil1 = [np.asarray(s, np.float64) for s in _soft_all(dataclasses.replace(objective, autodiff="forward"),
+                                                                 jnp.asarray(result.x, dtype))]
+            r1_data = r1[: len(r1) - objective.n_extra]
+            sigma_s = math.sqrt(float(r1_data @ r1_data) / max(_informative_pixels(sil1, data) - fspace.size, 1))
+            inflation = _masks_variance_inflation(objective, data, r1, j1, sil1, sigma_s, space.size, interval_options)
             sigma_m = (np.asarray(mass.sigma, np.float64) if mass.sigma is not None
                        else np.full(mass.n, 5e-4 if loss.mass_sigma_kg is None else float(loss.mass_sigma_kg)))
             data = dataclasses.replace(data, mass_times_s=jnp.asarray(mass.times_s, dtype), mass_kg=jnp.asarray(mass.values, dtype),
@@ -263,8 +261,7 @@ def fit_silhouettes(
     sigma2 = float(r_data @ r_data) / dof if dof > 0 else float("nan")
     # Both covariances; the report's intervals use the one asked for.
     jtj = jac.T @ jac
-    meat, n_clusters, robust, stat_meat, outline = _interval_meat(objective, data, sil, r, jac, jtj, sigma2, cluster_px, intervals,
-                                                                  outline_error, outline_floor, rest_from_first)
+    meat, n_clusters, robust, stat_meat, outline = _interval_meat(objective, data, sil, r, jac, jtj, sigma2, interval_options)
     if intervals == "cluster" and not robust:
         warnings.append(f"only {n_clusters} informative {cluster_px}-px tiles for {n_total} parameters: Gauss-Newton intervals "
                         "(outline pixels counted as independent; likely too narrow)")

@@ -10,6 +10,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
+from ..solvers._options import IntervalOptions
 from ..solvers._uncertainty import Z95, cluster_meat, covariance
 from ._space import FitSpace, SilhouetteData
 
@@ -176,22 +177,21 @@ def _turn_entry(v, s_, comps, turn, delta: float, rival) -> dict:
     return out
 
 
-def _interval_meat(objective, data: SilhouetteData, silhouettes, r, jac, jtj, sigma2: float, cluster_px, intervals: str,
-                   outline_error: bool, outline_floor: float, rest_from_first: bool):
+def _interval_meat(objective, data: SilhouetteData, silhouettes, r, jac, jtj, sigma2: float, options: IntervalOptions):
     """The intervals' sandwich parts at ``(r, jac)``: ``(meat, n_clusters, robust, stat_meat, outline)``, the
-    tiles' cluster-robust meat and count, whether it is used (``intervals == "cluster"`` with at least
+    tiles' cluster-robust meat and count, whether it is used (``options.kind == "cluster"`` with at least
     two tiles a column), the statistical meat (that, or ``sigma2 J^T J``) and the outline's model error
-    (`_outline_error`, None where it is off)."""
-    meat, n_clusters = cluster_meat(jac, r, objective.row_clusters(data, cluster_px))
-    robust = intervals == "cluster" and n_clusters >= 2 * jac.shape[1]
+    (`_outline_error`, None where ``options.outline_error`` is off)."""
+    meat, n_clusters = cluster_meat(jac, r, objective.row_clusters(data, options.cluster_px))
+    robust = options.kind == "cluster" and n_clusters >= 2 * jac.shape[1]
     stat_meat = meat if robust else sigma2 * jtj
-    outline = (_outline_error(data, silhouettes, r, jac, floor_px=outline_floor, rest_from_first=rest_from_first)
-               if outline_error else None)
+    outline = (_outline_error(data, silhouettes, r, jac, floor_px=options.outline_floor_px,
+                              rest_from_first=options.rest_from_first) if options.outline_error else None)
     return meat, n_clusters, robust, stat_meat, outline
 
 
-def _masks_variance_inflation(objective, data: SilhouetteData, r, jac, silhouettes, sigma_s: float, p: int, cluster_px,
-                              intervals: str, outline_error: bool, outline_floor: float, rest_from_first: bool) -> float | None:
+def _masks_variance_inflation(objective, data: SilhouetteData, r, jac, silhouettes, sigma_s: float, p: int,
+                              options: IntervalOptions) -> float | None:
     """How much the masks' correlated errors widen what they say of the physics, at the masks-alone fit
     (its residuals ``r`` and Jacobian ``jac``, the physics' ``p`` columns first).
 
@@ -203,8 +203,7 @@ def _masks_variance_inflation(objective, data: SilhouetteData, r, jac, silhouett
     pixels as independent, and ``stats["mass"]["masks_variance_inflation"]`` says None).
     """
     jtj = jac.T @ jac
-    _, _, _, total, outline = _interval_meat(objective, data, silhouettes, r, jac, jtj,
-                                             sigma_s ** 2, cluster_px, intervals, outline_error, outline_floor, rest_from_first)
+    _, _, _, total, outline = _interval_meat(objective, data, silhouettes, r, jac, jtj, sigma_s ** 2, options)
     if outline is not None:
         total = total + outline["meat"]
     white = np.diag(covariance(jtj, sigma_s ** 2))[:p]

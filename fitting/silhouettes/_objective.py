@@ -441,11 +441,6 @@ def _soft_all(objective, x):
 
 
 @eqx.filter_jit
-def _residuals_and_silhouettes(objective, x, data):
-    return objective.residuals_and_silhouettes(x, data)
-
-
-@eqx.filter_jit
 def _jac(objective, x, data):
     # The residuals as the aux of their own Jacobian: one rollout, not two.
     def f(z):

@@ -57,7 +57,7 @@ class IntervalOptions:
         outline_error: silhouette fits: add the outline's model error to the intervals (default):
             each time's outline taken as wrong by the RMS of the px by which the fitted
             silhouettes stand dilated or eroded against that time's masks, independently between
-            times (`fitting.silhouettes._fit._outline_error`); a turn's interval also by the turn
+            times (`fitting.silhouettes._intervals._outline_error`); a turn's interval also by the turn
             that changes its silhouettes as much as that error (near-symmetric fruit: wide, and
             reported as not identified). False: the statistical intervals alone.
         outline_floor_px: silhouette fits with ``outline_error``: the least outline error of

@@ -19,7 +19,7 @@ from ._newton import NewtonInfo as NewtonInfo, NewtonSolver as NewtonSolver, new
 from ._contact import SkinContact as SkinContact
 from ._energy import bed_stiffness as bed_stiffness
 from ._relax import RelaxInfo as RelaxInfo, relax as relax, relax_until_stationary as relax_until_stationary
-from ._settings import MAX_FACES as MAX_FACES, MIN_FACES as MIN_FACES, ShellSettings as ShellSettings
+from ._settings import MAX_FACES as MAX_FACES, MIN_FACES as MIN_FACES, ShellSettings as ShellSettings, check_max_faces as check_max_faces
 from ._skin_shell import ShellRun as ShellRun
 from ._skin_shell import estimated_faces as estimated_faces, refine_skin_mesh as refine_skin_mesh, relax_run as relax_run
 from .._buckling import BucklingTheory as BucklingTheory, plane_strain_modulus as plane_strain_modulus

@@ -19,6 +19,13 @@ MAX_FACES = 400_000
 MIN_FACES = 80
 
 
+def check_max_faces(n, name: str = "max faces"):
+    """Refuse a cap on the skin mesh's triangles outside MIN_FACES..MAX_FACES, naming it as ``name``."""
+    if not (MIN_FACES <= n <= MAX_FACES):
+        raise WitherInputError(f"{name} must lie in {MIN_FACES}..{MAX_FACES} (the coarsest skin mesh has {MIN_FACES} "
+                               f"triangles), got {n!r}")
+
+
 @dataclass(frozen=True)
 class ShellSettings:
     """What the skin shell is made of and how finely it is meshed.
@@ -68,9 +75,7 @@ class ShellSettings:
                 row.check(v)
         if self.edge_m is not None and not (math.isfinite(self.edge_m) and self.edge_m > 0):
             raise WitherInputError(f"skin edge must be a positive length, got {self.edge_m!r}")
-        if not (MIN_FACES <= self.max_faces <= MAX_FACES):
-            raise WitherInputError(f"max faces must lie in {MIN_FACES}..{MAX_FACES} (the coarsest skin mesh has {MIN_FACES} "
-                                   f"triangles), got {self.max_faces!r}")
+        check_max_faces(self.max_faces)
         if not (self.substep > 0 and self.max_steps >= 1):
             raise WitherInputError("substep must be positive and max_steps at least 1")
         turgor = (self.turgor_pa, self.cell_bulk_modulus_pa, self.wall_modulus_pa)

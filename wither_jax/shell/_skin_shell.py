@@ -28,6 +28,7 @@ from ._cholesky import CholeskyFactor
 from ._newton import HessianPattern, NewtonSolver, newton_relax
 from ._relax import relax_until_stationary
 from ._settings import MAX_FACES, ShellSettings
+from ..skin._wrinkle_map import needs_bump_map
 
 #: The fewest mesh edges a wavelength can span (Nyquist): a measured wavelength below it is not reported.
 NYQUIST_EDGES = 2.0
@@ -141,7 +142,7 @@ def refine_skin_mesh(vertices: np.ndarray, faces: np.ndarray, settings: ShellSet
             f"{1e3 * lam:.3g} mm / {lam / edge:.1f}")
     if capped:
         note += f" (capped at {settings.max_faces} triangles: the wavelength is resolved by fewer than 8 edges)"
-        if lam / edge < 4:
+        if needs_bump_map(lam, edge):
             note += "; finer wrinkles are carried by the bump map"
     return np.asarray(v, np.float64), np.asarray(f, np.int64), edge, note, capped
 

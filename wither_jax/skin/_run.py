@@ -12,6 +12,7 @@ from .._errors import WitherInputError
 from .._loading import fruit_files
 from ._embedding import SkinSurface, fit_to_mesh, load_surface_obj, spherical_uv_surface
 from ._skin import Skin, SkinLook
+from ._wrinkle_map import needs_bump_map
 from ._textures import SkinTextures, default_textures, fruit_textures, load_textures, textures_beside
 
 
@@ -113,8 +114,7 @@ def skin_for_run(run: dict, *, run_dir: str | Path | None = None, surface: str |
         skin.shell_vertex = shell_vertex
         sk = run["summary"].get("skin", {})
         lam = float(sk.get("predicted_wavelength_m", 0.0))
-        if lam > 0 and lam < 4.0 * float(sk.get("edge_m", 0.0)):
-            # Fewer than 4 edges a wavelength: the mesh cannot carry the wrinkles, the bump map does.
+        if needs_bump_map(lam, float(sk.get("edge_m", 0.0))):
             skin.use_wrinkle_map(lam, seed=int(sk.get("seed", 0)))
             notes.append(f"skin shell: wrinkles of {1e3 * lam:.2g} mm are finer than its mesh; drawn as a bump map at that wavelength")
     if skin.note and skin.note not in " ".join(notes) and skin_surface is not None:
@@ -131,7 +131,7 @@ def _shell_bumps(run: dict, skin: Skin, row: int) -> float | None:
         return None
     sk = run["summary"].get("skin", {})
     lam, edge = float(sk.get("predicted_wavelength_m", 0.0)), float(sk.get("edge_m", 0.0))
-    if not (lam > 0 and lam < 4.0 * edge):
+    if not needs_bump_map(lam, edge):
         return 0.0  # the relaxed mesh carries the wrinkles itself
     rows = sk.get("solver", {}).get("per_row", [])
     eps = float(rows[row]["mismatch_strain"]) if row < len(rows) else 0.0

@@ -12,6 +12,14 @@ from __future__ import annotations
 
 import numpy as np
 
+#: The fewest skin-mesh edges a predicted wavelength needs for the relaxed shell to draw its wrinkles itself.
+BUMP_MAP_EDGES = 4.0
+
+
+def needs_bump_map(wavelength_m: float, edge_m: float) -> bool:
+    """Whether wrinkles of ``wavelength_m`` are finer than a mesh of ``edge_m`` edges can draw (a bump map draws them)."""
+    return 0.0 < wavelength_m < BUMP_MAP_EDGES * edge_m
+
 
 def uv_metres(vertices: np.ndarray, faces: np.ndarray, uv: np.ndarray) -> tuple[float, float]:
     """Metres of skin per unit of u and of v (area-weighted over the faces' UV Jacobians)."""
